@@ -1,0 +1,28 @@
+"""Scenarios are data: TOML files validated against one schema, served by one registry to the CLI, the tests and
+the notebooks. :func:`load_scenario` reads a built-in name or a file; :func:`build_simulation` turns a scenario into
+a ready-to-run :class:`~pinavoid.sim.Simulation`."""
+
+from .loader import (
+    DEFAULT_SCENARIO,
+    Scenario,
+    build_simulation,
+    builtin_scenarios,
+    load_scenario,
+    scenario_from_dict,
+)
+from .schema import SCHEMA, STRATEGY_NAMES, Field, Table, lookup, validate
+
+__all__ = [
+    "DEFAULT_SCENARIO",
+    "SCHEMA",
+    "STRATEGY_NAMES",
+    "Field",
+    "Scenario",
+    "Table",
+    "build_simulation",
+    "builtin_scenarios",
+    "load_scenario",
+    "lookup",
+    "scenario_from_dict",
+    "validate",
+]

@@ -1,0 +1,245 @@
+"""The scenario schema: every key a scenario file may hold, its type, bounds, default and unit.
+
+:func:`validate` checks a parsed TOML document against :data:`SCHEMA` and returns a copy with the defaults filled
+in, or raises :class:`~pinavoid.errors.ConfigError` naming the dotted field and what it allows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from ..errors import ConfigError
+
+_MISSING = object()
+
+
+@dataclass(frozen=True)
+class Field:
+    """One scalar or array value of the schema.
+
+    Attributes:
+        kind: ``str`` | ``number`` | ``int`` | ``bool`` | ``vector`` (list of numbers) | ``scalar_or_vector`` |
+            ``matrix`` (list of equal-length lists of numbers).
+        default: value when absent; ``_MISSING`` makes the field required.
+        minimum: inclusive lower bound of every number.
+        exclusive_minimum: exclusive lower bound of every number.
+        length: required length of a vector (or row length of a matrix).
+        choices: allowed values of a string.
+        unit: unit, for messages and documentation.
+        doc: one-line description.
+    """
+
+    kind: str
+    default: Any = _MISSING
+    minimum: float | None = None
+    exclusive_minimum: float | None = None
+    length: int | None = None
+    choices: tuple[str, ...] = ()
+    unit: str = ""
+    doc: str = ""
+
+    @property
+    def required(self) -> bool:
+        return self.default is _MISSING
+
+
+@dataclass(frozen=True)
+class Table:
+    """A TOML table; ``many`` makes it an array of tables (``[[obstacles]]``)."""
+
+    fields: dict[str, Field | Table]
+    many: bool = False
+    required: bool = True
+    doc: str = ""
+
+
+def _num(field: Field, path: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(path, f"expected a number{_unit(field)}, got {_show(value)}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(path, f"expected a finite number{_unit(field)}, got {value!r}")
+    if field.minimum is not None and value < field.minimum:
+        raise ConfigError(path, f"must be >= {field.minimum:g}{_unit(field)}, got {value:g}")
+    if field.exclusive_minimum is not None and value <= field.exclusive_minimum:
+        raise ConfigError(path, f"must be > {field.exclusive_minimum:g}{_unit(field)}, got {value:g}")
+    return value
+
+
+def _unit(field: Field) -> str:
+    return f" [{field.unit}]" if field.unit else ""
+
+
+def _show(value: Any) -> str:
+    kind = {bool: "boolean", str: "string", list: "array", dict: "table", int: "integer", float: "number"}
+    text = repr(value)
+    if len(text) > 40:
+        text = text[:37] + "..."
+    return f"{kind.get(type(value), type(value).__name__)} {text}"
+
+
+def _vector(field: Field, path: str, value: Any, length: int | None) -> list[float]:
+    if not isinstance(value, list):
+        raise ConfigError(path, f"expected an array of numbers{_unit(field)}, got {_show(value)}")
+    if length is not None and len(value) != length:
+        raise ConfigError(path, f"expected {length} numbers, got {len(value)}")
+    if not value:
+        raise ConfigError(path, "expected a non-empty array of numbers")
+    return [_num(field, f"{path}[{i}]", v) for i, v in enumerate(value)]
+
+
+def check_field(field: Field, path: str, value: Any) -> Any:
+    """Validate one value; return it normalised (numbers as float, vectors as lists of float)."""
+    kind = field.kind
+    if kind == "str":
+        if not isinstance(value, str):
+            raise ConfigError(path, f"expected a string, got {_show(value)}")
+        if field.choices and value not in field.choices:
+            raise ConfigError(path, f"unknown value {value!r}; allowed: {', '.join(field.choices)}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(path, f"expected true or false, got {_show(value)}")
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(path, f"expected an integer, got {_show(value)}")
+        _num(field, path, value)
+        return value
+    if kind == "number":
+        return _num(field, path, value)
+    if kind == "vector":
+        return _vector(field, path, value, field.length)
+    if kind == "scalar_or_vector":
+        if isinstance(value, list):
+            return _vector(field, path, value, field.length)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(path, f"expected a number or an array of numbers{_unit(field)}, got {_show(value)}")
+        return _num(field, path, value)
+    if kind == "matrix":
+        if not isinstance(value, list) or not value:
+            raise ConfigError(path, f"expected a non-empty array of arrays of numbers{_unit(field)}, got {_show(value)}")
+        rows = [_vector(field, f"{path}[{i}]", row, field.length) for i, row in enumerate(value)]
+        if len({len(r) for r in rows}) != 1:
+            raise ConfigError(path, "every row must have the same number of coordinates")
+        return rows
+    raise ConfigError(path, f"schema error: unknown kind {kind!r}")  # pragma: no cover
+
+
+def _table(table: Table, path: str, value: Any) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ConfigError(path or "scenario", f"expected a table, got {_show(value)}")
+    out: dict[str, Any] = {}
+    for key in value:
+        if key not in table.fields:
+            where = f"{path}.{key}" if path else key
+            raise ConfigError(where, f"unknown key; allowed here: {', '.join(table.fields)}")
+    for key, spec in table.fields.items():
+        where = f"{path}.{key}" if path else key
+        if isinstance(spec, Table):
+            if key not in value:
+                if spec.required:
+                    raise ConfigError(where, f"missing required {'array of tables' if spec.many else 'table'} [{where}]")
+                out[key] = [] if spec.many else _table(spec, where, {})
+            elif spec.many:
+                items = value[key]
+                if not isinstance(items, list):
+                    raise ConfigError(where, f"expected an array of tables ([[{where}]]), got {_show(items)}")
+                out[key] = [_table(spec, f"{where}[{i}]", item) for i, item in enumerate(items)]
+            else:
+                out[key] = _table(spec, where, value[key])
+        elif key in value and not (value[key] is None and spec.default is None):
+            out[key] = check_field(spec, where, value[key])
+        elif spec.required:
+            raise ConfigError(where, f"missing required field ({spec.doc or spec.kind}{_unit(spec)})")
+        else:
+            out[key] = spec.default
+    return out
+
+
+def validate(document: dict[str, Any]) -> dict[str, Any]:
+    """Check ``document`` against :data:`SCHEMA`; return it with defaults filled in."""
+    return _table(SCHEMA, "", document)
+
+
+def lookup(path: str) -> Field:
+    """The :class:`Field` at dotted ``path`` (``control.Kn``); raises ConfigError listing what exists."""
+    node: Field | Table = SCHEMA
+    parts = path.split(".")
+    for i, part in enumerate(parts):
+        if not isinstance(node, Table) or part not in node.fields:
+            here = ".".join(parts[:i]) or "scenario"
+            allowed = ", ".join(node.fields) if isinstance(node, Table) else "(a value, no sub-keys)"
+            raise ConfigError(path, f"no such field in the scenario schema; {here} has: {allowed}")
+        node = node.fields[part]
+    if not isinstance(node, Field):
+        raise ConfigError(path, "is a table, not a value")
+    return node
+
+
+STRATEGY_NAMES = ("force", "none")
+
+SCHEMA = Table(
+    {
+        "name": Field("str", doc="scenario name"),
+        "description": Field("str", default="", doc="what the scene shows"),
+        "robot": Table(
+            {
+                "urdf": Field("str", doc="a shipped URDF by name, planarN, or a path relative to this file"),
+                "task_frame": Field("str", doc="operational frame of the task"),
+                "task": Field("str", default="xy", doc="task rows: position axes from 'xyz'"),
+                "q0": Field("vector", unit="rad", doc="initial joint positions, one per joint"),
+                "gravity": Field("vector", default=[0.0, 0.0, -9.81], length=3, unit="m/s^2", doc="gravity"),
+                "friction": Field(
+                    "scalar_or_vector", default=0.0, minimum=0.0, unit="N m s/rad", doc="viscous joint friction B_v"
+                ),
+                "capsules": Field("bool", default=True, doc="turn URDF collision cylinders into capsules"),
+            }
+        ),
+        "path": Table(
+            {
+                "waypoints": Field("matrix", unit="m", doc="points after the start, one row per point"),
+                "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="time to the last point"),
+            }
+        ),
+        "obstacles": Table(
+            {
+                "name": Field("str", doc="unique obstacle name"),
+                "shape": Field("str", choices=("sphere", "box", "cylinder", "capsule"), doc="obstacle shape"),
+                "position": Field("vector", length=3, unit="m", doc="centre, world frame"),
+                "rpy": Field("vector", default=[0.0, 0.0, 0.0], length=3, unit="rad", doc="orientation"),
+                "radius": Field("number", default=None, exclusive_minimum=0.0, unit="m", doc="radius"),
+                "length": Field("number", default=None, exclusive_minimum=0.0, unit="m", doc="length"),
+                "size": Field("vector", default=None, length=3, exclusive_minimum=0.0, unit="m", doc="box size"),
+            },
+            many=True,
+            required=False,
+        ),
+        "control": Table(
+            {
+                "strategy": Field("str", default="force", choices=STRATEGY_NAMES, doc="obstacle-avoidance strategy"),
+                "Kp": Field("scalar_or_vector", default=1000.0, minimum=0.0, unit="1/s^2", doc="task position gain"),
+                "Kv": Field("scalar_or_vector", default=80.0, minimum=0.0, unit="1/s", doc="task velocity gain"),
+                "Kn": Field("scalar_or_vector", default=30.0, minimum=0.0, unit="1/s", doc="null-space gain"),
+                "Km": Field("number", default=0.1, minimum=0.0, doc="manipulability criterion scale"),
+                "Kprox": Field("number", default=0.2, exclusive_minimum=0.0, unit="m", doc="critical distance"),
+                "Ks": Field("number", default=1000.0, minimum=0.0, unit="N/m^p", doc="artificial-force gain"),
+                "p": Field("number", default=1.0, exclusive_minimum=0.0, doc="artificial-force exponent"),
+                "dt": Field("number", default=0.001, exclusive_minimum=0.0, unit="s", doc="control period"),
+            },
+            required=False,
+        ),
+        "sim": Table(
+            {
+                "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="simulated time"),
+                "integrator": Field("str", default="rk4", choices=("rk4", "semi-implicit-euler"), doc="integrator"),
+                "substeps": Field("int", default=1, minimum=1, doc="integration substeps per control period"),
+                "max_kinetic_energy": Field(
+                    "number", default=1.0e5, exclusive_minimum=0.0, unit="J", doc="divergence threshold"
+                ),
+            }
+        ),
+    }
+)

@@ -1,0 +1,8 @@
+"""Simulation: the plant (forward dynamics with viscous friction, zero-order hold of τ) and the closed loop
+that records one :class:`Result` row per control step. Nothing here imports a viewer."""
+
+from .plant import INTEGRATORS, Plant
+from .result import ARRAYS, Result
+from .simulator import Simulation
+
+__all__ = ["ARRAYS", "INTEGRATORS", "Plant", "Result", "Simulation"]

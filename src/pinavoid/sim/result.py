@@ -1,0 +1,104 @@
+"""The result of a simulation: one row per control step, and the metrics computed from it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: arrays of a :class:`Result`, their per-row shape (in terms of nv, m = task rows, P = link–obstacle pairs)
+#: and unit
+ARRAYS: dict[str, tuple[str, str]] = {
+    "t": ("()", "s"),
+    "q": ("(nv,)", "rad"),
+    "dq": ("(nv,)", "rad/s"),
+    "tau": ("(nv,)", "N m"),
+    "tau_task": ("(nv,)", "N m"),
+    "tau_null": ("(nv,)", "N m"),
+    "tau_obstacle": ("(nv,)", "N m"),
+    "tau_bias": ("(nv,)", "N m"),
+    "x": ("(m,)", "m"),
+    "xd": ("(m,)", "m"),
+    "xd_dot": ("(m,)", "m/s"),
+    "xd_ddot": ("(m,)", "m/s^2"),
+    "clearance": ("()", "m"),
+    "distances": ("(P,)", "m"),
+    "manipulability": ("()", "-"),
+    "n_critical": ("()", "-"),
+    "max_force": ("()", "N"),
+    "phi_dot": ("(nv,)", "rad/s"),
+    "kinetic_energy": ("()", "J"),
+}
+
+
+@dataclass
+class Result:
+    """Arrays of a run, one row per control step (row k: the state at t_k and the torque held over
+    [t_k, t_k + dt)); see :data:`ARRAYS` for shapes and units.
+
+    Attributes:
+        arrays: name -> array with the run's rows.
+        meta: scenario name, strategy, dt, pairs, wall time, status and any error message.
+    """
+
+    arrays: dict[str, np.ndarray]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(name)
+
+    @property
+    def steps(self) -> int:
+        return int(self.arrays["t"].shape[0])
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """‖x_d − x‖ per step [m]."""
+        return np.linalg.norm(self.arrays["xd"] - self.arrays["x"], axis=1)
+
+    def metrics(self) -> dict[str, Any]:
+        """Summary figures of the run (the content of ``metrics.json``)."""
+        a, meta = self.arrays, self.meta
+        steps = self.steps
+        err = self.tracking_error
+        wall = float(meta.get("wall_time_s", float("nan")))
+        sim_time = steps * float(meta["dt_s"])
+        clearance = a["clearance"]
+        finite_clear = clearance[np.isfinite(clearance)]
+
+        def fmax(v: np.ndarray) -> float | None:
+            return float(np.max(v)) if v.size else None
+
+        return {
+            "scenario": meta.get("scenario"),
+            "strategy": meta.get("strategy"),
+            "status": meta.get("status", "ok"),
+            "error": meta.get("error"),
+            "steps": steps,
+            "dt_s": float(meta["dt_s"]),
+            "sim_time_s": sim_time,
+            "wall_time_s": wall,
+            "realtime_factor": sim_time / wall if wall > 0 else None,
+            "min_clearance_m": float(finite_clear.min()) if finite_clear.size else None,
+            "contact_steps": int(np.count_nonzero(clearance < 0.0)),
+            "proximity_steps": int(np.count_nonzero(a["n_critical"] > 0)),
+            "max_tracking_error_m": fmax(err),
+            "rms_tracking_error_m": float(np.sqrt(np.mean(err**2))) if steps else None,
+            "final_tracking_error_m": float(err[-1]) if steps else None,
+            "mean_manipulability": float(np.mean(a["manipulability"])) if steps else None,
+            "min_manipulability": float(np.min(a["manipulability"])) if steps else None,
+            "max_abs_torque_Nm": fmax(np.abs(a["tau"])),
+            "max_joint_speed_rad_s": fmax(np.abs(a["dq"])),
+            "max_force_N": fmax(a["max_force"]),
+            "Kprox_m": meta.get("Kprox_m"),
+        }
+
+    def save_npz(self, path: str | Path) -> None:
+        """Write every array (and the pair names) to a compressed ``.npz``."""
+        pairs = np.array([f"{link}|{obstacle}" for link, obstacle in self.meta.get("pairs", ())], dtype=str)
+        np.savez_compressed(path, pairs=pairs, **self.arrays)

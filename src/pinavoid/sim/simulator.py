@@ -1,0 +1,138 @@
+"""The closed loop: state update, distances, controller, plant, one row of the result per control step."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from ..control import PriorityController
+from ..distance import ObstacleDistances
+from ..errors import SimulationDiverged
+from ..state import RobotState
+from ..tasks import SplinePath
+from .plant import Plant
+from .result import ARRAYS, Result
+
+
+class Simulation:
+    """A closed-loop run: a controller driving a plant along a path among obstacles.
+
+    Args:
+        state: the controller's state (robot, task frame and rows).
+        distances: link–obstacle distances of the scene.
+        controller: the controller of Eq. 15.
+        plant: the simulated robot.
+        path: desired task trajectory.
+        q0: initial joint positions [rad], shape (nv,); the robot starts at rest.
+        dt: control period [s]; τ is held over each period.
+        duration: simulated time [s].
+        max_kinetic_energy: a run whose kinetic energy exceeds this [J] is stopped as diverged.
+        meta: extra metadata copied into the :class:`Result` (scenario name, strategy, ...).
+    """
+
+    def __init__(
+        self,
+        state: RobotState,
+        distances: ObstacleDistances,
+        controller: PriorityController,
+        plant: Plant,
+        path: SplinePath,
+        q0: np.ndarray,
+        *,
+        dt: float,
+        duration: float,
+        max_kinetic_energy: float = 1e5,
+        meta: dict | None = None,
+    ) -> None:
+        self.state = state
+        self.distances = distances
+        self.controller = controller
+        self.plant = plant
+        self.path = path
+        self.q0 = np.asarray(q0, dtype=float)
+        self.dt = float(dt)
+        self.steps = int(round(duration / dt))
+        self.max_kinetic_energy = float(max_kinetic_energy)
+        self.meta = dict(meta or {})
+
+    def run(self, progress: Callable[[int, int], None] | None = None, progress_every: int = 250) -> Result:
+        """Simulate and return the :class:`Result`.
+
+        Args:
+            progress: called as ``progress(done_steps, total_steps)`` every ``progress_every`` steps.
+
+        Raises:
+            SimulationDiverged: on a non-finite state or torque, a kinetic energy above ``max_kinetic_energy``,
+                or a singular task Jacobian; its ``result`` holds every step completed before.
+        """
+        n, nv, m, P = self.steps, self.state.nv, self.state.m, self.distances.n_pairs
+        shapes = {"(nv,)": (nv,), "(m,)": (m,), "(P,)": (P,), "()": ()}
+        arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
+        q = self.q0.copy()
+        dq = np.zeros(nv)
+        state, dt = self.state, self.dt
+        k = 0
+        error: str | None = None
+        start = time.perf_counter()
+        try:
+            for k in range(n):
+                t = k * dt
+                state.update(q, dq)
+                energy = state.kinetic_energy()
+                if not energy <= self.max_kinetic_energy:
+                    raise SimulationDiverged(
+                        f"simulation diverged at t = {t:.4f} s: kinetic energy {energy:.3g} J exceeds "
+                        f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
+                        k,
+                    )
+                query = self.distances.compute(state.data)
+                target = self.path(t)
+                try:
+                    out = self.controller.compute(state, target, query)
+                except np.linalg.LinAlgError:
+                    raise SimulationDiverged(
+                        f"simulation stopped at t = {t:.4f} s: the task Jacobian is singular", k
+                    ) from None
+                if not math.isfinite(out.tau.sum()):
+                    raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
+                row = (
+                    ("t", t), ("q", q), ("dq", dq), ("tau", out.tau), ("tau_task", out.tau_task),
+                    ("tau_null", out.tau_null), ("tau_obstacle", out.tau_obstacle), ("tau_bias", out.tau_bias),
+                    ("x", state.x), ("xd", target[0]), ("xd_dot", target[1]), ("xd_ddot", target[2]),
+                    ("clearance", query.clearance), ("distances", query.distances),
+                    ("manipulability", out.manipulability), ("n_critical", query.count),
+                    ("max_force", float(np.sqrt((out.forces**2).sum(axis=1).max())) if out.forces.size else 0.0),
+                    ("phi_dot", out.phi_dot), ("kinetic_energy", energy),
+                )  # fmt: skip
+                for name, value in row:
+                    arrays[name][k] = value
+                q, dq = self.plant.step(q, dq, out.tau, dt)
+                if not math.isfinite(q.sum() + dq.sum()):
+                    raise SimulationDiverged(f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1)
+                if progress is not None and (k + 1) % progress_every == 0:
+                    progress(k + 1, n)
+            k = n
+        except SimulationDiverged as exc:
+            error = str(exc)
+            k = exc.step
+            done = {name: a[:k].copy() for name, a in arrays.items()}
+            exc.result = self._result(done, start, "diverged", error)
+            raise
+        if progress is not None:
+            progress(n, n)
+        return self._result(arrays, start, "ok", None)
+
+    def _result(self, arrays: dict[str, np.ndarray], start: float, status: str, error: str | None) -> Result:
+        meta = dict(self.meta)
+        meta.update(
+            dt_s=self.dt,
+            wall_time_s=time.perf_counter() - start,
+            status=status,
+            error=error,
+            pairs=self.distances.pairs,
+            Kprox_m=self.distances.Kprox,
+        )
+        return Result(arrays, meta)

@@ -1,0 +1,39 @@
+"""Base class of the obstacle-avoidance strategies."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..distance import DistanceQuery
+from ..state import RobotState
+
+
+@dataclass(frozen=True)
+class StrategyOutput:
+    """What a strategy contributes to the controller of Eq. 15 at one step.
+
+    Attributes:
+        tau_o: joint torques τ_o of the artificial forces (Eq. 16) [N m], shape (nv,); the controller applies
+            N̄ᵀτ_o. Zero for velocity strategies.
+        phi_dot: desired null-space velocity from the critical points (Eq. 14) [rad/s], shape (nv,); the
+            controller adds it to the criterion's K∇p. Zero for the force strategy.
+        forces: artificial force F_o,i on each critical point, world frame [N], shape (k, 3).
+    """
+
+    tau_o: np.ndarray
+    phi_dot: np.ndarray
+    forces: np.ndarray
+
+
+class Strategy(ABC):
+    """Maps the critical points of a step to the obstacle-avoidance terms of the controller."""
+
+    #: name used in scenario files and on the command line
+    name: str = ""
+
+    @abstractmethod
+    def compute(self, state: RobotState, query: DistanceQuery) -> StrategyOutput:
+        """The strategy's terms for ``state`` and the step's critical points ``query``."""
