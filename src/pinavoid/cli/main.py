@@ -1,0 +1,121 @@
+"""The ``pinavoid`` command line.
+
+Exit codes: 0 success; 1 the simulation diverged (the partial results are written); 2 bad input (nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..errors import PinavoidError, SimulationDiverged
+from ..model import write_planar_urdf
+from ..scenarios import DEFAULT_SCENARIO, STRATEGY_NAMES, build_simulation, builtin_scenarios, load_scenario
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit code 2, like every other bad input
+        self.exit(2, f"pinavoid: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="pinavoid", description="On-line obstacle avoidance for redundant robots.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="simulate a scenario and write metrics, trajectory and plots")
+    run.add_argument(
+        "scenario", nargs="?", default=DEFAULT_SCENARIO,
+        help=f"a built-in scenario ({', '.join(builtin_scenarios())}) or a TOML file (default {DEFAULT_SCENARIO})",
+    )  # fmt: skip
+    run.add_argument("--strategy", help=f"override control.strategy ({' | '.join(STRATEGY_NAMES)})")
+    run.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<strategy>-<time>)")
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+
+    urdf = sub.add_parser("planar-urdf", help="write the URDF of an n-R planar arm (the paper's link parameters)")
+    urdf.add_argument("n", type=int, help="number of revolute joints")
+    urdf.add_argument("-o", "--output", type=Path, help="file to write (default planar<n>.urdf)")
+    urdf.add_argument("--link-length", type=float, default=1.0, help="link length [m] (default 1.0)")
+    urdf.add_argument("--link-mass", type=float, default=1.0, help="link mass [kg] (default 1.0)")
+    urdf.add_argument("--link-radius", type=float, default=0.05, help="collision radius [m] (default 0.05)")
+    urdf.add_argument("--tip-mass", type=float, default=1.0, help="load at the tip [kg] (default 1.0)")
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..results import write_run
+
+    scenario = load_scenario(args.scenario)
+    sim = build_simulation(scenario, args.strategy)
+    strategy = sim.meta["strategy"]
+    out = args.out or Path("runs") / f"{scenario.name}-{strategy}-{time.strftime('%Y%m%d-%H%M%S')}"
+    bar = None
+    progress = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sim.steps, unit="step", desc=f"{scenario.name} [{strategy}]", leave=False, file=sys.stderr)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(done - bar.n)
+
+    status = 0
+    try:
+        result = sim.run(progress=progress)
+    except SimulationDiverged as exc:
+        result = exc.result
+        status = 1
+    finally:
+        if bar is not None:
+            bar.close()
+    write_run(result, out, scene=sim, plots=not args.no_plots)
+    m = result.metrics()
+    if status:
+        print(f"pinavoid: error: {result.meta['error']}; partial results ({m['steps']} steps) in {out}",
+              file=sys.stderr)  # fmt: skip
+    if not args.quiet:
+        print(
+            f"{scenario.name} [{strategy}]: {m['steps']} steps, {m['sim_time_s']:.2f} s simulated in "
+            f"{m['wall_time_s']:.2f} s (realtime x{m['realtime_factor']:.1f})\n"
+            f"  min clearance {m['min_clearance_m']:+.4f} m ({m['contact_steps']} contact steps), "
+            f"tracking error max {m['max_tracking_error_m'] * 1e3:.2f} mm / rms {m['rms_tracking_error_m'] * 1e3:.2f} mm, "
+            f"mean manipulability {m['mean_manipulability']:.2f}, max |tau| {m['max_abs_torque_Nm']:.0f} N m\n"
+            f"  results in {out}"
+        )
+    return status
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pinavoid`` console script; returns the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _run(args)
+        if args.command == "scenarios":
+            for name in builtin_scenarios():
+                print(f"{name}: {load_scenario(name).config['description']}")
+            return 0
+        if args.command == "planar-urdf":
+            path = args.output or Path(f"planar{args.n}.urdf")
+            write_planar_urdf(
+                path, args.n, link_length=args.link_length, link_mass=args.link_mass,
+                link_radius=args.link_radius, tip_mass=args.tip_mass,
+            )  # fmt: skip
+            print(path)
+            return 0
+    except PinavoidError as exc:
+        print(f"pinavoid: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pinavoid: interrupted", file=sys.stderr)
+        return 130
+    return 2  # pragma: no cover
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,140 @@
+"""End-to-end tests of the command line and of scenario validation (exit code 2, one line, nothing written)."""
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pinavoid.cli import main
+from pinavoid.scenarios import load_scenario
+from pinavoid.scenarios.loader import BUILTIN_DIR
+
+PAPER = (BUILTIN_DIR / "paper-fig2.toml").read_text()
+
+
+def write_scene(tmp_path: Path, text: str = PAPER, name: str = "scene.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def short(text: str = PAPER, duration: float = 0.3) -> str:
+    return text.replace("duration = 9.0", f"duration = {duration}")
+
+
+def test_default_run_from_the_console_script(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pinavoid", "run", "--quiet", "--out", str(out)], capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("scenario", "strategy", "steps", "dt_s", "sim_time_s", "wall_time_s", "realtime_factor",
+                "min_clearance_m", "contact_steps", "max_tracking_error_m", "rms_tracking_error_m",
+                "mean_manipulability", "max_abs_torque_Nm"):  # fmt: skip
+        assert key in metrics
+    assert metrics["scenario"] == "paper-fig2" and metrics["strategy"] == "force"
+    assert metrics["min_clearance_m"] > 0.0 and metrics["max_tracking_error_m"] < 0.03
+    with np.load(out / "trajectory.npz") as data:
+        for key in ("t", "q", "dq", "tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "x", "xd",
+                    "xd_dot", "xd_ddot", "clearance", "manipulability"):  # fmt: skip
+            assert data[key].shape[0] == metrics["steps"] == 9000
+    for png in ("configurations", "tracking_error", "clearance", "manipulability", "torques"):
+        assert (out / f"{png}.png").stat().st_size > 10_000
+
+
+def test_strategy_override_and_summary(tmp_path, capsys):
+    scene = write_scene(tmp_path, short())
+    out = tmp_path / "none"
+    assert main(["run", str(scene), "--strategy", "none", "--out", str(out), "--no-plots"]) == 0
+    printed = capsys.readouterr().out
+    assert "[none]" in printed and "min clearance" in printed
+    assert json.loads((out / "metrics.json").read_text())["strategy"] == "none"
+    assert not list(out.glob("*.png"))
+
+
+def test_planar_urdf_subcommand(tmp_path):
+    path = tmp_path / "planar3.urdf"
+    assert main(["planar-urdf", "3", "-o", str(path)]) == 0
+    from pinavoid.model import Robot
+
+    assert Robot(path).nv == 3
+
+
+def test_scenarios_listed(capsys):
+    assert main(["scenarios"]) == 0
+    assert "paper-fig2" in capsys.readouterr().out
+
+
+def test_scenario_urdf_relative_to_file(tmp_path):
+    (tmp_path / "robots").mkdir()
+    main(["planar-urdf", "10", "-o", str(tmp_path / "robots" / "arm.urdf")])
+    scene = write_scene(tmp_path, short().replace('urdf = "planar10"', 'urdf = "robots/arm.urdf"'))
+    assert main(["run", str(scene), "--quiet", "--no-plots", "--out", str(tmp_path / "o")]) == 0
+
+
+BAD = [
+    ("unknown key", lambda t: t.replace("Kv = 80.0", "Kv = 80.0\nKd = 3.0"), "control.Kd: unknown key"),
+    ("missing field", lambda t: t.replace("task_frame = \"tip\"\n", ""), "robot.task_frame: missing required"),
+    ("wrong type", lambda t: t.replace("Kp = 1000.0", 'Kp = "high"'), "control.Kp: expected a number"),
+    ("negative radius", lambda t: t.replace("radius = 0.25              # [m]", "radius = -0.25"),
+     "obstacles[0].radius: must be > 0"),
+    ("negative gain", lambda t: t.replace("Kn = 30.0", "Kn = -30.0"), "control.Kn: must be >= 0"),
+    ("q0 length", lambda t: t.replace("q0 = [1.5707963, -0.4,", "q0 = [1.5707963,"), "robot.q0: expected 10"),
+    ("unknown frame", lambda t: t.replace('task_frame = "tip"', 'task_frame = "hand"'),
+     "robot.task_frame: frame 'hand' not in the model"),
+    ("missing urdf", lambda t: t.replace('urdf = "planar10"', 'urdf = "nowhere.urdf"'), "robot.urdf: URDF"),
+    ("unknown strategy", lambda t: t.replace('strategy = "force"', 'strategy = "magic"'),
+     "control.strategy: unknown value 'magic'; allowed: force, none"),
+    ("waypoint width", lambda t: t.replace("[6.0, -1.5]", "[6.0, -1.5, 0.0]"), "path.waypoints"),
+    ("shape field", lambda t: t.replace("radius = 0.25              # [m]", "size = [1.0, 1.0, 1.0]"),
+     "obstacles[0].radius: required for shape 'sphere'"),
+    ("not toml", lambda t: t + "\n[[[", "not valid TOML"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("label, edit, message", BAD, ids=[b[0] for b in BAD])
+def test_bad_scenarios_exit_2_with_one_line(tmp_path, label, edit, message):
+    scene = write_scene(tmp_path, edit(short()))
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pinavoid", "run", str(scene), "--quiet", "--out", str(out)],
+        capture_output=True, text=True, cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("pinavoid: error: ")
+    assert message in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name != "scene.toml"]
+
+
+def test_unparsable_urdf_and_bad_strategy_flag(tmp_path, capsys):
+    (tmp_path / "bad.urdf").write_text("<robot name='x'><link name='a'>")
+    scene = write_scene(tmp_path, short().replace('urdf = "planar10"', 'urdf = "bad.urdf"'))
+    assert main(["run", str(scene), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    assert "cannot parse URDF" in capsys.readouterr().err
+    assert main(["run", str(write_scene(tmp_path, short(), "ok.toml")), "--strategy", "magic"]) == 2
+    assert "strategy: unknown strategy 'magic'; allowed: force, none" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_diverged_run_keeps_partial_results(tmp_path, capsys):
+    scene = write_scene(tmp_path, short(duration=5.0).replace("dt = 0.001", "dt = 0.05"))
+    out = tmp_path / "div"
+    assert main(["run", str(scene), "--quiet", "--no-plots", "--out", str(out)]) == 1
+    assert "diverged" in capsys.readouterr().err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "diverged" and 0 < metrics["steps"] < 100
+
+
+def test_builtin_scenario_is_valid_toml_with_units():
+    document = tomllib.loads(PAPER)
+    assert document["control"]["strategy"] == "force"
+    assert load_scenario("paper-fig2").config["robot"]["friction"] == 0.5

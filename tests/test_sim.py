@@ -1,0 +1,76 @@
+"""The plant's integrator, divergence handling and the closed-loop runs on the default scene."""
+
+import numpy as np
+import pytest
+
+from pinavoid import SimulationDiverged, build_simulation, load_scenario
+from pinavoid.model import Robot, resolve_urdf
+from pinavoid.sim import Plant
+
+
+def energy_drift(plant, dt, duration=1.0):
+    q, dq = np.array([1.2] + [-0.3] * 9), np.zeros(10)
+    e0 = plant.energy(q, dq)
+    worst = 0.0
+    for _ in range(int(round(duration / dt))):
+        q, dq = plant.step(q, dq, np.zeros(10), dt)
+        worst = max(worst, abs(plant.energy(q, dq) - e0))
+    return worst
+
+
+def test_rk4_conserves_energy_with_fourth_order_convergence():
+    robot = Robot(resolve_urdf("planar10"), gravity=[0.0, -9.81, 0.0])
+    plant = Plant(robot, friction=0.0, integrator="rk4")
+    coarse, fine = energy_drift(plant, 2e-3), energy_drift(plant, 1e-3)
+    assert fine < 1e-3  # [J], over a free fall of the whole arm (hundreds of J exchanged)
+    assert coarse / fine > 10.0  # 2^4 = 16 for a fourth-order method
+    euler = energy_drift(Plant(robot, friction=0.0, integrator="semi-implicit-euler"), 1e-3)
+    assert euler > 10 * fine
+
+
+def test_friction_dissipates():
+    robot = Robot(resolve_urdf("planar10"), gravity=[0.0, -9.81, 0.0])
+    plant = Plant(robot, friction=0.5)
+    q, dq = np.array([1.2] + [-0.3] * 9), np.zeros(10)
+    e0 = plant.energy(q, dq)
+    for _ in range(500):
+        q, dq = plant.step(q, dq, np.zeros(10), 1e-3)
+    assert plant.energy(q, dq) < e0 - 1.0
+
+
+def test_divergence_stops_with_partial_result():
+    scenario = load_scenario().with_overrides(control={"dt": 0.05}, sim={"duration": 5.0})
+    with pytest.raises(SimulationDiverged) as info:
+        build_simulation(scenario).run()
+    partial = info.value.result
+    assert partial is not None and partial.meta["status"] == "diverged"
+    assert 0 < partial.steps < 100
+    assert np.all(np.isfinite(partial.q)) and np.all(np.isfinite(partial.tau))
+    assert partial.metrics()["steps"] == partial.steps
+
+
+def test_force_strategy_avoids_and_tracks(paper_runs):
+    m = paper_runs["force"].metrics()
+    assert m["min_clearance_m"] > 0.0
+    assert m["contact_steps"] == 0
+    assert m["max_tracking_error_m"] < 0.03
+    assert m["proximity_steps"] > 0  # the obstacles were met, not just missed
+    result = paper_runs["force"]
+    assert result.steps == 9000
+    assert np.abs(result.tau_obstacle).max() > 1.0
+
+
+def test_none_strategy_penetrates(paper_runs):
+    m = paper_runs["none"].metrics()
+    assert m["min_clearance_m"] < 0.0
+    assert m["max_tracking_error_m"] < 0.03
+    assert np.all(paper_runs["none"].tau_obstacle == 0.0)
+
+
+def test_trajectory_rows_are_consistent(paper_runs):
+    r = paper_runs["force"]
+    a = r.arrays
+    np.testing.assert_allclose(a["tau"], a["tau_task"] + a["tau_null"] + a["tau_obstacle"] + a["tau_bias"], atol=1e-8)
+    np.testing.assert_allclose(np.diff(a["t"]), 1e-3)
+    np.testing.assert_allclose(a["clearance"], a["distances"].min(axis=1))
+    assert a["xd"][0] == pytest.approx(a["x"][0])  # the path starts at the task frame at q0
