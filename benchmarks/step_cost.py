@@ -61,14 +61,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="control steps per measurement [-]")
     args = parser.parse_args()
-    print(f"{'obstacles':>9} {'pairs':>6} {'dynamics':>9} {'distances':>10} {'controller':>11} {'integration':>12} {'total':>8}  [µs/step]")
+    header = ("obstacles", "pairs", "dynamics", "distances", "controller", "integration", "total")
+    print(" ".join(f"{h:>11}" for h in header), " [µs/step]")
     for n in (1, 5, 20, 100):
         cost = split_costs(n, args.steps)
         total = sum(cost.values())
-        print(
-            f"{n:9d} {10 * n:6d} {cost['dynamics']:9.1f} {cost['distances']:10.1f} {cost['controller']:11.1f} "
-            f"{cost['integration']:12.1f} {total:8.1f}"
-        )
+        row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], total)
+        print(f"{n:11d} {10 * n:11d} " + " ".join(f"{v:11.1f}" for v in row))
     print()
     scenario = load_scenario()
     for strategy in ("force", "none"):

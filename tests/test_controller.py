@@ -59,5 +59,7 @@ def test_none_strategy_has_no_obstacle_torque(robot):
 def test_manipulability_reported_unscaled(robot):
     state, ctrl = make(robot, NoAvoidance(), Km=0.1)
     state.update(np.array([1.5707963] + [-0.4] * 9), np.zeros(robot.nv))
-    out = ctrl.compute(state, (state.x, np.zeros(2), np.zeros(2)), ObstacleDistances(robot, [], 0.2).compute(state.data))
+    out = ctrl.compute(
+        state, (state.x, np.zeros(2), np.zeros(2)), ObstacleDistances(robot, [], 0.2).compute(state.data)
+    )
     assert out.manipulability == pytest.approx(np.sqrt(np.linalg.det(state.J @ state.J.T)))

@@ -1,5 +1,7 @@
 """Distances against analytic capsule/segment–sphere results, through contact."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -16,7 +18,7 @@ def segment_point_distance(a, b, p):
 def link_segments(robot, data):
     pts = [data.oMi[j].translation for j in range(1, robot.model.njoints)]
     pts.append(data.oMf[robot.frame_id("tip")].translation)
-    return list(zip(pts[:-1], pts[1:], strict=True))
+    return list(itertools.pairwise(pts))
 
 
 def test_capsule_sphere_distances_are_analytic(robot, rng):

@@ -3,8 +3,8 @@
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import random_state
 
+from conftest import random_state
 from pinavoid.control import consistent_inverse, consistent_inverse_rate, consistent_inverse_rate_times
 from pinavoid.distance import point_jacobians
 from pinavoid.linalg import small_inverse
@@ -53,7 +53,9 @@ def test_task_position_and_jacobian(robot, rng):
 def test_kinematic_hessian_layout(robot, rng):
     s, q, _ = random_state(robot, rng)
     pin.computeJointKinematicHessians(robot.model, s.data)
-    hess = read_kinematic_hessian(pin.getFrameKinematicHessian(robot.model, s.data, s.frame_id, pin.LOCAL_WORLD_ALIGNED))
+    hess = read_kinematic_hessian(
+        pin.getFrameKinematicHessian(robot.model, s.data, s.frame_id, pin.LOCAL_WORLD_ALIGNED)
+    )
     for k in range(robot.nv):
         e = np.zeros(robot.nv)
         e[k] = EPS

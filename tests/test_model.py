@@ -64,12 +64,12 @@ def test_bad_urdfs(tmp_path):
 
 
 def test_unknown_frame_lists_frames(robot):
-    with pytest.raises(FrameNotFound, match="available frames: .*tip"):
+    with pytest.raises(FrameNotFound, match=r"available frames: .*tip"):
         robot.frame_id("hand")
 
 
 def test_task_rows():
     assert parse_task("xy") == (0, 1)
     assert parse_task("xyz") == (0, 1, 2)
-    with pytest.raises(ConfigError, match="robot.task"):
+    with pytest.raises(ConfigError, match=r"robot\.task"):
         parse_task("pose")

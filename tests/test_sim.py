@@ -12,7 +12,7 @@ def energy_drift(plant, dt, duration=1.0):
     q, dq = np.array([1.2] + [-0.3] * 9), np.zeros(10)
     e0 = plant.energy(q, dq)
     worst = 0.0
-    for _ in range(int(round(duration / dt))):
+    for _ in range(round(duration / dt)):
         q, dq = plant.step(q, dq, np.zeros(10), dt)
         worst = max(worst, abs(plant.energy(q, dq) - e0))
     return worst

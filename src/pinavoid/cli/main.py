@@ -10,6 +10,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from ..errors import PinavoidError, SimulationDiverged
 from ..model import write_planar_urdf
@@ -17,7 +18,7 @@ from ..scenarios import DEFAULT_SCENARIO, STRATEGY_NAMES, build_simulation, buil
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit code 2, like every other bad input
+    def error(self, message: str) -> NoReturn:  # one line, exit code 2, like every other bad input
         self.exit(2, f"pinavoid: error: {message}\n")
 
 
@@ -83,7 +84,8 @@ def _run(args: argparse.Namespace) -> int:
             f"{scenario.name} [{strategy}]: {m['steps']} steps, {m['sim_time_s']:.2f} s simulated in "
             f"{m['wall_time_s']:.2f} s (realtime x{m['realtime_factor']:.1f})\n"
             f"  min clearance {m['min_clearance_m']:+.4f} m ({m['contact_steps']} contact steps), "
-            f"tracking error max {m['max_tracking_error_m'] * 1e3:.2f} mm / rms {m['rms_tracking_error_m'] * 1e3:.2f} mm, "
+            f"tracking error max {m['max_tracking_error_m'] * 1e3:.2f} mm / "
+            f"rms {m['rms_tracking_error_m'] * 1e3:.2f} mm, "
             f"mean manipulability {m['mean_manipulability']:.2f}, max |tau| {m['max_abs_torque_Nm']:.0f} N m\n"
             f"  results in {out}"
         )

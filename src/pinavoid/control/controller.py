@@ -13,10 +13,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..distance import DistanceQuery
+from ..linalg import small_inverse
 from ..state import RobotState
 from ..strategies import Strategy
 from ..tasks import Manipulability, TaskSpacePD
-from ..linalg import small_inverse
 from .consistent import consistent_inverse_rate_times
 
 
@@ -93,10 +93,7 @@ class PriorityController:
         dJbar_dx = consistent_inverse_rate_times(J, state.dJ, state.H_inv, state.dH, Lam, B, dx)
 
         p, grad = self.criterion.value_and_gradient(J, state.data)
-        if self.criterion.Km > 0.0:
-            grad_rate = self.criterion.gradient_rate(state.q, dq, grad)
-        else:
-            grad_rate = np.zeros_like(dq)
+        grad_rate = self.criterion.gradient_rate(state.q, dq, grad) if self.criterion.Km > 0.0 else np.zeros_like(dq)
         terms = self.strategy.compute(state, query)
         phi_dot = grad + terms.phi_dot
         phi = grad_rate + self.Kn * (N_bar @ (phi_dot - dq))

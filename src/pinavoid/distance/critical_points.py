@@ -87,9 +87,15 @@ class DistanceQuery:
         """The critical points as :class:`CriticalPoint` values, in pair order."""
         return tuple(
             CriticalPoint(
-                float(self.distances[i]), self.p_robot[k], self.p_obstacle[k], self.normals[k], self.jacobians[k],
-                self.pairs[i][0], self.pairs[i][1], int(i),
-            )  # fmt: skip
+                float(self.distances[i]),
+                self.p_robot[k],
+                self.p_obstacle[k],
+                self.normals[k],
+                self.jacobians[k],
+                self.pairs[i][0],
+                self.pairs[i][1],
+                int(i),
+            )
             for k, i in enumerate(self.pair_index)
         )
 
@@ -160,7 +166,7 @@ class ObstacleDistances:
         p_robot = np.empty((near.size, 3))
         p_obstacle = np.empty((near.size, 3))
         normal = np.empty((near.size, 3))
-        for k, i in enumerate(near):
+        for k, i in enumerate(near.tolist()):
             res = self._results[i]
             p_robot[k] = res.getNearestPoint1()
             p_obstacle[k] = res.getNearestPoint2()

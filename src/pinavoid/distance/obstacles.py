@@ -8,6 +8,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from ..errors import ConfigError
+
 #: Obstacle shapes and the size fields each one needs.
 SHAPE_FIELDS: dict[str, tuple[str, ...]] = {
     "sphere": ("radius",),
@@ -39,17 +41,29 @@ class Obstacle:
     length: float | None = None
     size: tuple[float, float, float] | None = None
 
+    def __post_init__(self) -> None:
+        if self.shape not in SHAPE_FIELDS:
+            raise ConfigError(
+                f"obstacle {self.name}.shape", f"unknown shape {self.shape!r}; allowed: {', '.join(SHAPE_FIELDS)}"
+            )
+        for key in SHAPE_FIELDS[self.shape]:
+            value = getattr(self, key)
+            values = value if key == "size" else (value,)
+            if value is None or not all(v is not None and float(v) > 0.0 for v in values):
+                raise ConfigError(
+                    f"obstacle {self.name}.{key}", f"shape {self.shape!r} needs {key} > 0 [m], got {value!r}"
+                )
+
     def geometry(self) -> coal.CollisionGeometry:
         """The coal shape, centred at its local origin."""
+        r, length = float(self.radius or 0.0), float(self.length or 0.0)
         if self.shape == "sphere":
-            return coal.Sphere(float(self.radius))
+            return coal.Sphere(r)
         if self.shape == "box":
             return coal.Box(*map(float, self.size or (0.0, 0.0, 0.0)))
         if self.shape == "cylinder":
-            return coal.Cylinder(float(self.radius), float(self.length))
-        if self.shape == "capsule":
-            return coal.Capsule(float(self.radius), float(self.length))
-        raise ValueError(f"unknown obstacle shape {self.shape!r}; allowed: {', '.join(SHAPE_FIELDS)}")
+            return coal.Cylinder(r, length)
+        return coal.Capsule(r, length)
 
     def placement(self) -> pin.SE3:
         """Pose of the shape in the world frame."""

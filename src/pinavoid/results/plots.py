@@ -9,29 +9,29 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pinocchio as pin  # noqa: E402
-from matplotlib import patches  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pinocchio as pin
+from matplotlib import patches
 
-from ..distance import Obstacle  # noqa: E402
-from ..sim import Result  # noqa: E402
+from ..distance import Obstacle
+from ..sim import Result
 
 
 def _obstacle_patch(obstacle: Obstacle, **style: Any) -> patches.Patch:
     """Outline of an obstacle projected on the world x-y plane."""
     x, y = obstacle.position[0], obstacle.position[1]
     if obstacle.shape == "sphere":
-        return patches.Circle((x, y), obstacle.radius, **style)
+        return patches.Circle((x, y), float(obstacle.radius or 0.0), **style)
     R = pin.rpy.rpyToMatrix(*obstacle.rpy)
     if obstacle.shape == "box":
         half = np.asarray(obstacle.size) / 2.0
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
     else:  # cylinder / capsule: sample the outline of the solid
-        r, h = float(obstacle.radius), float(obstacle.length) / 2.0
+        r, h = float(obstacle.radius or 0.0), float(obstacle.length or 0.0) / 2.0
         a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
         ring = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)], axis=1)
-        corners = np.vstack([ring + [0, 0, h], ring - [0, 0, h]])
+        corners = np.vstack([[*ring, 0, 0, h], ring - [0, 0, h]])
         if obstacle.shape == "capsule":
             corners = np.vstack([corners, [[0, 0, h + r]], [[0, 0, -h - r]]])
     pts = (corners @ R.T)[:, :2] + [x, y]
@@ -75,9 +75,13 @@ def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 
             _obstacle_patch(obstacle, fill=False, edgecolor="#c0392b", linestyle=":", linewidth=0.8)
             if obstacle.shape != "sphere"
             else patches.Circle(
-                obstacle.position[:2], obstacle.radius + scene.distances.Kprox, fill=False, edgecolor="#c0392b",
-                linestyle=":", linewidth=0.8,
-            )  # fmt: skip
+                obstacle.position[:2],
+                obstacle.radius + scene.distances.Kprox,
+                fill=False,
+                edgecolor="#c0392b",
+                linestyle=":",
+                linewidth=0.8,
+            )
         )
     t = result.arrays["t"]
     if t.size:

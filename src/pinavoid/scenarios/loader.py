@@ -118,7 +118,9 @@ def _check_consistency(config: dict[str, Any]) -> None:
     for key in ("Kp", "Kv"):
         value = config["control"][key]
         if isinstance(value, list) and len(value) != m:
-            raise ConfigError(f"control.{key}", f"expected a number or {m} numbers (one per task row), got {len(value)}")
+            raise ConfigError(
+                f"control.{key}", f"expected a number or {m} numbers (one per task row), got {len(value)}"
+            )
     names = set()
     for i, obstacle in enumerate(config["obstacles"]):
         where = f"obstacles[{i}]"
@@ -128,7 +130,9 @@ def _check_consistency(config: dict[str, Any]) -> None:
         needed = SHAPE_FIELDS[obstacle["shape"]]
         for key in ("radius", "length", "size"):
             if key in needed and obstacle[key] is None:
-                raise ConfigError(f"{where}.{key}", f"required for shape {obstacle['shape']!r} (needs {', '.join(needed)})")
+                raise ConfigError(
+                    f"{where}.{key}", f"required for shape {obstacle['shape']!r} (needs {', '.join(needed)})"
+                )
             if key not in needed and obstacle[key] is not None:
                 raise ConfigError(
                     f"{where}.{key}", f"not used by shape {obstacle['shape']!r} (it takes {', '.join(needed)})"

@@ -120,7 +120,9 @@ def check_field(field: Field, path: str, value: Any) -> Any:
         return _num(field, path, value)
     if kind == "matrix":
         if not isinstance(value, list) or not value:
-            raise ConfigError(path, f"expected a non-empty array of arrays of numbers{_unit(field)}, got {_show(value)}")
+            raise ConfigError(
+                path, f"expected a non-empty array of arrays of numbers{_unit(field)}, got {_show(value)}"
+            )
         rows = [_vector(field, f"{path}[{i}]", row, field.length) for i, row in enumerate(value)]
         if len({len(r) for r in rows}) != 1:
             raise ConfigError(path, "every row must have the same number of coordinates")
@@ -141,7 +143,9 @@ def _table(table: Table, path: str, value: Any) -> dict[str, Any]:
         if isinstance(spec, Table):
             if key not in value:
                 if spec.required:
-                    raise ConfigError(where, f"missing required {'array of tables' if spec.many else 'table'} [{where}]")
+                    raise ConfigError(
+                        where, f"missing required {'array of tables' if spec.many else 'table'} [{where}]"
+                    )
                 out[key] = [] if spec.many else _table(spec, where, {})
             elif spec.many:
                 items = value[key]

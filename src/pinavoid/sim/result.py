@@ -101,4 +101,4 @@ class Result:
     def save_npz(self, path: str | Path) -> None:
         """Write every array (and the pair names) to a compressed ``.npz``."""
         pairs = np.array([f"{link}|{obstacle}" for link, obstacle in self.meta.get("pairs", ())], dtype=str)
-        np.savez_compressed(path, pairs=pairs, **self.arrays)
+        np.savez_compressed(path, pairs=pairs, **self.arrays)  # type: ignore[arg-type]

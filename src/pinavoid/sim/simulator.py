@@ -54,7 +54,7 @@ class Simulation:
         self.path = path
         self.q0 = np.asarray(q0, dtype=float)
         self.dt = float(dt)
-        self.steps = int(round(duration / dt))
+        self.steps = round(duration / dt)
         self.max_kinetic_energy = float(max_kinetic_energy)
         self.meta = dict(meta or {})
 
@@ -111,7 +111,9 @@ class Simulation:
                     arrays[name][k] = value
                 q, dq = self.plant.step(q, dq, out.tau, dt)
                 if not math.isfinite(q.sum() + dq.sum()):
-                    raise SimulationDiverged(f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1)
+                    raise SimulationDiverged(
+                        f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1
+                    )
                 if progress is not None and (k + 1) % progress_every == 0:
                     progress(k + 1, n)
             k = n

@@ -25,7 +25,8 @@ class SplinePath:
         waypoints = np.atleast_2d(np.asarray(waypoints, dtype=float))
         if waypoints.shape[1] != start.size:
             raise ConfigError(
-                "path.waypoints", f"each waypoint needs {start.size} coordinates (the task's rows), got {waypoints.shape[1]}"
+                "path.waypoints",
+                f"each waypoint needs {start.size} coordinates (the task's rows), got {waypoints.shape[1]}",
             )
         if not duration > 0.0:
             raise ConfigError("path.duration", f"must be > 0 [s], got {duration!r}")
