@@ -74,3 +74,18 @@ def test_trajectory_rows_are_consistent(paper_runs):
     np.testing.assert_allclose(np.diff(a["t"]), 1e-3)
     np.testing.assert_allclose(a["clearance"], a["distances"].min(axis=1))
     assert a["xd"][0] == pytest.approx(a["x"][0])  # the path starts at the task frame at q0
+
+
+def test_interrupted_run_keeps_completed_steps():
+    sim = build_simulation(load_scenario().with_overrides(sim={"duration": 1.0}))
+
+    def stop(done, total):
+        if done >= 300:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(progress=stop, progress_every=100)
+    partial = sim.partial_result
+    assert partial is not None and partial.meta["status"] == "interrupted"
+    assert partial.steps == 299  # rows 0..298 complete when step 299's progress call raised
+    assert np.all(np.isfinite(partial.tau))

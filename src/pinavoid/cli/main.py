@@ -1,6 +1,7 @@
 """The ``pinavoid`` command line.
 
-Exit codes: 0 success; 1 the simulation diverged (the partial results are written); 2 bad input (nothing written).
+Exit codes: 0 success; 1 the simulation diverged and 130 it was interrupted (Ctrl-C), the partial results being
+written in both cases; 2 bad input (nothing written).
 """
 
 from __future__ import annotations
@@ -71,6 +72,11 @@ def _run(args: argparse.Namespace) -> int:
     except SimulationDiverged as exc:
         result = exc.result
         status = 1
+    except KeyboardInterrupt:
+        if sim.partial_result is None:
+            raise
+        result = sim.partial_result
+        status = 130
     finally:
         if bar is not None:
             bar.close()
@@ -79,6 +85,7 @@ def _run(args: argparse.Namespace) -> int:
     if status:
         print(f"pinavoid: error: {result.meta['error']}; partial results ({m['steps']} steps) in {out}",
               file=sys.stderr)  # fmt: skip
+        return status
     if not args.quiet:
         print(
             f"{scenario.name} [{strategy}]: {m['steps']} steps, {m['sim_time_s']:.2f} s simulated in "

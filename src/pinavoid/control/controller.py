@@ -92,8 +92,13 @@ class PriorityController:
         N_bar = self._eye - J_bar @ J
         dJbar_dx = consistent_inverse_rate_times(J, state.dJ, state.H_inv, state.dH, Lam, B, dx)
 
-        p, grad = self.criterion.value_and_gradient(J, state.data)
-        grad_rate = self.criterion.gradient_rate(state.q, dq, grad) if self.criterion.Km > 0.0 else np.zeros_like(dq)
+        if self.criterion.Km > 0.0:
+            p, grad = self.criterion.value_and_gradient(J, state.data)
+            grad_rate = self.criterion.gradient_rate(state.q, dq, grad)
+            w = p / self.criterion.Km
+        else:  # criterion off: no gradient to track, manipulability still reported
+            grad = grad_rate = np.zeros_like(dq)
+            w = float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
         terms = self.strategy.compute(state, query)
         phi_dot = grad + terms.phi_dot
         phi = grad_rate + self.Kn * (N_bar @ (phi_dot - dq))
@@ -104,5 +109,4 @@ class PriorityController:
         tau_obstacle = N_bar.T @ terms.tau_o
         tau_bias = state.nle + self.friction * dq
         tau = tau_task + tau_null + tau_obstacle + tau_bias
-        w = p / self.criterion.Km if self.criterion.Km > 0.0 else float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
         return ControlOutput(tau, tau_task, tau_null, tau_obstacle, tau_bias, xc_ddot, phi_dot, terms.forces, w)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import tempfile
 from pathlib import Path
@@ -48,9 +49,10 @@ def resolve_urdf(name_or_path: str, base_dir: Path | None = None, field: str = "
         text = planar_urdf(int(match.group(1)))
         if not path.is_file() or path.read_text() != text:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{np.random.randint(1 << 30)}.tmp")
-            tmp.write_text(text)
-            tmp.replace(path)
+            fd, tmp = tempfile.mkstemp(suffix=".tmp", dir=path.parent)
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            os.replace(tmp, path)
         return path
     path = Path(name_or_path).expanduser()
     if not path.is_absolute() and base_dir is not None:

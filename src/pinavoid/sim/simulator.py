@@ -57,6 +57,8 @@ class Simulation:
         self.steps = round(duration / dt)
         self.max_kinetic_energy = float(max_kinetic_energy)
         self.meta = dict(meta or {})
+        #: the steps completed before an interrupted :meth:`run` (``status = "interrupted"``), else None
+        self.partial_result: Result | None = None
 
     def run(self, progress: Callable[[int, int], None] | None = None, progress_every: int = 250) -> Result:
         """Simulate and return the :class:`Result`.
@@ -67,6 +69,7 @@ class Simulation:
         Raises:
             SimulationDiverged: on a non-finite state or torque, a kinetic energy above ``max_kinetic_energy``,
                 or a singular task Jacobian; its ``result`` holds every step completed before.
+            KeyboardInterrupt: passed through; :attr:`partial_result` then holds the steps completed before.
         """
         n, nv, m, P = self.steps, self.state.nv, self.state.m, self.distances.n_pairs
         shapes = {"(nv,)": (nv,), "(m,)": (m,), "(P,)": (P,), "()": ()}
@@ -75,7 +78,7 @@ class Simulation:
         dq = np.zeros(nv)
         state, dt = self.state, self.dt
         k = 0
-        error: str | None = None
+        self.partial_result = None
         start = time.perf_counter()
         try:
             for k in range(n):
@@ -116,12 +119,14 @@ class Simulation:
                     )
                 if progress is not None and (k + 1) % progress_every == 0:
                     progress(k + 1, n)
-            k = n
         except SimulationDiverged as exc:
-            error = str(exc)
-            k = exc.step
-            done = {name: a[:k].copy() for name, a in arrays.items()}
-            exc.result = self._result(done, start, "diverged", error)
+            exc.result = self._result({name: a[: exc.step].copy() for name, a in arrays.items()}, start, "diverged",
+                                      str(exc))  # fmt: skip
+            raise
+        except KeyboardInterrupt:
+            # rows 0..k-1 are complete; keep them for the caller before letting the interrupt through
+            self.partial_result = self._result({name: a[:k].copy() for name, a in arrays.items()}, start,
+                                               "interrupted", f"interrupted at t = {k * dt:.4f} s")  # fmt: skip
             raise
         if progress is not None:
             progress(n, n)
