@@ -36,7 +36,7 @@ def test_terms_sum_and_obstacle_term_is_task_neutral(robot):
     state.update(q, dq)
     field = ObstacleDistances(robot, [Obstacle("s", "sphere", (0.12, 0.6, 0.0), radius=0.1)], Kprox=0.2)
     query = field.compute(state.data)
-    assert query.count >= 1
+    assert query.n_points >= 1
     out = ctrl.compute(state, (state.x + 0.01, np.zeros(2), np.zeros(2)), query)
     total = out.tau_task + out.tau_null + out.tau_obstacle + out.tau_bias
     np.testing.assert_allclose(out.tau, total, atol=1e-9)

@@ -57,7 +57,7 @@ def test_points_beyond_Kprox_give_no_torque(robot):
     field = ObstacleDistances(robot, [Obstacle("s", "sphere", (0.5, 0.46, 0.0), radius=0.2)], Kprox=0.2)
     query = field.compute(state.data)
     assert query.distances.min() == pytest.approx(0.21)
-    assert query.count == 0
+    assert query.n_points == 0
     out = ForceStrategy(Ks=1000.0, Kprox=0.2).compute(state, query)
     assert np.all(out.tau_o == 0.0)
     assert np.all(NoAvoidance().compute(state, query).tau_o == 0.0)

@@ -31,10 +31,8 @@ class RobotState:
         x: task position (selected rows of the task frame's world position) [m], shape (m,).
         J: task Jacobian, shape (m, nv).
         dJ: its time derivative J̇, shape (m, nv).
-        dJ_dq: J̇ q̇ [m/s²], shape (m,).
         H: joint-space inertia matrix [kg m²], shape (nv, nv).
         H_inv: its inverse, shape (nv, nv).
-        dH: its time derivative Ḣ = C + Cᵀ, shape (nv, nv).
         C: Coriolis matrix (C q̇ = Coriolis/centrifugal torques), shape (nv, nv).
         nle: h + g, Coriolis/centrifugal plus gravity torques [N m], shape (nv,).
         data: the Pinocchio data holding placements and WORLD joint Jacobians ``data.J`` of this state.
@@ -59,19 +57,28 @@ class RobotState:
         self.q = q
         self.dq = dq
         # dynamics first: these algorithms reuse data buffers that the kinematics below must own at the end
-        self.H = pin.crba(model, data, q).copy()
-        self.H_inv = pin.computeMinverse(model, data, q).copy()
-        self.nle = pin.nonLinearEffects(model, data, q, dq).copy()
-        self.C = pin.computeCoriolisMatrix(model, data, q, dq).copy()
-        self.dH = self.C + self.C.T
+        # (these calls return fresh arrays in pin 4.1; placements and data.J are views into data)
+        self.H = pin.crba(model, data, q)
+        self.H_inv = pin.computeMinverse(model, data, q)
+        self.nle = pin.nonLinearEffects(model, data, q, dq)
+        self.C = pin.computeCoriolisMatrix(model, data, q, dq)
         # kinematics: placements, velocities, WORLD joint Jacobians data.J and their time variation data.dJ
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         pin.updateFramePlacement(model, data, fid)
-        self.x = data.oMf[fid].translation[rows]
+        self.x = data.oMf[fid].translation[rows].copy()
         self.J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[rows]
         self.dJ = pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[rows]
-        self.dJ_dq = self.dJ @ dq
         return self
+
+    @property
+    def dH(self) -> np.ndarray:
+        """Ḣ = C + Cᵀ [kg m²/s], shape (nv, nv)."""
+        return self.C + self.C.T
+
+    @property
+    def dJ_dq(self) -> np.ndarray:
+        """J̇ q̇ [m/s²], shape (m,)."""
+        return self.dJ @ self.dq
 
     @property
     def dx(self) -> np.ndarray:

@@ -4,6 +4,9 @@
 
 with ẍ_c from Eq. 12, φ = φ̈ + K_n N̄(φ̇ − q̇) from Eq. 13, φ̇ = ∇p (Eq. 17) plus the strategy's φ̇ (Eq. 14),
 and τ_o = Σ J_F,iᵀ F_o,i (Eq. 16).
+
+The algebra runs in the compiled kernel :func:`pinavoid._kernels.priority_torques`; the tests check it against
+the NumPy formulas of :mod:`pinavoid.control.consistent` (J̄, N̄, J̄̇).
 """
 
 from __future__ import annotations
@@ -12,12 +15,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._kernels import priority_torques
 from ..distance import DistanceQuery
-from ..linalg import small_inverse
 from ..state import RobotState
 from ..strategies import Strategy
 from ..tasks import Manipulability, TaskSpacePD
-from .consistent import consistent_inverse_rate_times
 
 
 class ControlOutput(NamedTuple):
@@ -33,6 +35,7 @@ class ControlOutput(NamedTuple):
         phi_dot: desired null-space velocity φ̇ [rad/s], shape (nv,).
         forces: artificial forces F_o,i [N], shape (k, 3).
         manipulability: √det(J Jᵀ) [-] (the criterion without its scale K_m).
+        max_force: the largest ‖F_o,i‖ [N].
     """
 
     tau: np.ndarray
@@ -44,6 +47,7 @@ class ControlOutput(NamedTuple):
     phi_dot: np.ndarray
     forces: np.ndarray
     manipulability: float
+    max_force: float
 
 
 class PriorityController:
@@ -73,40 +77,45 @@ class PriorityController:
         self.Kn = np.asarray(Kn, dtype=float)
         self.criterion = Manipulability(state, Km)
         self.friction = np.asarray(friction, dtype=float)
-        self._eye = np.eye(state.nv)
+        # per-row / per-joint copies of the gains for the compiled kernel
+        self._Kp = np.ascontiguousarray(np.broadcast_to(task.Kp, (state.m,)), dtype=float)
+        self._Kv = np.ascontiguousarray(np.broadcast_to(task.Kv, (state.m,)), dtype=float)
+        self._Kn = np.ascontiguousarray(np.broadcast_to(self.Kn, (state.nv,)), dtype=float)
+        self._friction = np.ascontiguousarray(np.broadcast_to(self.friction, (state.nv,)), dtype=float)
+        self._zero = np.zeros(state.nv)
 
     def compute(
         self,
         state: RobotState,
         target: tuple[np.ndarray, np.ndarray, np.ndarray],
         query: DistanceQuery,
+        out: np.ndarray | None = None,
     ) -> ControlOutput:
-        """Torques for the updated ``state``, the target (x_d, ẋ_d, ẍ_d) and the step's distances."""
-        J, dq = state.J, state.dq
-        xd, xd_dot, xd_ddot = target
-        dx = J @ dq
-        xc_ddot = self.task.acceleration(state.x, dx, xd, xd_dot, xd_ddot)
-        B = state.H_inv @ J.T
-        Lam = small_inverse(J @ B)[0]
-        J_bar = B @ Lam
-        N_bar = self._eye - J_bar @ J
-        dJbar_dx = consistent_inverse_rate_times(J, state.dJ, state.H_inv, state.dH, Lam, B, dx)
+        """Torques for the updated ``state``, the target (x_d, ẋ_d, ẍ_d) and the step's distances.
 
-        if self.criterion.Km > 0.0:
-            p, grad = self.criterion.value_and_gradient(J, state.data)
-            grad_rate = self.criterion.gradient_rate(state.q, dq, grad)
-            w = p / self.criterion.Km
+        ``out``, if given, is a (5, nv) array that receives (τ, τ_task, τ_null, τ_obstacle, τ_bias); the returned
+        arrays are then its rows.
+        """
+        J, dq = state.J, state.dq
+        crit = self.criterion
+        if crit.Km > 0.0:
+            p, grad, grad_rate = crit.gradient_and_rate(state)
+            w = p / crit.Km
         else:  # criterion off: no gradient to track, manipulability still reported
-            grad = grad_rate = np.zeros_like(dq)
+            grad = grad_rate = self._zero
             w = float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
         terms = self.strategy.compute(state, query)
         phi_dot = grad + terms.phi_dot
-        phi = grad_rate + self.Kn * (N_bar @ (phi_dot - dq))
-
-        H = state.H
-        tau_task = H @ (J_bar @ (xc_ddot - state.dJ_dq))
-        tau_null = H @ (N_bar @ (phi + dJbar_dx))
-        tau_obstacle = N_bar.T @ terms.tau_o
-        tau_bias = state.nle + self.friction * dq
-        tau = tau_task + tau_null + tau_obstacle + tau_bias
-        return ControlOutput(tau, tau_task, tau_null, tau_obstacle, tau_bias, xc_ddot, phi_dot, terms.forces, w)
+        if out is None:
+            out = np.empty((5, state.nv))
+        xc_ddot = np.empty(state.m)
+        ok = priority_torques(
+            state.H, state.H_inv, J, state.dJ, state.C, state.nle, dq, state.x, target[0], target[1], target[2],
+            self._Kp, self._Kv, self._Kn, self._friction, phi_dot, grad_rate, terms.tau_o, out, xc_ddot,
+        )  # fmt: skip
+        if not ok:
+            raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (task Jacobian lost rank)")
+        tau, tau_task, tau_null, tau_obstacle, tau_bias = out
+        return ControlOutput(
+            tau, tau_task, tau_null, tau_obstacle, tau_bias, xc_ddot, phi_dot, terms.forces, w, terms.max_force
+        )

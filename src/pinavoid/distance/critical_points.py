@@ -13,12 +13,12 @@ contact (d = 0) and beyond.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from .._kernels import point_jacobians as _point_jacobians
 from ..model import Robot
 from .obstacles import Obstacle
 
@@ -48,14 +48,14 @@ class CriticalPoint(NamedTuple):
     pair: int
 
 
-@dataclass(frozen=True)
-class DistanceQuery:
+class DistanceQuery(NamedTuple):
     """Result of one distance computation: every pair's distance and the k critical points, stacked.
 
     Attributes:
         distances: signed distance of every pair [m], shape (n_pairs,).
         clearance: the minimum of ``distances`` [m] (``inf`` with no obstacle).
         pair_index: pair of each critical point (the pairs with distance < K_prox), shape (k,).
+        point_distances: signed distance of each critical point [m], shape (k,).
         p_robot: nearest points on the links, world frame [m], shape (k, 3).
         p_obstacle: nearest points on the obstacles, world frame [m], shape (k, 3).
         normals: unit normals from the link to the obstacle, world frame, shape (k, 3).
@@ -66,21 +66,17 @@ class DistanceQuery:
     distances: np.ndarray
     clearance: float
     pair_index: np.ndarray
+    point_distances: np.ndarray
     p_robot: np.ndarray
     p_obstacle: np.ndarray
     normals: np.ndarray
     jacobians: np.ndarray
-    pairs: tuple[tuple[str, str], ...] = field(repr=False, default=())
+    pairs: tuple[tuple[str, str], ...] = ()
 
     @property
-    def count(self) -> int:
+    def n_points(self) -> int:
         """Number k of critical points."""
         return int(self.pair_index.size)
-
-    @property
-    def point_distances(self) -> np.ndarray:
-        """Signed distance of each critical point [m], shape (k,)."""
-        return self.distances[self.pair_index]
 
     @property
     def points(self) -> tuple[CriticalPoint, ...]:
@@ -139,8 +135,7 @@ class ObstacleDistances:
         # per pair: support mask of the link's parent joint, shape (n_pairs, nv)
         masks = np.array([robot.support_mask(j) for j in parents for _ in range(n_obs)], dtype=float)
         self._masks = masks.reshape(len(pairs), robot.nv)
-        self._distances = np.full(len(pairs), np.inf)
-        self._empty = (np.zeros(0, dtype=int), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+        self._empty = (np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                        np.zeros((0, 3, robot.nv)))  # fmt: skip
 
     @property
@@ -156,23 +151,20 @@ class ObstacleDistances:
         model = self.robot.model
         pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
-        d = self._distances
-        for i, res in enumerate(self._results):
-            d[i] = res.min_distance
-        clearance = float(d.min()) if d.size else float("inf")
-        near = np.flatnonzero(d < self.Kprox)
-        if near.size == 0:
-            return DistanceQuery(d.copy(), clearance, *self._empty, self.pairs)
-        p_robot = np.empty((near.size, 3))
-        p_obstacle = np.empty((near.size, 3))
-        normal = np.empty((near.size, 3))
-        for k, i in enumerate(near.tolist()):
-            res = self._results[i]
-            p_robot[k] = res.getNearestPoint1()
-            p_obstacle[k] = res.getNearestPoint2()
-            normal[k] = res.normal
-        jacobians = point_jacobians(data.J, p_robot, self._masks[near])
-        return DistanceQuery(d.copy(), clearance, near, p_robot, p_obstacle, normal, jacobians, self.pairs)
+        results = self._results
+        values = [res.min_distance for res in results]  # plain lists: cheaper than NumPy at these sizes
+        d = np.array(values)
+        clearance = min(values) if values else float("inf")
+        kprox = self.Kprox
+        near_list = [i for i, v in enumerate(values) if v < kprox]
+        if not near_list:
+            return DistanceQuery(d, clearance, *self._empty, self.pairs)
+        near = np.array(near_list)
+        picked = [results[i] for i in near_list]
+        triples = np.array([(res.getNearestPoint1(), res.getNearestPoint2(), res.normal) for res in picked])
+        p_robot, p_obstacle, normal = triples[:, 0], triples[:, 1], triples[:, 2]
+        jacobians = _point_jacobians(data.J, p_robot, self._masks[near])
+        return DistanceQuery(d, clearance, near, d[near], p_robot, p_obstacle, normal, jacobians, self.pairs)
 
 
 # skew(p).ravel() = p @ _SKEW: the cross-product matrix of each point in one product
@@ -181,7 +173,9 @@ _SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = -
 
 
 def point_jacobians(J_world: np.ndarray, points: np.ndarray, masks: np.ndarray) -> np.ndarray:
-    """Linear Jacobians of world points fixed to bodies, from the WORLD-convention joint Jacobians.
+    """(NumPy reference of the compiled :func:`pinavoid._kernels.point_jacobians` used in the loop.)
+
+    Linear Jacobians of world points fixed to bodies, from the WORLD-convention joint Jacobians.
 
     A column of ``J_world`` is the spatial velocity (v at the world origin, ω) that a unit velocity of that joint
     gives; the point p moves with ``v + ω × p``. Columns that do not support the point's body are masked out.

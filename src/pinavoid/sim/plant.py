@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .._kernels import rk4_finish, rk4_stage, rk4_start
 from ..errors import ConfigError
 from ..model import Robot
 
@@ -31,9 +32,10 @@ class Plant:
             raise ConfigError("sim.integrator", f"unknown integrator {integrator!r}; allowed: {', '.join(INTEGRATORS)}")
         self.model = robot.model
         self.data = robot.model.createData()
-        self.friction = np.asarray(friction, dtype=float)
+        self.friction = np.ascontiguousarray(np.broadcast_to(np.asarray(friction, dtype=float), (robot.nv,)))
         self.integrator = integrator
         self.substeps = int(substeps)
+        self._buffers = tuple(np.zeros(robot.nv) for _ in range(5))  # RK4 accumulators and stage arguments
 
     def acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Joint accelerations q̈ [rad/s²] under torque ``tau`` [N m]."""
@@ -42,19 +44,22 @@ class Plant:
     def step(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """State after ``dt`` [s] with ``tau`` held constant."""
         h = dt / self.substeps
-        half, sixth = 0.5 * h, h / 6.0
+        half = 0.5 * h
         model, data, B, aba = self.model, self.data, self.friction, pin.aba
         if self.integrator == "rk4":
+            # stage arguments and the final combination run in compiled kernels (same formulas, fewer calls)
+            # v_prev may be the v_s buffer itself: the kernel reads each element before overwriting it
+            acc_q, acc_v, qs, vs, ts = self._buffers
             for _ in range(self.substeps):
-                a1 = aba(model, data, q, dq, tau - B * dq)
-                v2 = dq + half * a1
-                a2 = aba(model, data, q + half * dq, v2, tau - B * v2)
-                v3 = dq + half * a2
-                a3 = aba(model, data, q + half * v2, v3, tau - B * v3)
-                v4 = dq + h * a3
-                a4 = aba(model, data, q + h * v3, v4, tau - B * v4)
-                q = q + sixth * (dq + 2.0 * (v2 + v3) + v4)
-                dq = dq + sixth * (a1 + 2.0 * (a2 + a3) + a4)
+                rk4_start(dq, tau, B, acc_q, acc_v, ts)
+                a = aba(model, data, q, dq, ts)
+                rk4_stage(q, dq, dq, a, half, tau, B, 1.0, acc_q, acc_v, qs, vs, ts)
+                a = aba(model, data, qs, vs, ts)
+                rk4_stage(q, dq, vs, a, half, tau, B, 2.0, acc_q, acc_v, qs, vs, ts)
+                a = aba(model, data, qs, vs, ts)
+                rk4_stage(q, dq, vs, a, h, tau, B, 2.0, acc_q, acc_v, qs, vs, ts)
+                a = aba(model, data, qs, vs, ts)
+                q, dq = rk4_finish(q, dq, vs, a, acc_q, acc_v, h)
         else:
             for _ in range(self.substeps):
                 dq = dq + h * aba(model, data, q, dq, tau - B * dq)

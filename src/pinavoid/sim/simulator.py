@@ -74,6 +74,17 @@ class Simulation:
         n, nv, m, P = self.steps, self.state.nv, self.state.m, self.distances.n_pairs
         shapes = {"(nv,)": (nv,), "(m,)": (m,), "(P,)": (P,), "()": ()}
         arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
+        # the controller writes its five torque terms straight into these rows
+        terms = np.full((n, 5, nv), np.nan)
+        for i, name in enumerate(("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias")):
+            arrays[name] = terms[:, i]
+        # the target is known in advance: evaluate the whole path at once
+        arrays["t"][:] = np.arange(n) * self.dt
+        xd, xd_dot, xd_ddot = self.path.evaluate(arrays["t"])
+        arrays["xd"][:], arrays["xd_dot"][:], arrays["xd_ddot"][:] = xd, xd_dot, xd_ddot
+        logged = (arrays["q"], arrays["dq"], arrays["x"], arrays["clearance"], arrays["distances"],
+                  arrays["manipulability"], arrays["n_critical"], arrays["max_force"], arrays["phi_dot"],
+                  arrays["kinetic_energy"])  # fmt: skip
         q = self.q0.copy()
         dq = np.zeros(nv)
         state, dt = self.state, self.dt
@@ -92,26 +103,18 @@ class Simulation:
                         k,
                     )
                 query = self.distances.compute(state.data)
-                target = self.path(t)
                 try:
-                    out = self.controller.compute(state, target, query)
+                    out = self.controller.compute(state, (xd[k], xd_dot[k], xd_ddot[k]), query, terms[k])
                 except np.linalg.LinAlgError:
                     raise SimulationDiverged(
                         f"simulation stopped at t = {t:.4f} s: the task Jacobian is singular", k
                     ) from None
+                row = (q, dq, state.x, query.clearance, query.distances, out.manipulability, query.n_points,
+                       out.max_force, out.phi_dot, energy)  # fmt: skip
+                for array, value in zip(logged, row, strict=True):
+                    array[k] = value
                 if not math.isfinite(out.tau.sum()):
                     raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
-                row = (
-                    ("t", t), ("q", q), ("dq", dq), ("tau", out.tau), ("tau_task", out.tau_task),
-                    ("tau_null", out.tau_null), ("tau_obstacle", out.tau_obstacle), ("tau_bias", out.tau_bias),
-                    ("x", state.x), ("xd", target[0]), ("xd_dot", target[1]), ("xd_ddot", target[2]),
-                    ("clearance", query.clearance), ("distances", query.distances),
-                    ("manipulability", out.manipulability), ("n_critical", query.count),
-                    ("max_force", float(np.sqrt((out.forces**2).sum(axis=1).max())) if out.forces.size else 0.0),
-                    ("phi_dot", out.phi_dot), ("kinetic_energy", energy),
-                )  # fmt: skip
-                for name, value in row:
-                    arrays[name][k] = value
                 q, dq = self.plant.step(q, dq, out.tau, dt)
                 if not math.isfinite(q.sum() + dq.sum()):
                     raise SimulationDiverged(

@@ -21,11 +21,13 @@ class StrategyOutput:
         phi_dot: desired null-space velocity from the critical points (Eq. 14) [rad/s], shape (nv,); the
             controller adds it to the criterion's K∇p. Zero for the force strategy.
         forces: artificial force F_o,i on each critical point, world frame [N], shape (k, 3).
+        max_force: the largest ‖F_o,i‖ [N] (0 without forces).
     """
 
     tau_o: np.ndarray
     phi_dot: np.ndarray
     forces: np.ndarray
+    max_force: float = 0.0
 
 
 class Strategy(ABC):

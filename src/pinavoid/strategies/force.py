@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._kernels import force_torques
 from ..distance import DistanceQuery
 from ..state import RobotState
 from .base import Strategy, StrategyOutput
@@ -39,8 +40,10 @@ class ForceStrategy(Strategy):
 
     def compute(self, state: RobotState, query: DistanceQuery) -> StrategyOutput:
         zero = np.zeros(state.nv)
-        if query.count == 0:
+        if query.n_points == 0:
             return StrategyOutput(zero, zero, query.normals)
-        forces = artificial_force(query.point_distances, query.normals, self.Ks, self.Kprox, self.p)
-        tau_o = forces.reshape(-1) @ query.jacobians.reshape(-1, state.nv)  # Σ_i J_F,iᵀ F_o,i
-        return StrategyOutput(tau_o, zero, forces)
+        # artificial_force and Σ_i J_F,iᵀ F_o,i, fused in one compiled loop
+        tau_o, forces, largest = force_torques(
+            query.point_distances, query.normals, query.jacobians, self.Ks, self.Kprox, self.p
+        )
+        return StrategyOutput(tau_o, zero, forces, largest)

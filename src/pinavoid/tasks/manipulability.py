@@ -9,10 +9,12 @@ difference of ∇p along q̇ at the current state, (∇p(q + h q̇) − ∇p(q))
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
-from ..linalg import small_inverse
+from .._kernels import manipulability_gradient
 from ..state import RobotState
 
 
@@ -33,39 +35,39 @@ class Manipulability:
         self.frame_id = state.frame_id
         self.rows = state.rows
         self._data = state.model.createData()
-        nv = state.nv
-        # M6[c, r]: A⁻¹J scattered into the 6 rows of the frame Jacobian, so that ∇p is one matrix product
-        self._M6 = np.zeros((nv, 6))
+        self._sel = state._sel
+        self._shape = (state.nv, state.nv, 6)
 
     def value_and_gradient(self, J: np.ndarray, data: pin.Data) -> tuple[float, np.ndarray]:
         """p [-] and ∇p (shape (nv,)) at the configuration whose joint Jacobians ``data`` holds.
 
         ``data`` must hold ``data.J`` for that configuration (any ``computeJointJacobians*`` call).
         """
-        nv = self.model.nv
         pin.computeJointKinematicHessians(self.model, data)
         hess = pin.getFrameKinematicHessian(self.model, data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
-        # read_kinematic_hessian(hess)[r, c, k] = ∂J[r, c]/∂q_k is G[k, c, r] with G the (nv, nv, 6) C-order view
-        G = hess.reshape(-1).reshape(nv, 6 * nv)
-        try:
-            A_inv, det = small_inverse(J @ J.T)
-        except np.linalg.LinAlgError:
-            return 0.0, np.zeros(nv)
-        p = self.Km * np.sqrt(max(det, 0.0))
-        self._M6[:, self.rows] = (A_inv @ J).T
-        return p, p * (G @ self._M6.reshape(-1))
+        # read_kinematic_hessian(hess)[r, c, k] = ∂J[r, c]/∂q_k is G[k, c, r] for G the (nv, nv, 6) C-order view
+        G = hess.reshape(-1).reshape(self._shape)
+        return manipulability_gradient(J, G, self.rows, self.Km)
 
     def at(self, q: np.ndarray) -> tuple[float, np.ndarray]:
         """p and ∇p at an arbitrary configuration ``q`` (uses a private Pinocchio data)."""
         data = self._data
         pin.computeJointJacobians(self.model, data, q)
-        J = pin.getFrameJacobian(self.model, data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)[self.rows]
+        J = pin.getFrameJacobian(self.model, data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)[self._sel]
         return self.value_and_gradient(J, data)
 
     def gradient_rate(self, q: np.ndarray, dq: np.ndarray, grad: np.ndarray) -> np.ndarray:
         """d∇p/dt = ∇²p q̇ along the current joint velocity, shape (nv,), given ``grad`` = ∇p(q)."""
-        speed = float(np.sqrt(dq @ dq))
+        speed = math.sqrt(dq @ dq)
         if speed == 0.0:
             return np.zeros(self.model.nv)
         h = self.step / speed  # [s]
-        return (self.at(q + h * dq)[1] - grad) / h
+        grad_ahead = self.at(q + h * dq)[1]
+        grad_ahead -= grad
+        grad_ahead *= 1.0 / h
+        return grad_ahead
+
+    def gradient_and_rate(self, state: RobotState) -> tuple[float, np.ndarray, np.ndarray]:
+        """p, ∇p and d∇p/dt at an updated :class:`RobotState`."""
+        p, grad = self.value_and_gradient(state.J, state.data)
+        return p, grad, self.gradient_rate(state.q, state.dq, grad)

@@ -60,6 +60,17 @@ class SplinePath:
         m = self._m
         return out[:m], out[m : 2 * m], out[2 * m :]
 
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x_d, ẋ_d, ẍ_d) at every time of ``t`` [s], each of shape (len(t), m); held at the end after ``duration``."""
+        t = np.asarray(t, dtype=float)
+        inside = t < self.duration
+        tc = np.clip(t, 0.0, self.duration)
+        x = self._spline(tc)
+        v = np.where(inside[:, None], self._spline(tc, 1), 0.0)
+        a = np.where(inside[:, None], self._spline(tc, 2), 0.0)
+        x[~inside] = self._end
+        return x, v, a
+
     def sample(self, t: np.ndarray) -> np.ndarray:
         """Positions x_d at times ``t`` [s], shape (len(t), m)."""
         t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
