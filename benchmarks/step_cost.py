@@ -61,6 +61,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="control steps per measurement [-]")
     args = parser.parse_args()
+    split_costs(1, 200)  # warm-up: loads (or compiles, on a first run) the numba kernels
     header = ("obstacles", "pairs", "dynamics", "distances", "controller", "integration", "total")
     print(" ".join(f"{h:>11}" for h in header), " [µs/step]")
     for n in (1, 5, 20, 100):

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def spd_inverse(A: np.ndarray) -> tuple[np.ndarray, float]:
     """Inverse and determinant of a small symmetric positive-definite matrix (Gauss–Jordan, no pivoting needed).
 
@@ -46,7 +46,36 @@ def spd_inverse(A: np.ndarray) -> tuple[np.ndarray, float]:
     return inv, det
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B with plain loops (no BLAS call: cheaper at these sizes)."""
+    r, k = A.shape
+    c = B.shape[1]
+    out = np.zeros((r, c))
+    for i in range(r):
+        for t in range(k):
+            a = A[i, t]
+            for j in range(c):
+                out[i, j] += a * B[t, j]
+    return out
+
+
+@njit(cache=True, inline="always")
+def _matmul_bt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ Bᵀ with plain loops."""
+    r, k = A.shape
+    c = B.shape[0]
+    out = np.zeros((r, c))
+    for i in range(r):
+        for j in range(c):
+            s = 0.0
+            for t in range(k):
+                s += A[i, t] * B[j, t]
+            out[i, j] = s
+    return out
+
+
+@njit(cache=True, inline="always")
 def _matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     r, c = A.shape
     out = np.zeros(r)
@@ -58,7 +87,7 @@ def _matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _matTvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     r, c = A.shape
     out = np.zeros(c)
@@ -185,6 +214,137 @@ def manipulability_gradient(J: np.ndarray, G: np.ndarray, rows: np.ndarray, Km: 
                 s += M[i, c] * G[k, c, r]
         grad[k] = p * s
     return p, grad
+
+
+@njit(cache=True, inline="always")
+def _jacobian_derivative(J6: np.ndarray, before: np.ndarray, c: int, k: int, out: np.ndarray) -> None:
+    """∂J6[:, c]/∂q_k of a frame Jacobian (LOCAL_WORLD_ALIGNED, rows v then ω) of a chain of 1-DoF joints.
+
+    With ω_c the angular and J_c the linear part of column c: for k an ancestor of c (or k = c),
+    ∂J_c/∂q_k = ω_k × J_c and ∂ω_c/∂q_k = ω_k × ω_c; otherwise (k after c on the chain)
+    ∂J_c/∂q_k = ω_c × J_k and ∂ω_c/∂q_k = 0. Columns of joints that do not move the frame are zero.
+    """
+    if before[k, c]:
+        a, b = k, c
+    else:
+        a, b = c, k
+    wx, wy, wz = J6[3, a], J6[4, a], J6[5, a]
+    vx, vy, vz = J6[0, b], J6[1, b], J6[2, b]
+    out[0] = wy * vz - wz * vy
+    out[1] = wz * vx - wx * vz
+    out[2] = wx * vy - wy * vx
+    if before[k, c]:
+        ox, oy, oz = J6[3, c], J6[4, c], J6[5, c]
+        out[3] = wy * oz - wz * oy
+        out[4] = wz * ox - wx * oz
+        out[5] = wx * oy - wy * ox
+    else:
+        out[3] = 0.0
+        out[4] = 0.0
+        out[5] = 0.0
+
+
+@njit(cache=True)
+def frame_jacobian_hessian(J6: np.ndarray, before: np.ndarray) -> np.ndarray:
+    """The kinematic Hessian H[:, c, k] = ∂J6[:, c]/∂q_k (shape (6, n, n)) from the frame Jacobian alone."""
+    n = J6.shape[1]
+    out = np.zeros((6, n, n))
+    col = np.empty(6)
+    for c in range(n):
+        for k in range(n):
+            _jacobian_derivative(J6, before, c, k, col)
+            for r in range(6):
+                out[r, c, k] = col[r]
+    return out
+
+
+@njit(cache=True)
+def manipulability_terms(
+    J6: np.ndarray, dJ6: np.ndarray, rows: np.ndarray, before: np.ndarray, dq: np.ndarray, Km: float
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """p = K_m √det(JJᵀ), ∇p and d∇p/dt in closed form, for J the ``rows`` of the frame Jacobian J6.
+
+    ∇p_k = p⟨M, D_k⟩ with M = A⁻¹J, A = JJᵀ, D_k = ∂J/∂q_k (:func:`_jacobian_derivative`), and
+    d∇p_k/dt = ṗ⟨M, D_k⟩ + p⟨Ṁ, D_k⟩ + p⟨M, Ḋ_k⟩ with ṗ = ∇p·q̇, Ṁ = A⁻¹(J̇ − ȦM), Ȧ = J̇Jᵀ + JJ̇ᵀ and Ḋ_k the
+    same cross products with (ω̇, J̇) in turn (dJ6 = J̇6, so no third derivative of the kinematics is needed).
+    """
+    m, n = rows.shape[0], J6.shape[1]
+    J = np.empty((m, n))
+    dJ = np.empty((m, n))
+    for i in range(m):
+        for c in range(n):
+            J[i, c] = J6[rows[i], c]
+            dJ[i, c] = dJ6[rows[i], c]
+    A_inv, det = spd_inverse(_matmul_bt(J, J))
+    grad = np.zeros(n)
+    rate = np.zeros(n)
+    if not det > 0.0:
+        return 0.0, grad, rate
+    p = Km * np.sqrt(det)
+    M = _matmul(A_inv, J)
+    dA = _matmul_bt(dJ, J)
+    dA += dA.T.copy()
+    dM = _matmul(A_inv, dJ - _matmul(dA, M))
+    D = np.empty(6)
+    Da = np.empty(6)
+    Db = np.empty(6)
+    g = np.zeros(n)
+    h = np.zeros(n)
+    for k in range(n):
+        gk = 0.0
+        hk = 0.0
+        for c in range(n):
+            _jacobian_derivative(J6, before, c, k, D)
+            _mixed_derivative(J6, dJ6, before, c, k, Da, Db)  # Ḋ = Da + Db (product rule)
+            for i in range(m):
+                r = rows[i]
+                gk += M[i, c] * D[r]
+                hk += dM[i, c] * D[r] + M[i, c] * (Da[r] + Db[r])
+        g[k] = gk
+        h[k] = hk
+    for k in range(n):
+        grad[k] = p * g[k]
+    p_dot = 0.0
+    for k in range(n):
+        p_dot += grad[k] * dq[k]
+    for k in range(n):
+        rate[k] = p_dot * g[k] + p * h[k]
+    return p, grad, rate
+
+
+@njit(cache=True, inline="always")
+def _mixed_derivative(
+    J6: np.ndarray, dJ6: np.ndarray, before: np.ndarray, c: int, k: int, Da: np.ndarray, Db: np.ndarray
+) -> None:
+    """d/dt of :func:`_jacobian_derivative` split in two: Da from the rate of its first factor (ω̇_a × ·),
+    Db from the rate of its second (ω_a × J̇_b or ω_a × ω̇_c)."""
+    if before[k, c]:
+        a, b = k, c
+    else:
+        a, b = c, k
+    wx, wy, wz = J6[3, a], J6[4, a], J6[5, a]
+    dwx, dwy, dwz = dJ6[3, a], dJ6[4, a], dJ6[5, a]
+    vx, vy, vz = J6[0, b], J6[1, b], J6[2, b]
+    dvx, dvy, dvz = dJ6[0, b], dJ6[1, b], dJ6[2, b]
+    Da[0] = dwy * vz - dwz * vy
+    Da[1] = dwz * vx - dwx * vz
+    Da[2] = dwx * vy - dwy * vx
+    Db[0] = wy * dvz - wz * dvy
+    Db[1] = wz * dvx - wx * dvz
+    Db[2] = wx * dvy - wy * dvx
+    if before[k, c]:
+        ox, oy, oz = J6[3, c], J6[4, c], J6[5, c]
+        dox, doy, doz = dJ6[3, c], dJ6[4, c], dJ6[5, c]
+        Da[3] = dwy * oz - dwz * oy
+        Da[4] = dwz * ox - dwx * oz
+        Da[5] = dwx * oy - dwy * ox
+        Db[3] = wy * doz - wz * doy
+        Db[4] = wz * dox - wx * doz
+        Db[5] = wx * doy - wy * dox
+    else:
+        for r in range(3, 6):
+            Da[r] = 0.0
+            Db[r] = 0.0
 
 
 @njit(cache=True)

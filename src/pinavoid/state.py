@@ -29,7 +29,9 @@ class RobotState:
         q: joint positions [rad], shape (nv,).
         dq: joint velocities [rad/s], shape (nv,).
         x: task position (selected rows of the task frame's world position) [m], shape (m,).
-        J: task Jacobian, shape (m, nv).
+        J6: 6-D frame Jacobian of the task frame (LOCAL_WORLD_ALIGNED: linear rows, then angular), shape (6, nv).
+        dJ6: its time derivative, shape (6, nv).
+        J: task Jacobian (the task rows of J6), shape (m, nv).
         dJ: its time derivative J̇, shape (m, nv).
         H: joint-space inertia matrix [kg m²], shape (nv, nv).
         H_inv: its inverse, shape (nv, nv).
@@ -66,8 +68,10 @@ class RobotState:
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         pin.updateFramePlacement(model, data, fid)
         self.x = data.oMf[fid].translation[rows].copy()
-        self.J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[rows]
-        self.dJ = pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[rows]
+        self.J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        self.dJ6 = pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        self.J = self.J6[rows]
+        self.dJ = self.dJ6[rows]
         return self
 
     @property

@@ -1,10 +1,13 @@
-"""The manipulability criterion p = K_m √det(J Jᵀ) and its gradient (Eq. 17's φ̇ = K ∇p).
+"""The manipulability criterion p = K_m √det(J Jᵀ), its gradient (Eq. 17's φ̇ = K ∇p) and the gradient's rate.
 
-With A = J Jᵀ, ∂p/∂q_k = p · tr(A⁻¹ (∂J/∂q_k) Jᵀ) = p · ⟨A⁻¹J, ∂J/∂q_k⟩ (Frobenius product), where ∂J/∂q_k comes
-from Pinocchio's kinematic Hessian of the task frame. Its time derivative d∇p/dt = ∇²p q̇ (the φ̈ of Eq. 13)
-needs third derivatives of the kinematics, which Pinocchio does not provide: it is the forward directional
-difference of ∇p along q̇ at the current state, (∇p(q + h q̇) − ∇p(q))/h with a joint-space step h‖q̇‖ = δ =
-1e-7 rad (one extra gradient evaluation; relative error ~1e-7, checked against a central difference in the tests).
+With A = J Jᵀ, ∂p/∂q_k = p · tr(A⁻¹ (∂J/∂q_k) Jᵀ) = p · ⟨A⁻¹J, ∂J/∂q_k⟩ (Frobenius product).
+
+For chains of 1-DoF joints (revolute, prismatic) ∂J/∂q_k has a closed form in the columns of the frame Jacobian
+itself, ∂J_c/∂q_k = ω_min(k,c) × J_max(k,c) along the chain, and so does its time derivative, using J̇. This gives
+∇p and d∇p/dt = ∇²p q̇ (the φ̈ of Eq. 13) exactly, without third derivatives of the kinematics
+(:func:`pinavoid._kernels.manipulability_terms`). Other joints fall back to Pinocchio's kinematic Hessian for ∇p
+and a forward directional difference of ∇p along q̇ for its rate, (∇p(q + h q̇) − ∇p(q))/h with h‖q̇‖ = 1e-7 rad.
+Both paths are checked against each other and against central finite differences in the tests.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .._kernels import manipulability_gradient
+from .._kernels import manipulability_gradient, manipulability_terms
 from ..state import RobotState
 
 
@@ -37,6 +40,17 @@ class Manipulability:
         self._data = state.model.createData()
         self._sel = state._sel
         self._shape = (state.nv, state.nv, 6)
+        model = state.model
+        #: closed-form derivatives apply: every joint has one degree of freedom
+        self.closed_form = all(model.joints[j].nv == 1 for j in range(1, model.njoints))
+        # before[k, c]: joint of velocity k is joint c's or one of its ancestors
+        before = np.zeros((state.nv, state.nv), dtype=np.bool_)
+        for j in range(1, model.njoints):
+            c = model.joints[j].idx_v
+            for a in model.supports[j]:
+                if a > 0:
+                    before[model.joints[a].idx_v : model.joints[a].idx_v + model.joints[a].nv, c] = True
+        self._before = before
 
     def value_and_gradient(self, J: np.ndarray, data: pin.Data) -> tuple[float, np.ndarray]:
         """p [-] and ∇p (shape (nv,)) at the configuration whose joint Jacobians ``data`` holds.
@@ -69,5 +83,7 @@ class Manipulability:
 
     def gradient_and_rate(self, state: RobotState) -> tuple[float, np.ndarray, np.ndarray]:
         """p, ∇p and d∇p/dt at an updated :class:`RobotState`."""
+        if self.closed_form:
+            return manipulability_terms(state.J6, state.dJ6, self.rows, self._before, state.dq, self.Km)
         p, grad = self.value_and_gradient(state.J, state.data)
         return p, grad, self.gradient_rate(state.q, state.dq, grad)
