@@ -392,14 +392,15 @@ def rk4_finish(
 
 
 @njit(cache=True)
-def point_jacobians(J_world: np.ndarray, points: np.ndarray, masks: np.ndarray) -> np.ndarray:
-    """J_F[i] = mask_i ⊙ (J_v − skew(p_i) J_ω) from the WORLD joint Jacobians (6, n); returns (k, 3, n)."""
+def point_jacobians(J_world: np.ndarray, points: np.ndarray, masks: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """J_F[i] = mask_{pairs[i]} ⊙ (J_v − skew(p_i) J_ω) from the WORLD joint Jacobians (6, n); returns (k, 3, n)."""
     k, n = points.shape[0], J_world.shape[1]
     out = np.empty((k, 3, n))
     for i in range(k):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        row = pairs[i]
         for c in range(n):
-            m = masks[i, c]
+            m = masks[row, c]
             wx, wy, wz = J_world[3, c], J_world[4, c], J_world[5, c]
             # v + ω × p
             out[i, 0, c] = m * (J_world[0, c] + wy * pz - wz * py)

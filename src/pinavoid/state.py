@@ -66,8 +66,7 @@ class RobotState:
         self.C = pin.computeCoriolisMatrix(model, data, q, dq)
         # kinematics: placements, velocities, WORLD joint Jacobians data.J and their time variation data.dJ
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-        pin.updateFramePlacement(model, data, fid)
-        self.x = data.oMf[fid].translation[rows].copy()
+        self.x = pin.updateFramePlacement(model, data, fid).translation[rows]
         self.J6 = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
         self.dJ6 = pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
         self.J = self.J6[rows]

@@ -161,9 +161,12 @@ class ObstacleDistances:
             return DistanceQuery(d, clearance, *self._empty, self.pairs)
         near = np.array(near_list)
         picked = [results[i] for i in near_list]
-        triples = np.array([(res.getNearestPoint1(), res.getNearestPoint2(), res.normal) for res in picked])
+        flat: list[np.ndarray] = []
+        for res in picked:
+            flat += (res.getNearestPoint1(), res.getNearestPoint2(), res.normal)
+        triples = np.concatenate(flat).reshape(-1, 3, 3)
         p_robot, p_obstacle, normal = triples[:, 0], triples[:, 1], triples[:, 2]
-        jacobians = _point_jacobians(data.J, p_robot, self._masks[near])
+        jacobians = _point_jacobians(data.J, p_robot, self._masks, near)
         return DistanceQuery(d, clearance, near, d[near], p_robot, p_obstacle, normal, jacobians, self.pairs)
 
 
