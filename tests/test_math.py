@@ -84,15 +84,17 @@ def test_consistent_inverse_rate(robot, rng):
 def test_manipulability_gradient_and_rate(robot, rng):
     s, q, dq = random_state(robot, rng)
     crit = Manipulability(s, Km=0.1)
-    p, grad = crit.value_and_gradient(s.J, s.data)
+    p, grad, rate = crit.gradient_and_rate(s)  # closed form
     assert p == pytest.approx(0.1 * np.sqrt(np.linalg.det(s.J @ s.J.T)))
     numeric = np.array([(crit.at(q + EPS * e)[0] - crit.at(q - EPS * e)[0]) / (2 * EPS) for e in np.eye(robot.nv)])
     np.testing.assert_allclose(grad, numeric, atol=1e-7)
-    # d∇p/dt along q̇ against a central difference of ∇p along the motion
+    np.testing.assert_allclose(grad, crit.value_and_gradient(s.J, s.data)[1], atol=1e-12)  # Pinocchio's Hessian
+    # d∇p/dt = ∇²p q̇ against a central difference of ∇p along the motion
     h = 1e-5
     central = (crit.at(q + h * dq)[1] - crit.at(q - h * dq)[1]) / (2 * h)
-    np.testing.assert_allclose(crit.gradient_rate(q, dq, grad), central, rtol=1e-5, atol=1e-6)
-    assert np.all(crit.gradient_rate(q, np.zeros(robot.nv), grad) == 0.0)
+    np.testing.assert_allclose(rate, central, rtol=1e-6, atol=1e-8)
+    at_rest = crit.gradient_and_rate(RobotState(robot, "tip", "xy").update(q, np.zeros(robot.nv)))
+    assert np.all(at_rest[2] == 0.0)
 
 
 def test_point_jacobian_matches_motion_of_a_body_point(robot, rng):

@@ -105,10 +105,11 @@ class Robot:
         except Exception as exc:  # Pinocchio raises ValueError/RuntimeError with multi-line text
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise RobotModelError(f"{field}: cannot parse URDF {str(path)!r}: {first}") from None
-        if model.nq != model.nv:
+        multi = [model.names[j] for j in range(1, model.njoints) if model.joints[j].nv != 1 or model.joints[j].nq != 1]
+        if multi:
             raise RobotModelError(
-                f"{field}: {path.name} has joints with nq != nv (continuous or free joints); "
-                "only revolute/prismatic chains are supported"
+                f"{field}: {path.name} has joints that are not 1-DoF revolute/prismatic ({', '.join(multi)}: "
+                "continuous, floating or planar); only revolute and prismatic joints are supported"
             )
         if model.nv == 0:
             raise RobotModelError(f"{field}: {path.name} has no movable joint")

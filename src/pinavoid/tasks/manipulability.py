@@ -2,17 +2,16 @@
 
 With A = J Jᵀ, ∂p/∂q_k = p · tr(A⁻¹ (∂J/∂q_k) Jᵀ) = p · ⟨A⁻¹J, ∂J/∂q_k⟩ (Frobenius product).
 
-For chains of 1-DoF joints (revolute, prismatic) ∂J/∂q_k has a closed form in the columns of the frame Jacobian
-itself, ∂J_c/∂q_k = ω_min(k,c) × J_max(k,c) along the chain, and so does its time derivative, using J̇. This gives
-∇p and d∇p/dt = ∇²p q̇ (the φ̈ of Eq. 13) exactly, without third derivatives of the kinematics
-(:func:`pinavoid._kernels.manipulability_terms`). Other joints fall back to Pinocchio's kinematic Hessian for ∇p
-and a forward directional difference of ∇p along q̇ for its rate, (∇p(q + h q̇) − ∇p(q))/h with h‖q̇‖ = 1e-7 rad.
-Both paths are checked against each other and against central finite differences in the tests.
+For chains of 1-DoF joints (revolute, prismatic: every robot :class:`~pinavoid.model.Robot` loads) ∂J/∂q_k has a
+closed form in the columns of the frame Jacobian itself, ∂J_c/∂q_k = ω_a × J_b with (a, b) = (k, c) when joint k
+is joint c or one of its ancestors and (c, k) otherwise (ω: angular, J: linear columns of the LOCAL_WORLD_ALIGNED
+frame Jacobian), and so does its time derivative, from J̇. This gives ∇p and d∇p/dt = ∇²p q̇ (the φ̈ of Eq. 13)
+exactly, without third derivatives of the kinematics (:func:`pinavoid._kernels.manipulability_terms`).
+:meth:`Manipulability.value_and_gradient` computes ∇p from Pinocchio's kinematic Hessian instead: the reference
+the tests check the closed form against, with central finite differences of p and ∇p.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pinocchio as pin
@@ -29,9 +28,6 @@ class Manipulability:
         Km: scale K_m of the criterion [-] (Eq. 17 then uses K = I).
     """
 
-    #: joint-space step of the directional difference for d∇p/dt [rad]
-    step = 1e-7
-
     def __init__(self, state: RobotState, Km: float) -> None:
         self.Km = float(Km)
         self.model = state.model
@@ -41,8 +37,6 @@ class Manipulability:
         self._sel = state._sel
         self._shape = (state.nv, state.nv, 6)
         model = state.model
-        #: closed-form derivatives apply: every joint has one degree of freedom
-        self.closed_form = all(model.joints[j].nv == 1 for j in range(1, model.njoints))
         # before[k, c]: joint of velocity k is joint c's or one of its ancestors
         before = np.zeros((state.nv, state.nv), dtype=np.bool_)
         for j in range(1, model.njoints):
@@ -53,7 +47,7 @@ class Manipulability:
         self._before = before
 
     def value_and_gradient(self, J: np.ndarray, data: pin.Data) -> tuple[float, np.ndarray]:
-        """p [-] and ∇p (shape (nv,)) at the configuration whose joint Jacobians ``data`` holds.
+        """p [-] and ∇p (shape (nv,)) from Pinocchio's kinematic Hessian (the reference implementation).
 
         ``data`` must hold ``data.J`` for that configuration (any ``computeJointJacobians*`` call).
         """
@@ -70,20 +64,6 @@ class Manipulability:
         J = pin.getFrameJacobian(self.model, data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)[self._sel]
         return self.value_and_gradient(J, data)
 
-    def gradient_rate(self, q: np.ndarray, dq: np.ndarray, grad: np.ndarray) -> np.ndarray:
-        """d∇p/dt = ∇²p q̇ along the current joint velocity, shape (nv,), given ``grad`` = ∇p(q)."""
-        speed = math.sqrt(dq @ dq)
-        if speed == 0.0:
-            return np.zeros(self.model.nv)
-        h = self.step / speed  # [s]
-        grad_ahead = self.at(q + h * dq)[1]
-        grad_ahead -= grad
-        grad_ahead *= 1.0 / h
-        return grad_ahead
-
     def gradient_and_rate(self, state: RobotState) -> tuple[float, np.ndarray, np.ndarray]:
-        """p, ∇p and d∇p/dt at an updated :class:`RobotState`."""
-        if self.closed_form:
-            return manipulability_terms(state.J6, state.dJ6, self.rows, self._before, state.dq, self.Km)
-        p, grad = self.value_and_gradient(state.J, state.data)
-        return p, grad, self.gradient_rate(state.q, state.dq, grad)
+        """p [-], ∇p and d∇p/dt (shape (nv,) each) at an updated :class:`RobotState`, in closed form."""
+        return manipulability_terms(state.J6, state.dJ6, self.rows, self._before, state.dq, self.Km)
