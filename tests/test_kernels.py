@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from conftest import random_state
-from pinavoid import _kernels as K
+from pinavoid import _kernels as kernels
 from pinavoid.control import (
     PriorityController,
     consistent_inverse,
@@ -49,13 +49,13 @@ def test_closed_form_hessian_matches_pinocchio(robot, panda, rng, which):
         pin.computeJointKinematicHessians(s.model, s.data)
         frame_hessian = pin.getFrameKinematicHessian(s.model, s.data, s.frame_id, pin.LOCAL_WORLD_ALIGNED)
         reference = read_kinematic_hessian(frame_hessian)
-        np.testing.assert_allclose(K.frame_jacobian_hessian(s.J6, crit._before), reference, atol=1e-12)
+        np.testing.assert_allclose(kernels.frame_jacobian_hessian(s.J6, crit._before), reference, atol=1e-12)
 
 
 def test_manipulability_rate_on_a_3d_tree(panda, rng):
     s, q = panda_state(panda, rng)
     crit = Manipulability(s, 0.1)
-    p, grad, rate = crit.gradient_and_rate(s)
+    _, grad, rate = crit.gradient_and_rate(s)
     np.testing.assert_allclose(grad, crit.value_and_gradient(s.J, s.data)[1], atol=1e-13)
     h = 1e-5
     central = (crit.at(q + h * s.dq)[1] - crit.at(q - h * s.dq)[1]) / (2 * h)
@@ -90,7 +90,7 @@ def test_priority_torques_match_the_numpy_reference(robot, panda, rng, which):
     target = (s.x + rng.normal(size=m) * 0.01, rng.normal(size=m), rng.normal(size=m))
     phi_dot, phi_ddot, tau_o = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n) * 10
     terms, xc = np.empty((5, n)), np.empty(m)
-    ok = K.priority_torques(s.H, s.H_inv, s.J, s.dJ, s.C, s.nle, s.dq, s.x, *target, Kp, Kv, Kn, friction,
+    ok = kernels.priority_torques(s.H, s.H_inv, s.J, s.dJ, s.C, s.nle, s.dq, s.x, *target, Kp, Kv, Kn, friction,
                             phi_dot, phi_ddot, tau_o, terms, xc)  # fmt: skip
     assert ok
     expected = reference_control(s, Kp, Kv, Kn, friction, target, phi_dot, phi_ddot, tau_o)
@@ -102,7 +102,7 @@ def test_singular_task_is_reported(robot):
     s = RobotState(robot, "tip", "xy").update(np.zeros(robot.nv), np.zeros(robot.nv))  # stretched: J rank 1
     terms, xc = np.empty((5, robot.nv)), np.empty(2)
     z = np.zeros(robot.nv)
-    ok = K.priority_torques(s.H, s.H_inv, s.J, s.dJ, s.C, s.nle, s.dq, s.x, s.x, np.zeros(2), np.zeros(2),
+    ok = kernels.priority_torques(s.H, s.H_inv, s.J, s.dJ, s.C, s.nle, s.dq, s.x, s.x, np.zeros(2), np.zeros(2),
                             np.ones(2), np.ones(2), z, z, z, z, z, terms, xc)  # fmt: skip
     assert not ok
     ctrl = PriorityController(s, TaskSpacePD(1.0, 1.0), ForceStrategy(1.0, 0.2), Kn=1.0, Km=0.1)
@@ -152,11 +152,11 @@ def test_core_runs_a_3d_arm(panda):
     q0 = np.array([0.0, -0.4, 0.0, -2.2, 0.0, 1.8, 0.8, 0.02, 0.02])
     state = RobotState(panda, "panda_hand", "xyz")
     start = state.update(q0, np.zeros(panda.nv)).x.copy()
-    obstacle = Obstacle("ball", "sphere", tuple(start + [0.0, 0.25, -0.25]), radius=0.08)
+    obstacle = Obstacle("ball", "sphere", tuple(start + np.array([0.0, 0.25, -0.25])), radius=0.08)
     distances = ObstacleDistances(panda, [obstacle], Kprox=0.15)
     controller = PriorityController(state, TaskSpacePD(400.0, 40.0), ForceStrategy(Ks=300.0, Kprox=0.15), Kn=10.0,
                                     Km=0.05, friction=0.1)  # fmt: skip
-    path = SplinePath(start, np.array([start + [0.0, 0.2, 0.0], start + [0.1, 0.3, -0.1]]), duration=1.0)
+    path = SplinePath(start, start + np.array([[0.0, 0.2, 0.0], [0.1, 0.3, -0.1]]), duration=1.0)
     sim = Simulation(state, distances, controller, Plant(panda, friction=0.1), path, q0, dt=1e-3, duration=1.2)
     result = sim.run()
     m = result.metrics()
