@@ -430,3 +430,22 @@ def force_torques(
             for c in range(n):
                 tau[c] += jacobians[i, r, c] * f
     return tau, forces, largest
+
+
+def warm_up() -> None:
+    """Load (or compile) every kernel now, with the array layouts the control loop passes (``data.J`` is
+    Fortran-ordered), so a timed loop does not pay numba's one-off start-up (~1 s) or a per-signature load."""
+    n, z, e = 3, np.zeros(3), np.eye(3)
+    rows, before = np.array([0, 1]), np.ones((n, n), dtype=np.bool_)
+    J6 = np.vstack([e, e])
+    spd_inverse(np.eye(2))
+    manipulability_terms(J6, J6, rows, before, z, 0.1)
+    frame_jacobian_hessian(J6, before)
+    priority_torques(e, e, e[:2], e[:2], e, z, z, z[:2], z[:2], z[:2], z[:2], z[:2], z[:2], z, z, z, z, z,
+                     np.empty((5, n)), np.empty(2))  # fmt: skip
+    points = np.zeros((1, 3))
+    point_jacobians(np.asfortranarray(J6), points, np.ones((1, n)), np.zeros(1, dtype=np.int64))
+    force_torques(np.zeros(1), points, np.zeros((1, 3, n)), 1.0, 0.2, 1.0)
+    rk4_start(z, z, z, z.copy(), z.copy(), z.copy())
+    rk4_stage(z, z, z, z, 0.1, z, z, 1.0, z.copy(), z.copy(), z.copy(), z.copy(), z.copy())
+    rk4_finish(z, z, z, z, z, z, 0.1)

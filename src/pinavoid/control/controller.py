@@ -78,10 +78,10 @@ class PriorityController:
         self.criterion = Manipulability(state, Km)
         self.friction = np.asarray(friction, dtype=float)
         # per-row / per-joint copies of the gains for the compiled kernel
-        self._Kp = np.ascontiguousarray(np.broadcast_to(task.Kp, (state.m,)), dtype=float)
-        self._Kv = np.ascontiguousarray(np.broadcast_to(task.Kv, (state.m,)), dtype=float)
-        self._Kn = np.ascontiguousarray(np.broadcast_to(self.Kn, (state.nv,)), dtype=float)
-        self._friction = np.ascontiguousarray(np.broadcast_to(self.friction, (state.nv,)), dtype=float)
+        self._Kp = np.array(np.broadcast_to(task.Kp, (state.m,)), dtype=float)  # writable copy
+        self._Kv = np.array(np.broadcast_to(task.Kv, (state.m,)), dtype=float)  # writable copy
+        self._Kn = np.array(np.broadcast_to(self.Kn, (state.nv,)), dtype=float)  # writable copy
+        self._friction = np.array(np.broadcast_to(self.friction, (state.nv,)), dtype=float)  # writable copy
         self._zero = np.zeros(state.nv)
 
     def compute(

@@ -161,11 +161,11 @@ class ObstacleDistances:
             return DistanceQuery(d, clearance, *self._empty, self.pairs)
         near = np.array(near_list)
         picked = [results[i] for i in near_list]
-        flat: list[np.ndarray] = []
-        for res in picked:
-            flat += (res.getNearestPoint1(), res.getNearestPoint2(), res.normal)
-        triples = np.concatenate(flat).reshape(-1, 3, 3)
-        p_robot, p_obstacle, normal = triples[:, 0], triples[:, 1], triples[:, 2]
+        # one concatenation, laid out (3, k, 3) so each of the three blocks is contiguous
+        flat = [res.getNearestPoint1() for res in picked]
+        flat += [res.getNearestPoint2() for res in picked]
+        flat += [res.normal for res in picked]
+        p_robot, p_obstacle, normal = np.concatenate(flat).reshape(3, -1, 3)
         jacobians = _point_jacobians(data.J, p_robot, self._masks, near)
         return DistanceQuery(d, clearance, near, d[near], p_robot, p_obstacle, normal, jacobians, self.pairs)
 

@@ -32,7 +32,7 @@ class Plant:
             raise ConfigError("sim.integrator", f"unknown integrator {integrator!r}; allowed: {', '.join(INTEGRATORS)}")
         self.model = robot.model
         self.data = robot.model.createData()
-        self.friction = np.ascontiguousarray(np.broadcast_to(np.asarray(friction, dtype=float), (robot.nv,)))
+        self.friction = np.array(np.broadcast_to(np.asarray(friction, dtype=float), (robot.nv,)))
         self.integrator = integrator
         self.substeps = int(substeps)
         self._buffers = tuple(np.zeros(robot.nv) for _ in range(5))  # RK4 accumulators and stage arguments

@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .._kernels import warm_up
 from ..control import PriorityController
 from ..distance import ObstacleDistances
 from ..errors import SimulationDiverged
@@ -90,6 +91,7 @@ class Simulation:
         state, dt = self.state, self.dt
         k = 0
         self.partial_result = None
+        warm_up()  # numba's start-up is not part of the loop's wall time
         start = time.perf_counter()
         try:
             for k in range(n):
