@@ -89,7 +89,7 @@ BAD = [
      "robot.task_frame: frame 'hand' not in the model"),
     ("missing urdf", lambda t: t.replace('urdf = "planar10"', 'urdf = "nowhere.urdf"'), "robot.urdf: URDF"),
     ("unknown strategy", lambda t: t.replace('strategy = "force"', 'strategy = "magic"'),
-     "control.strategy: unknown value 'magic'; allowed: force, none"),
+     "control.strategy: unknown value 'magic'; allowed: force, velocity-mk, velocity-pinv, none"),
     ("waypoint width", lambda t: t.replace("[6.0, -1.5]", "[6.0, -1.5, 0.0]"), "path.waypoints"),
     ("shape field", lambda t: t.replace("radius = 0.25              # [m]", "size = [1.0, 1.0, 1.0]"),
      "obstacles[0].radius: required for shape 'sphere'"),
@@ -121,7 +121,8 @@ def test_unparsable_urdf_and_bad_strategy_flag(tmp_path, capsys):
     assert main(["run", str(scene), "--quiet", "--out", str(tmp_path / "o")]) == 2
     assert "cannot parse URDF" in capsys.readouterr().err
     assert main(["run", str(write_scene(tmp_path, short(), "ok.toml")), "--strategy", "magic"]) == 2
-    assert "strategy: unknown strategy 'magic'; allowed: force, none" in capsys.readouterr().err
+    allowed = "allowed: force, velocity-mk, velocity-pinv, none"
+    assert f"strategy: unknown strategy 'magic'; {allowed}" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

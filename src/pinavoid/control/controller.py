@@ -36,6 +36,8 @@ class ControlOutput(NamedTuple):
         forces: artificial forces F_o,i [N], shape (k, 3).
         manipulability: √det(J Jᵀ) [-] (the criterion without its scale K_m).
         max_force: the largest ‖F_o,i‖ [N].
+        max_speed: the largest desired critical-point speed ‖ẋ_o,i‖ [m/s] (velocity strategies).
+        min_singular_value: smallest singular value inverted by a velocity strategy this step [-] (else nan).
     """
 
     tau: np.ndarray
@@ -48,6 +50,8 @@ class ControlOutput(NamedTuple):
     forces: np.ndarray
     manipulability: float
     max_force: float
+    max_speed: float = 0.0
+    min_singular_value: float = float("nan")
 
 
 class PriorityController:
@@ -104,7 +108,7 @@ class PriorityController:
         else:  # criterion off: no gradient to track, manipulability still reported
             grad = grad_rate = self._zero
             w = float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
-        terms = self.strategy.compute(state, query)
+        terms = self.strategy.compute(state, query, target)
         phi_dot = grad + terms.phi_dot
         if out is None:
             out = np.empty((5, state.nv))
@@ -117,5 +121,6 @@ class PriorityController:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (task Jacobian lost rank)")
         tau, tau_task, tau_null, tau_obstacle, tau_bias = out
         return ControlOutput(
-            tau, tau_task, tau_null, tau_obstacle, tau_bias, xc_ddot, phi_dot, terms.forces, w, terms.max_force
-        )
+            tau, tau_task, tau_null, tau_obstacle, tau_bias, xc_ddot, phi_dot, terms.forces, w, terms.max_force,
+            terms.max_speed, terms.min_singular_value,
+        )  # fmt: skip

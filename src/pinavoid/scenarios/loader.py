@@ -66,6 +66,14 @@ class Scenario:
             for o in self.config["obstacles"]
         )
 
+    def control(self, strategy: str | None = None) -> dict[str, Any]:
+        """The ``[control]`` values a run of ``strategy`` (default: ``control.strategy``) uses: ``[control]``
+        updated with ``[tuning.<strategy>]``."""
+        name = self.strategy if strategy is None else strategy
+        if name not in STRATEGIES:
+            raise ConfigError("strategy", f"unknown strategy {name!r}; allowed: {', '.join(STRATEGY_NAMES)}")
+        return {**self.config["control"], **self.config["tuning"].get(name, {}), "strategy": name}
+
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
         """A new validated scenario with some values replaced, e.g. ``with_overrides(control={"Kn": 10.0})``."""
         document = copy.deepcopy(self.config)
@@ -150,11 +158,8 @@ def _per_joint(value: float | list[float], nv: int, field: str) -> np.ndarray:
 def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulation:
     """Everything a run needs, built from ``scenario`` (with ``strategy`` overriding ``control.strategy``)."""
     cfg = scenario.config
-    robot_cfg, control, sim = cfg["robot"], dict(cfg["control"]), cfg["sim"]
-    if strategy is not None:
-        if strategy not in STRATEGIES:
-            raise ConfigError("strategy", f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGY_NAMES)}")
-        control["strategy"] = strategy
+    robot_cfg, sim = cfg["robot"], cfg["sim"]
+    control = scenario.control(strategy)
     urdf = resolve_urdf(robot_cfg["urdf"], scenario.base_dir)
     robot = Robot(urdf, gravity=robot_cfg["gravity"], capsules=robot_cfg["capsules"])
     nv = robot.nv

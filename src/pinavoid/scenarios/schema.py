@@ -53,6 +53,8 @@ class Table:
     many: bool = False
     required: bool = True
     doc: str = ""
+    #: only the keys given are kept (no defaults filled in, none required)
+    partial: bool = False
 
 
 def _num(field: Field, path: str, value: Any) -> float:
@@ -156,6 +158,8 @@ def _table(table: Table, path: str, value: Any) -> dict[str, Any]:
                 out[key] = _table(spec, where, value[key])
         elif key in value and not (value[key] is None and spec.default is None):
             out[key] = check_field(spec, where, value[key])
+        elif table.partial:
+            continue
         elif spec.required:
             raise ConfigError(where, f"missing required field ({spec.doc or spec.kind}{_unit(spec)})")
         else:
@@ -183,7 +187,31 @@ def lookup(path: str) -> Field:
     return node
 
 
-STRATEGY_NAMES = ("force", "none")
+STRATEGY_NAMES = ("force", "velocity-mk", "velocity-pinv", "none")
+
+CONTROL = Table(
+    {
+        "strategy": Field("str", default="force", choices=STRATEGY_NAMES, doc="obstacle-avoidance strategy"),
+        "Kp": Field("scalar_or_vector", default=1000.0, minimum=0.0, unit="1/s^2", doc="task position gain"),
+        "Kv": Field("scalar_or_vector", default=80.0, minimum=0.0, unit="1/s", doc="task velocity gain"),
+        "Kn": Field("scalar_or_vector", default=30.0, minimum=0.0, unit="1/s", doc="null-space gain"),
+        "Km": Field("number", default=0.1, minimum=0.0, doc="manipulability criterion scale"),
+        "Kprox": Field("number", default=0.2, exclusive_minimum=0.0, unit="m", doc="critical distance"),
+        "Ks": Field("number", default=1000.0, minimum=0.0, unit="N/m^p", doc="artificial-force gain"),
+        "p": Field("number", default=1.0, exclusive_minimum=0.0, doc="artificial-force exponent"),
+        "v_max": Field(
+            "number", default=1.0, minimum=0.0, unit="m/s", doc="velocity strategies: avoidance speed at contact"
+        ),
+        "damping": Field(
+            "number", default=0.05, minimum=0.0, unit="m", doc="velocity strategies: damping λ of the pseudoinverses"
+        ),
+        "inverse": Field(
+            "str", default="consistent", choices=("consistent", "pinv"), doc="velocity strategies: J# of Eq. 3-8"
+        ),
+        "dt": Field("number", default=0.001, exclusive_minimum=0.0, unit="s", doc="control period"),
+    },
+    required=False,
+)
 
 SCHEMA = Table(
     {
@@ -221,19 +249,14 @@ SCHEMA = Table(
             many=True,
             required=False,
         ),
-        "control": Table(
+        "control": CONTROL,
+        "tuning": Table(
             {
-                "strategy": Field("str", default="force", choices=STRATEGY_NAMES, doc="obstacle-avoidance strategy"),
-                "Kp": Field("scalar_or_vector", default=1000.0, minimum=0.0, unit="1/s^2", doc="task position gain"),
-                "Kv": Field("scalar_or_vector", default=80.0, minimum=0.0, unit="1/s", doc="task velocity gain"),
-                "Kn": Field("scalar_or_vector", default=30.0, minimum=0.0, unit="1/s", doc="null-space gain"),
-                "Km": Field("number", default=0.1, minimum=0.0, doc="manipulability criterion scale"),
-                "Kprox": Field("number", default=0.2, exclusive_minimum=0.0, unit="m", doc="critical distance"),
-                "Ks": Field("number", default=1000.0, minimum=0.0, unit="N/m^p", doc="artificial-force gain"),
-                "p": Field("number", default=1.0, exclusive_minimum=0.0, doc="artificial-force exponent"),
-                "dt": Field("number", default=0.001, exclusive_minimum=0.0, unit="s", doc="control period"),
+                name: Table({k: f for k, f in CONTROL.fields.items() if k != "strategy"}, partial=True, required=False)
+                for name in STRATEGY_NAMES
             },
             required=False,
+            doc="per-strategy overrides of [control], used when that strategy runs (e.g. a higher Kn for velocity)",
         ),
         "sim": Table(
             {

@@ -28,9 +28,43 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "manipulability": ("()", "-"),
     "n_critical": ("()", "-"),
     "max_force": ("()", "N"),
+    "max_avoid_speed": ("()", "m/s"),
+    "min_singular_value": ("()", "-"),
     "phi_dot": ("(nv,)", "rad/s"),
     "kinetic_energy": ("()", "J"),
 }
+
+
+def _nanmin(values: np.ndarray) -> float | None:
+    finite = values[np.isfinite(values)]
+    return float(finite.min()) if finite.size else None
+
+
+def oscillation_index(clearance: np.ndarray, n_critical: np.ndarray, dt: float, hysteresis: float = 1e-3) -> float:
+    """Chattering near obstacles: reversals of the clearance per second of proximity [1/s].
+
+    Over each stretch of steps with at least one critical point, a peak–valley counter with ``hysteresis`` [m]
+    counts the reversals of the clearance (so ripple below 1 mm does not count); the total is divided by the time
+    spent in proximity. A clean approach-and-retreat is one reversal per stretch (≈ 1/s or less); chattering in a
+    narrow passage gives many.
+    """
+    near = np.flatnonzero(n_critical > 0)
+    if near.size == 0:
+        return 0.0
+    reversals = 0
+    for stretch in np.split(near, np.flatnonzero(np.diff(near) > 1) + 1):
+        signal = clearance[stretch]
+        direction, extreme = 0, float(signal[0])
+        for value in signal[1:].tolist():
+            if direction == 0:
+                if abs(value - extreme) > hysteresis:
+                    direction, extreme = (1 if value > extreme else -1), value
+            elif direction * (value - extreme) > 0:
+                extreme = value
+            elif abs(value - extreme) > hysteresis:
+                reversals += 1
+                direction, extreme = -direction, value
+    return reversals / (near.size * dt)
 
 
 @dataclass
@@ -95,6 +129,9 @@ class Result:
             "max_abs_torque_Nm": fmax(np.abs(a["tau"])),
             "max_joint_speed_rad_s": fmax(np.abs(a["dq"])),
             "max_force_N": fmax(a["max_force"]),
+            "max_avoid_speed_m_s": fmax(a["max_avoid_speed"]),
+            "min_singular_value": _nanmin(a["min_singular_value"]),
+            "oscillation_index_per_s": oscillation_index(a["clearance"], a["n_critical"], float(meta["dt_s"])),
             "Kprox_m": meta.get("Kprox_m"),
         }
 

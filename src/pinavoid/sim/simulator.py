@@ -85,7 +85,7 @@ class Simulation:
         arrays["xd"][:], arrays["xd_dot"][:], arrays["xd_ddot"][:] = xd, xd_dot, xd_ddot
         logged = (arrays["q"], arrays["dq"], arrays["x"], arrays["clearance"], arrays["distances"],
                   arrays["manipulability"], arrays["n_critical"], arrays["max_force"], arrays["phi_dot"],
-                  arrays["kinetic_energy"])  # fmt: skip
+                  arrays["kinetic_energy"], arrays["max_avoid_speed"], arrays["min_singular_value"])  # fmt: skip
         q = self.q0.copy()
         dq = np.zeros(nv)
         state, dt = self.state, self.dt
@@ -112,7 +112,7 @@ class Simulation:
                         f"simulation stopped at t = {t:.4f} s: the task Jacobian is singular", k
                     ) from None
                 row = (q, dq, state.x, query.clearance, query.distances, out.manipulability, query.n_points,
-                       out.max_force, out.phi_dot, energy)  # fmt: skip
+                       out.max_force, out.phi_dot, energy, out.max_speed, out.min_singular_value)  # fmt: skip
                 for array, value in zip(logged, row, strict=True):
                     array[k] = value
                 if not math.isfinite(out.tau.sum()):

@@ -14,10 +14,35 @@ from typing import Any
 from .base import Strategy, StrategyOutput
 from .force import ForceStrategy, artificial_force
 from .none import NoAvoidance
+from .velocity import (
+    INVERSES,
+    VelocityStrategy,
+    avoidance_speed,
+    dls_pinv,
+    generalized_inverse,
+    mk_null_velocity,
+    pinv_null_velocity,
+)
 
 STRATEGIES: dict[str, Callable[[Mapping[str, Any]], Strategy]] = {
     "force": lambda c: ForceStrategy(Ks=c["Ks"], Kprox=c["Kprox"], p=c["p"]),
+    "velocity-mk": lambda c: VelocityStrategy("mk", c["Kprox"], c["v_max"], c["damping"], c["inverse"]),
+    "velocity-pinv": lambda c: VelocityStrategy("pinv", c["Kprox"], c["v_max"], c["damping"], c["inverse"]),
     "none": lambda c: NoAvoidance(),
 }
 
-__all__ = ["STRATEGIES", "ForceStrategy", "NoAvoidance", "Strategy", "StrategyOutput", "artificial_force"]
+__all__ = [
+    "INVERSES",
+    "STRATEGIES",
+    "ForceStrategy",
+    "NoAvoidance",
+    "Strategy",
+    "StrategyOutput",
+    "VelocityStrategy",
+    "artificial_force",
+    "avoidance_speed",
+    "dls_pinv",
+    "generalized_inverse",
+    "mk_null_velocity",
+    "pinv_null_velocity",
+]

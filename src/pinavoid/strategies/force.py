@@ -38,7 +38,7 @@ class ForceStrategy(Strategy):
         self.Kprox = float(Kprox)
         self.p = float(p)
 
-    def compute(self, state: RobotState, query: DistanceQuery) -> StrategyOutput:
+    def compute(self, state: RobotState, query: DistanceQuery, target: tuple = ()) -> StrategyOutput:
         zero = np.zeros(state.nv)
         if query.n_points == 0:
             return StrategyOutput(zero, zero, query.normals)

@@ -14,6 +14,6 @@ class NoAvoidance(Strategy):
 
     name = "none"
 
-    def compute(self, state: RobotState, query: DistanceQuery) -> StrategyOutput:
+    def compute(self, state: RobotState, query: DistanceQuery, target: tuple = ()) -> StrategyOutput:
         zero = np.zeros(state.nv)
         return StrategyOutput(zero, zero, np.zeros((0, 3)))

@@ -1,0 +1,135 @@
+"""The velocity strategies (sections 3.1 and 4.1): a desired velocity ẋ_o of each critical point away from the
+obstacle, turned into a null-space velocity φ̇ (Eq. 5 or Eq. 7), summed over the points (Eq. 14) and tracked by the
+null-space controller of Eq. 13; at the kinematic level the same φ̇ enters q̇ = J#ẋ_e + N φ̇ (Eq. 3, 6, 8).
+
+Desired critical-point velocity (after Maciejewski & Klein, the paper's ref. [7]): with the signed distance d and
+the unit normal n from the link to the obstacle, and s(d) = clip((K_prox − d)/K_prox, 0, 1),
+
+    ẋ_o = −v_max s(d) n          (0 at K_prox and beyond, v_max at contact and inside)
+
+and the homogeneous solution enters scaled by α_h(d) = 3s² − 2s³ (smooth, 0 at K_prox, 1 at contact), so a
+point crossing K_prox switches its term on without a jump.
+
+Pseudoinverses are damped least squares, A# = V diag(σ/(σ² + λ²)) Uᵀ with the damping λ (``control.damping``);
+λ = 0 is the plain pseudoinverse. Singular values below 1e-9 σ_max are structural (e.g. the z row of a planar
+arm's J_F) and are neither inverted nor reported; the smallest other singular value of the inverted matrix
+([J_F N] for Eq. 5, J_F for Eq. 7) is reported per step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..distance import DistanceQuery
+from ..errors import ConfigError
+from ..linalg import small_inverse
+from ..state import RobotState
+from .base import Strategy, StrategyOutput
+
+#: generalized inverses J# usable in Eq. 3–8
+INVERSES = ("consistent", "pinv")
+#: relative threshold below which a singular value is structural
+STRUCTURAL = 1e-9
+
+
+def dls_pinv(A: np.ndarray, damping: float) -> tuple[np.ndarray, float]:
+    """Damped least-squares pseudoinverse of ``A`` (shape (r, c)) and its smallest non-structural singular value.
+
+    Returns ``(A#, σ_min)`` with A# of shape (c, r); σ_min is ``nan`` when ``A`` is zero.
+    """
+    U, sigma, Vt = np.linalg.svd(A, full_matrices=False)
+    top = sigma[0] if sigma.size else 0.0
+    if not top > 0.0:
+        return np.zeros(A.T.shape), float("nan")
+    keep = sigma > STRUCTURAL * top
+    inv = np.zeros_like(sigma)
+    inv[keep] = sigma[keep] / (sigma[keep] ** 2 + damping**2)
+    return (Vt.T * inv) @ U.T, float(sigma[keep].min())
+
+
+def generalized_inverse(J: np.ndarray, H_inv: np.ndarray, kind: str) -> np.ndarray:
+    """J# of Eq. 1: the dynamically consistent J̄ = H⁻¹Jᵀ(JH⁻¹Jᵀ)⁻¹ or the Moore–Penrose J⁺ = Jᵀ(JJᵀ)⁻¹."""
+    W = H_inv if kind == "consistent" else np.eye(J.shape[1])
+    B = W @ J.T
+    return B @ small_inverse(J @ B)[0]
+
+
+def avoidance_speed(distance: np.ndarray, Kprox: float, v_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """(‖ẋ_o‖ [m/s], α_h [-]) for signed distances ``distance`` [m]: v_max s(d) and 3s² − 2s³."""
+    s = np.clip((Kprox - np.asarray(distance, dtype=float)) / Kprox, 0.0, 1.0)
+    return v_max * s, s * s * (3.0 - 2.0 * s)
+
+
+def mk_null_velocity(
+    J_F: np.ndarray, N: np.ndarray, J_inv: np.ndarray, xe_dot: np.ndarray, xo_dot: np.ndarray, damping: float
+) -> tuple[np.ndarray, float]:
+    """Eq. 5 (Maciejewski & Klein): φ̇ = [J_F N]# (ẋ_o − J_F J# ẋ_e); returns (φ̇, σ_min of J_F N)."""
+    A_inv, sigma = dls_pinv(J_F @ N, damping)
+    return A_inv @ (xo_dot - J_F @ (J_inv @ xe_dot)), sigma
+
+
+def pinv_null_velocity(J_F: np.ndarray, xo_dot: np.ndarray, damping: float) -> tuple[np.ndarray, float]:
+    """Eq. 7: φ̇ = J_F# ẋ_o; returns (φ̇, σ_min of J_F)."""
+    A_inv, sigma = dls_pinv(J_F, damping)
+    return A_inv @ xo_dot, sigma
+
+
+class VelocityStrategy(Strategy):
+    """Velocity strategy: φ̇ = Σ_i α_h(d_i) φ̇_i with φ̇_i from Eq. 5 (``method="mk"``) or Eq. 7 (``"pinv"``).
+
+    Args:
+        method: ``mk`` (Eq. 5/6) or ``pinv`` (Eq. 7/8).
+        Kprox: critical distance K_prox [m].
+        v_max: avoidance speed at contact [m/s].
+        damping: damping λ of the pseudoinverses [m] (0: undamped).
+        inverse: J# of Eq. 3–8, ``consistent`` (J̄, default) or ``pinv`` (Moore–Penrose).
+    """
+
+    def __init__(self, method: str, Kprox: float, v_max: float, damping: float, inverse: str = "consistent") -> None:
+        if method not in ("mk", "pinv"):
+            raise ConfigError("strategy", f"unknown velocity method {method!r}; allowed: mk, pinv")
+        if inverse not in INVERSES:
+            raise ConfigError("control.inverse", f"unknown inverse {inverse!r}; allowed: {', '.join(INVERSES)}")
+        self.method = method
+        self.name = f"velocity-{method}"
+        self.Kprox = float(Kprox)
+        self.v_max = float(v_max)
+        self.damping = float(damping)
+        self.inverse = inverse
+
+    def null_velocities(
+        self, state: RobotState, query: DistanceQuery, xe_dot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per critical point: (α_h φ̇_i of shape (k, nv), ẋ_o,i of shape (k, 3), σ_min,i of shape (k,))."""
+        k, nv = query.n_points, state.nv
+        speed, alpha = avoidance_speed(query.point_distances, self.Kprox, self.v_max)
+        xo_dot = -speed[:, None] * query.normals
+        phi = np.zeros((k, nv))
+        sigma = np.full(k, np.nan)
+        if k == 0:
+            return phi, xo_dot, sigma
+        if self.method == "mk":
+            J_inv = generalized_inverse(state.J, state.H_inv, self.inverse)
+            N = np.eye(nv) - J_inv @ state.J
+            for i in range(k):
+                phi[i], sigma[i] = mk_null_velocity(query.jacobians[i], N, J_inv, xe_dot, xo_dot[i], self.damping)
+        else:
+            for i in range(k):
+                phi[i], sigma[i] = pinv_null_velocity(query.jacobians[i], xo_dot[i], self.damping)
+        return alpha[:, None] * phi, xo_dot, sigma
+
+    def compute(self, state: RobotState, query: DistanceQuery, target: tuple) -> StrategyOutput:
+        phi, xo_dot, sigma = self.null_velocities(state, query, target[1])
+        zero = np.zeros(state.nv)
+        if query.n_points == 0:
+            return StrategyOutput(zero, zero, np.zeros((0, 3)))
+        speeds = np.sqrt((xo_dot**2).sum(axis=1))
+        finite = sigma[np.isfinite(sigma)]
+        return StrategyOutput(
+            zero,
+            phi.sum(axis=0),  # Eq. 14
+            np.zeros((query.n_points, 3)),
+            0.0,
+            max_speed=float(speeds.max()),
+            min_singular_value=float(finite.min()) if finite.size else float("nan"),
+        )
