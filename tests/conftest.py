@@ -33,6 +33,6 @@ def random_state(robot: Robot, rng: np.random.Generator, task: str = "xy") -> tu
 
 @pytest.fixture(scope="session")
 def paper_runs() -> dict:
-    """The full default scene run once per strategy (shared by the closed-loop tests)."""
+    """The full default scene run once per strategy, each with its [tuning] gains (shared by the closed-loop tests)."""
     scenario = load_scenario()
-    return {name: build_simulation(scenario, name).run() for name in ("force", "none")}
+    return {name: build_simulation(scenario, name).run() for name in ("force", "velocity-mk", "velocity-pinv", "none")}

@@ -49,15 +49,27 @@ def test_divergence_stops_with_partial_result():
     assert partial.metrics()["steps"] == partial.steps
 
 
-def test_force_strategy_avoids_and_tracks(paper_runs):
-    m = paper_runs["force"].metrics()
+@pytest.mark.parametrize("strategy", ["force", "velocity-mk", "velocity-pinv"])
+def test_every_strategy_avoids_and_tracks(paper_runs, strategy):
+    result = paper_runs[strategy]
+    m = result.metrics()
+    assert m["status"] == "ok" and result.steps == 9000
     assert m["min_clearance_m"] > 0.0
     assert m["contact_steps"] == 0
     assert m["max_tracking_error_m"] < 0.03
     assert m["proximity_steps"] > 0  # the obstacles were met, not just missed
-    result = paper_runs["force"]
-    assert result.steps == 9000
-    assert np.abs(result.tau_obstacle).max() > 1.0
+    if strategy == "force":
+        assert np.abs(result.tau_obstacle).max() > 1.0
+        assert np.all(np.isnan(result.min_singular_value))
+    else:  # velocity strategies act through φ̇, never through τ_o
+        assert np.all(result.tau_obstacle == 0.0)
+        assert m["max_avoid_speed_m_s"] > 0.0 and m["min_singular_value"] > 0.0
+
+
+def test_velocity_strategies_use_their_tuned_null_space_gain():
+    scenario = load_scenario()
+    assert build_simulation(scenario, "velocity-mk").controller.Kn[0] == 100.0
+    assert build_simulation(scenario, "force").controller.Kn[0] == 30.0
 
 
 def test_none_strategy_penetrates(paper_runs):

@@ -1,5 +1,6 @@
-"""The priority-task torque controller (Eq. 11/15): one pure composition of the task term, the null-space term,
-the strategy's term and the bias torques, all returned in a :class:`ControlOutput`."""
+"""Controllers: the priority-task torque controller (Eq. 11/15), one pure composition of the task term, the
+null-space term, the strategy's term and the bias torques, all returned in a :class:`ControlOutput`; and the
+kinematic-level resolved-rate controller of Eq. 3 for the velocity strategies."""
 
 from .consistent import (
     consistent_inverse,
@@ -8,10 +9,12 @@ from .consistent import (
     null_space_projector,
 )
 from .controller import ControlOutput, PriorityController
+from .resolved_rate import ResolvedRateController
 
 __all__ = [
     "ControlOutput",
     "PriorityController",
+    "ResolvedRateController",
     "consistent_inverse",
     "consistent_inverse_rate",
     "consistent_inverse_rate_times",
