@@ -139,3 +139,32 @@ def test_builtin_scenario_is_valid_toml_with_units():
     document = tomllib.loads(PAPER)
     assert document["control"]["strategy"] == "force"
     assert load_scenario("paper-fig2").config["robot"]["friction"] == 0.5
+
+
+def test_compare_writes_tables_and_overlays(tmp_path, capsys):
+    scene = write_scene(tmp_path, short(duration=0.4))
+    out = tmp_path / "cmp"
+    assert main(["compare", str(scene), "--strategies", "force,velocity-mk,none", "--out", str(out), "--quiet"]) == 0
+    table = (out / "comparison.md").read_text()
+    assert table.count("\n| ") == 4  # header + three strategies
+    for name in ("force", "velocity-mk", "none"):
+        assert f"| {name} | ok |" in table
+        assert json.loads((out / name / "metrics.json").read_text())["strategy"] == name
+    rows = (out / "comparison.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    for key in ("strategy", "min_clearance_m", "max_joint_speed_rad_s", "max_force_N", "max_avoid_speed_m_s",
+                "min_singular_value", "oscillation_index_per_s", "Kn"):  # fmt: skip
+        assert key in header
+    assert len(rows) == 4
+    kn = {r.split(",")[0]: float(r.split(",")[header.index("Kn")]) for r in rows[1:]}
+    assert kn == {"force": 30.0, "velocity-mk": 100.0, "none": 30.0}  # [tuning.velocity-mk]
+    for png in ("clearance", "tracking_error", "manipulability", "torques", "configurations"):
+        assert (out / f"{png}.png").stat().st_size > 10_000
+
+
+def test_compare_rejects_unknown_strategies(tmp_path, capsys):
+    assert main(["compare", "--strategies", "force,magic", "--out", str(tmp_path / "c")]) == 2
+    assert "--strategies: unknown strategy magic; allowed: force, velocity-mk, velocity-pinv, none" in (
+        capsys.readouterr().err
+    )
+    assert not (tmp_path / "c").exists()

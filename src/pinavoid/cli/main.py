@@ -13,7 +13,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from ..errors import PinavoidError, SimulationDiverged
+import numpy as np
+
+from .. import __version__
+from ..errors import ConfigError, PinavoidError, SimulationDiverged
 from ..model import write_planar_urdf
 from ..scenarios import DEFAULT_SCENARIO, STRATEGY_NAMES, build_simulation, builtin_scenarios, load_scenario
 
@@ -25,6 +28,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="pinavoid", description="On-line obstacle avoidance for redundant robots.")
+    parser.add_argument("--version", action="version", version=f"pinavoid {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="simulate a scenario and write metrics, trajectory and plots")
@@ -36,6 +40,15 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<strategy>-<time>)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+
+    compare = sub.add_parser("compare", help="run several strategies on one scene and write tables and overlays")
+    compare.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="a built-in scenario or a TOML file")
+    compare.add_argument(
+        "--strategies", default=",".join(STRATEGY_NAMES),
+        help=f"comma-separated strategies (default {','.join(STRATEGY_NAMES)})",
+    )  # fmt: skip
+    compare.add_argument("--out", type=Path, help="output folder (default runs/compare-<scenario>-<time>)")
+    compare.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
@@ -99,12 +112,52 @@ def _run(args: argparse.Namespace) -> int:
     return status
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from ..results.compare import markdown_table, run_strategies, write_comparison
+
+    scenario = load_scenario(args.scenario)
+    strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
+    unknown = [s for s in strategies if s not in STRATEGY_NAMES]
+    if unknown or not strategies:
+        raise ConfigError("--strategies", f"unknown strategy {', '.join(unknown) or '(none given)'}; "
+                          f"allowed: {', '.join(STRATEGY_NAMES)}")  # fmt: skip
+    out = args.out or Path("runs") / f"compare-{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    bar = None
+    progress = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=0, unit="step", desc=scenario.name, leave=False, file=sys.stderr)
+        current = [""]
+
+        def progress(name: str, done: int, total: int) -> None:
+            if current[0] != name:
+                current[0] = name
+                bar.set_description(f"{scenario.name} [{name}]")
+                bar.reset(total=total)
+            bar.update(done - bar.n)
+
+    try:
+        runs = run_strategies(scenario, strategies, progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    write_comparison(runs, out, scenario)
+    if not args.quiet:
+        rows = [{**r.metrics(), "Kn": float(np.atleast_1d(scenario.control(n)["Kn"])[0])} for n, _, r in runs]
+        print(markdown_table(rows, f"{scenario.name}: strategies compared"))
+        print(f"results in {out}")
+    return 1 if any(r.meta.get("status") != "ok" for _, _, r in runs) else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pinavoid`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "compare":
+            return _compare(args)
         if args.command == "scenarios":
             for name in builtin_scenarios():
                 print(f"{name}: {load_scenario(name).config['description']}")

@@ -64,25 +64,17 @@ def _joint_positions(model: pin.Model, q: np.ndarray, tip_frame: int) -> np.ndar
     return np.array(pts)
 
 
-def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 12) -> None:
-    """The arm at ``instants`` evenly spaced times with the obstacles and the path (Fig. 2 view)."""
+def draw_configurations(ax: Any, result: Result, scene: Any, instants: int = 12, colorbar: bool = True) -> None:
+    """Draw the arm at ``instants`` evenly spaced times with the obstacles and the path (Fig. 2 view) on ``ax``."""
     state = scene.state
     model = state.model
-    fig, ax = plt.subplots(figsize=(7, 6))
+    kprox = scene.distances.Kprox
     for obstacle in scene.distances.obstacles:
         ax.add_patch(_obstacle_patch(obstacle, facecolor="#c0392b", alpha=0.6, edgecolor="#7b241c"))
-        ax.add_patch(
-            _obstacle_patch(obstacle, fill=False, edgecolor="#c0392b", linestyle=":", linewidth=0.8)
-            if obstacle.shape != "sphere"
-            else patches.Circle(
-                obstacle.position[:2],
-                obstacle.radius + scene.distances.Kprox,
-                fill=False,
-                edgecolor="#c0392b",
-                linestyle=":",
-                linewidth=0.8,
-            )
-        )
+        if obstacle.shape == "sphere":
+            band = patches.Circle(obstacle.position[:2], float(obstacle.radius or 0.0) + kprox, fill=False,
+                                  edgecolor="#c0392b", linestyle=":", linewidth=0.8)  # fmt: skip
+            ax.add_patch(band)
     t = result.arrays["t"]
     if t.size:
         path_t = np.linspace(0.0, scene.path.duration, 400)
@@ -96,13 +88,20 @@ def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 
             pts = _joint_positions(model, result.q[k], state.frame_id)
             color = cmap(n / max(len(index) - 1, 1))
             ax.plot(pts[:, 0], pts[:, 1], "-o", color=color, markersize=2.5, linewidth=1.4, alpha=0.85)
-        sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(t[index[0]], t[index[-1]]))
-        fig.colorbar(sm, ax=ax, label="time [s]")
+        if colorbar:
+            sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(t[index[0]], t[index[-1]]))
+            ax.figure.colorbar(sm, ax=ax, label="time [s]")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"{result.meta.get('scenario')} — strategy {result.meta.get('strategy')}")
     ax.grid(True, alpha=0.3)
+
+
+def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 12) -> None:
+    """The Fig. 2 view of one run, written to ``path``."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    draw_configurations(ax, result, scene, instants)
+    ax.set_title(f"{result.meta.get('scenario')} — strategy {result.meta.get('strategy')}")
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -1,0 +1,159 @@
+"""Side-by-side comparison of strategies on one scene: a Markdown and a CSV table, and overlay plots."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import shutil
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ..errors import SimulationDiverged
+from ..scenarios import Scenario, build_simulation
+from ..sim import Result, Simulation
+from .io import _clean
+from .plots import draw_configurations
+
+#: columns of the comparison table: (metrics key, header, format)
+COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("strategy", "strategy", "{}"),
+    ("status", "status", "{}"),
+    ("Kn", "K_n [1/s]", "{:g}"),
+    ("min_clearance_m", "min clearance [m]", "{:+.4f}"),
+    ("contact_steps", "contact steps", "{:d}"),
+    ("max_tracking_error_m", "max track. err. [mm]", "mm"),
+    ("rms_tracking_error_m", "rms track. err. [mm]", "mm"),
+    ("mean_manipulability", "mean manip.", "{:.2f}"),
+    ("max_joint_speed_rad_s", "max ‖q̇‖∞ [rad/s]", "{:.2f}"),
+    ("max_abs_torque_Nm", "max \\|τ\\| [N m]", "{:.0f}"),
+    ("max_force_N", "max ‖F_o‖ [N]", "{:.1f}"),
+    ("max_avoid_speed_m_s", "max ‖ẋ_o‖ [m/s]", "{:.3f}"),
+    ("min_singular_value", "min σ (J_F N or J_F)", "{:.4f}"),
+    ("oscillation_index_per_s", "oscillation [1/s]", "{:.2f}"),
+    ("realtime_factor", "realtime ×", "{:.1f}"),
+)
+
+
+def _cell(value: Any, fmt: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    if fmt == "mm":
+        return f"{value * 1e3:.2f}"
+    return fmt.format(value)
+
+
+def markdown_table(rows: Sequence[dict[str, Any]], title: str) -> str:
+    """The comparison as a Markdown table (one row per strategy)."""
+    lines = [f"# {title}", "", "| " + " | ".join(h for _, h, _ in COLUMNS) + " |",
+             "|" + "---|" * len(COLUMNS)]  # fmt: skip
+    for row in rows:
+        lines.append("| " + " | ".join(_cell(row.get(k), f) for k, _, f in COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def csv_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The comparison as CSV, every metric of each run (SI units, as in ``metrics.json``)."""
+    keys: list[str] = []
+    for row in rows:
+        keys += [k for k in row if k not in keys]
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=keys, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in keys})
+    return out.getvalue()
+
+
+def run_strategies(
+    scenario: Scenario,
+    strategies: Sequence[str],
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[tuple[str, Simulation, Result]]:
+    """Run ``scenario`` once per strategy (each with its ``[tuning]``); a diverged run keeps its partial result."""
+    sims = [(name, build_simulation(scenario, name)) for name in strategies]  # validate all before running any
+    runs = []
+    for name, sim in sims:
+        callback = None if progress is None else (lambda done, total, name=name: progress(name, done, total))
+        try:
+            result = sim.run(progress=callback)
+        except SimulationDiverged as exc:
+            result = exc.result
+        runs.append((name, sim, result))
+    return runs
+
+
+def _overlay(path: Path, runs: Sequence[tuple[str, Simulation, Result]], series: Callable[[Result], np.ndarray],
+             ylabel: str, title: str, hlines: Sequence[tuple[float, str]] = ()) -> None:  # fmt: skip
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    for name, _, result in runs:
+        ax.plot(result.arrays["t"], series(result), linewidth=1.0, label=name)
+    for value, label in hlines:
+        ax.axhline(value, color="k", linestyle="--", linewidth=0.8, label=label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def save_comparison_plots(runs: Sequence[tuple[str, Simulation, Result]], folder: Path, title: str) -> None:
+    """Overlays of clearance, tracking error, manipulability and max |τ|, and the configurations side by side."""
+    kprox = runs[0][1].distances.Kprox
+    _overlay(folder / "clearance.png", runs, lambda r: r.arrays["clearance"], "clearance [m]",
+             f"Clearance — {title}", ((kprox, "K_prox"), (0.0, "contact")))  # fmt: skip
+    _overlay(folder / "tracking_error.png", runs, lambda r: r.tracking_error * 1e3, "tracking error [mm]",
+             f"Tracking error — {title}")  # fmt: skip
+    _overlay(folder / "manipulability.png", runs, lambda r: r.arrays["manipulability"], "√det(J Jᵀ) [-]",
+             f"Manipulability — {title}")  # fmt: skip
+    _overlay(folder / "torques.png", runs, lambda r: np.abs(r.arrays["tau"]).max(axis=1) if r.steps else r.arrays["t"],
+             "max_i |τ_i| [N m]", f"Largest joint torque — {title}")  # fmt: skip
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 4.4), squeeze=False)
+    for ax, (name, sim, result) in zip(axes[0], runs, strict=True):
+        draw_configurations(ax, result, sim, instants=10, colorbar=False)
+        ax.set_title(name)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(folder / "configurations.png", dpi=100)
+    plt.close(fig)
+
+
+def write_comparison(runs: Sequence[tuple[str, Simulation, Result]], out_dir: str | Path, scenario: Scenario) -> Path:
+    """Write ``comparison.md``, ``comparison.csv``, the overlay plots and ``<strategy>/metrics.json`` + trajectory."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        rows = []
+        for name, _, result in runs:
+            row = {**result.metrics(), "Kn": float(np.atleast_1d(scenario.control(name)["Kn"])[0])}
+            rows.append(row)
+            sub = staging / name
+            sub.mkdir()
+            (sub / "metrics.json").write_text(json.dumps(_clean(row), indent=2) + "\n")
+            result.save_npz(sub / "trajectory.npz")
+        title = f"{scenario.name}: strategies compared"
+        (staging / "comparison.md").write_text(markdown_table(rows, title))
+        (staging / "comparison.csv").write_text(csv_table(rows))
+        save_comparison_plots(runs, staging, scenario.name)
+        out_dir.mkdir(exist_ok=True)
+        for path in sorted(staging.iterdir()):
+            target = out_dir / path.name
+            if target.is_dir():
+                shutil.rmtree(target)
+            path.replace(target)
+        return out_dir
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
