@@ -156,7 +156,9 @@ def test_compare_writes_tables_and_overlays(tmp_path, capsys):
                 "min_singular_value", "oscillation_index_per_s", "Kn"):  # fmt: skip
         assert key in header
     assert len(rows) == 4
-    kn = {r.split(",")[0]: float(r.split(",")[header.index("Kn")]) for r in rows[1:]}
+    import csv
+
+    kn = {r["strategy"]: float(r["Kn"]) for r in csv.DictReader(rows)}
     assert kn == {"force": 30.0, "velocity-mk": 100.0, "none": 30.0}  # [tuning.velocity-mk]
     for png in ("clearance", "tracking_error", "manipulability", "torques", "configurations"):
         assert (out / f"{png}.png").stat().st_size > 10_000
