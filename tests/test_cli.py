@@ -1,5 +1,6 @@
 """End-to-end tests of the command line and of scenario validation (exit code 2, one line, nothing written)."""
 
+import csv
 import json
 import subprocess
 import sys
@@ -156,8 +157,6 @@ def test_compare_writes_tables_and_overlays(tmp_path, capsys):
                 "min_singular_value", "oscillation_index_per_s", "Kn"):  # fmt: skip
         assert key in header
     assert len(rows) == 4
-    import csv
-
     kn = {r["strategy"]: float(r["Kn"]) for r in csv.DictReader(rows)}
     assert kn == {"force": 30.0, "velocity-mk": 100.0, "none": 30.0}  # [tuning.velocity-mk]
     for png in ("clearance", "tracking_error", "manipulability", "torques", "configurations"):
