@@ -50,6 +50,19 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", type=Path, help="output folder (default runs/compare-<scenario>-<time>)")
     compare.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
 
+    sweep = sub.add_parser("sweep", help="run a grid of parameters x strategies on Dask; table and heat maps")
+    sweep.add_argument("scenario", help="a built-in scenario or a TOML file")
+    sweep.add_argument(
+        "--param", action="append", default=[], metavar="PATH=V1,V2,...", required=True,
+        help="a swept scenario field and its values, e.g. control.Kn=3,10,30,100,300 (repeat for a grid)",
+    )  # fmt: skip
+    sweep.add_argument("--strategies", help="comma-separated strategies (default: the scenario's control.strategy)")
+    sweep.add_argument("--out", type=Path, help="output folder (default runs/sweep-<scenario>)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (default: a LocalCluster)")
+    sweep.add_argument("--workers", type=int, help="LocalCluster worker processes (default: this machine's cores)")
+    sweep.add_argument("--resume", action="store_true", help="skip the points already written in --out")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
     urdf = sub.add_parser("planar-urdf", help="write the URDF of an n-R planar arm (the paper's link parameters)")
@@ -113,7 +126,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from ..results.compare import markdown_table, run_strategies, write_comparison
+    from ..experiments.compare import markdown_table, run_strategies, write_comparison
 
     scenario = load_scenario(args.scenario)
     strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
@@ -150,6 +163,41 @@ def _compare(args: argparse.Namespace) -> int:
     return 1 if any(r.meta.get("status") != "ok" for _, _, r in runs) else 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from ..experiments.sweep import parse_param, sweep
+
+    scenario = load_scenario(args.scenario)
+    params = [parse_param(text) for text in args.param]
+    paths = [p.path for p in params]
+    if len(set(paths)) != len(paths):
+        raise ConfigError("--param", f"a field is given twice: {', '.join(paths)}")
+    strategies = [s.strip() for s in (args.strategies or scenario.strategy).split(",") if s.strip()]
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
+    out = args.out or Path("runs") / f"sweep-{scenario.name}"
+    bar = None
+    progress = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=0, unit="point", desc=f"sweep {scenario.name}", file=sys.stderr)
+
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    try:
+        records = sweep(scenario, params, strategies, out, scheduler=args.scheduler, workers=args.workers,
+                        resume=args.resume, progress=progress)  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.close()
+    if not args.quiet:
+        print((out / "sweep.md").read_text())
+        print(f"results in {out}")
+    return 1 if any(r["metrics"].get("status") != "ok" for r in records) else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pinavoid`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
@@ -158,6 +206,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _run(args)
         if args.command == "compare":
             return _compare(args)
+        if args.command == "sweep":
+            return _sweep(args)
         if args.command == "scenarios":
             for name in builtin_scenarios():
                 print(f"{name}: {load_scenario(name).config['description']}")

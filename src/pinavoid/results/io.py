@@ -16,13 +16,14 @@ from typing import Any
 from ..sim import Result
 
 
-def _clean(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
+    """``value`` with non-finite floats replaced by None (JSON has no NaN), recursively."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
+        return [json_safe(v) for v in value]
     return value
 
 
@@ -42,7 +43,7 @@ def write_run(result: Result, out_dir: str | Path, *, scene: Any = None, plots: 
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
-        (staging / "metrics.json").write_text(json.dumps(_clean(result.metrics()), indent=2) + "\n")
+        (staging / "metrics.json").write_text(json.dumps(json_safe(result.metrics()), indent=2) + "\n")
         result.save_npz(staging / "trajectory.npz")
         if plots:
             from .plots import save_plots

@@ -19,10 +19,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ..errors import SimulationDiverged
+from ..results.io import json_safe
+from ..results.plots import draw_configurations
 from ..scenarios import Scenario, build_simulation
 from ..sim import Result, Simulation
-from .io import _clean
-from .plots import draw_configurations
 
 #: columns of the comparison table: (metrics key, header, format)
 COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -142,7 +142,7 @@ def write_comparison(runs: Sequence[tuple[str, Simulation, Result]], out_dir: st
             rows.append(row)
             sub = staging / name
             sub.mkdir()
-            (sub / "metrics.json").write_text(json.dumps(_clean(row), indent=2) + "\n")
+            (sub / "metrics.json").write_text(json.dumps(json_safe(row), indent=2) + "\n")
             result.save_npz(sub / "trajectory.npz")
         title = f"{scenario.name}: strategies compared"
         (staging / "comparison.md").write_text(markdown_table(rows, title))
