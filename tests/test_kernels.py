@@ -75,7 +75,8 @@ def reference_control(state, Kp, Kv, Kn, friction, target, phi_dot, phi_ddot, ta
     tau_null = state.H @ N_bar @ (phi + dJ_bar @ dx)
     tau_obstacle = N_bar.T @ tau_o
     tau_bias = state.nle + friction * dq
-    return tau_task + tau_null + tau_obstacle + tau_bias, tau_task, tau_null, tau_obstacle, tau_bias, xc
+    en_dot = N_bar @ (phi_dot - dq)
+    return tau_task + tau_null + tau_obstacle + tau_bias, tau_task, tau_null, tau_obstacle, tau_bias, en_dot, xc
 
 
 @pytest.mark.parametrize("which", ["planar", "panda"])
@@ -89,7 +90,7 @@ def test_priority_torques_match_the_numpy_reference(robot, panda, rng, which):
     Kn, friction = rng.uniform(1, 50, n), rng.uniform(0, 1, n)
     target = (s.x + rng.normal(size=m) * 0.01, rng.normal(size=m), rng.normal(size=m))
     phi_dot, phi_ddot, tau_o = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n) * 10
-    terms, xc = np.empty((5, n)), np.empty(m)
+    terms, xc = np.empty((6, n)), np.empty(m)
     ok = kernels.priority_torques(s.H, s.H_inv, s.J, s.dJ, s.C, s.nle, s.dq, s.x, *target, Kp, Kv, Kn, friction,
                             phi_dot, phi_ddot, tau_o, terms, xc)  # fmt: skip
     assert ok
@@ -100,7 +101,7 @@ def test_priority_torques_match_the_numpy_reference(robot, panda, rng, which):
 
 def test_singular_task_is_reported(robot):
     s = RobotState(robot, "tip", "xy").update(np.zeros(robot.nv), np.zeros(robot.nv))  # stretched: J rank 1
-    terms, xc = np.empty((5, robot.nv)), np.empty(2)
+    terms, xc = np.empty((6, robot.nv)), np.empty(2)
     z = np.zeros(robot.nv)
     ok = kernels.priority_torques(s.H, s.H_inv, s.J, s.dJ, s.C, s.nle, s.dq, s.x, s.x, np.zeros(2), np.zeros(2),
                             np.ones(2), np.ones(2), z, z, z, z, z, terms, xc)  # fmt: skip

@@ -121,7 +121,8 @@ def priority_torques(
     terms: np.ndarray,
     xc: np.ndarray,
 ) -> bool:
-    """Eq. 15 with Eq. 12 and 13; fills ``terms`` (5, n) = (τ, τ_task, τ_null, τ_obstacle, τ_bias) and ``xc``.
+    """Eq. 15 with Eq. 12 and 13; fills ``terms`` (6, n) = (τ, τ_task, τ_null, τ_obstacle, τ_bias, ė_n) and ``xc``,
+    with ė_n = N̄(φ̇ − q̇) the null-space velocity error of Eq. 13.
 
     Uses H J̄ = JᵀΛ and N̄ᵀτ = τ − JᵀΛBᵀτ, N̄u = u − BΛJu with B = H⁻¹Jᵀ, Λ = (JB)⁻¹, so no n×n product is formed;
     J̄̇ẋ = ḂΛẋ + BΛ̇ẋ with Ḃ = H⁻¹(J̇ᵀ − ḢB), Λ̇ = −Λ(J̇B + JḂ)Λ and Ḣ = C + Cᵀ (C the Coriolis matrix).
@@ -172,6 +173,7 @@ def priority_torques(
         terms[2, k] = tau_null[k]
         terms[3, k] = tau_obs[k]
         terms[4, k] = bias
+        terms[5, k] = Nu[k]
         terms[0, k] = tau_task[k] + tau_null[k] + tau_obs[k] + bias
     return True
 
@@ -442,7 +444,7 @@ def warm_up() -> None:
     manipulability_terms(J6, J6, rows, before, z, 0.1)
     frame_jacobian_hessian(J6, before)
     priority_torques(e, e, e[:2], e[:2], e, z, z, z[:2], z[:2], z[:2], z[:2], z[:2], z[:2], z, z, z, z, z,
-                     np.empty((5, n)), np.empty(2))  # fmt: skip
+                     np.empty((6, n)), np.empty(2))  # fmt: skip
     points = np.zeros((1, 3))
     point_jacobians(np.asfortranarray(J6), points, np.ones((1, n)), np.zeros(1, dtype=np.int64))
     force_torques(np.zeros(1), points, np.zeros((1, 3, n)), 1.0, 0.2, 1.0)

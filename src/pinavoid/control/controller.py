@@ -38,6 +38,7 @@ class ControlOutput(NamedTuple):
         max_force: the largest ‖F_o,i‖ [N].
         max_speed: the largest desired critical-point speed ‖ẋ_o,i‖ [m/s] (velocity strategies).
         min_singular_value: smallest singular value inverted by a velocity strategy this step [-] (else nan).
+        en_dot: null-space velocity error ė_n = N̄(φ̇ − q̇) of Eq. 13 [rad/s], shape (nv,).
     """
 
     tau: np.ndarray
@@ -52,6 +53,7 @@ class ControlOutput(NamedTuple):
     max_force: float
     max_speed: float = 0.0
     min_singular_value: float = float("nan")
+    en_dot: np.ndarray | None = None
 
 
 class PriorityController:
@@ -97,8 +99,8 @@ class PriorityController:
     ) -> ControlOutput:
         """Torques for the updated ``state``, the target (x_d, ẋ_d, ẍ_d) and the step's distances.
 
-        ``out``, if given, is a (5, nv) array that receives (τ, τ_task, τ_null, τ_obstacle, τ_bias); the returned
-        arrays are then its rows.
+        ``out``, if given, is a (6, nv) array that receives (τ, τ_task, τ_null, τ_obstacle, τ_bias, ė_n); the
+        returned arrays are then its rows.
         """
         J, dq = state.J, state.dq
         crit = self.criterion
@@ -111,7 +113,7 @@ class PriorityController:
         terms = self.strategy.compute(state, query, target)
         phi_dot = grad + terms.phi_dot
         if out is None:
-            out = np.empty((5, state.nv))
+            out = np.empty((6, state.nv))
         xc_ddot = np.empty(state.m)
         ok = priority_torques(
             state.H, state.H_inv, J, state.dJ, state.C, state.nle, dq, state.x, target[0], target[1], target[2],
@@ -119,8 +121,8 @@ class PriorityController:
         )  # fmt: skip
         if not ok:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (task Jacobian lost rank)")
-        tau, tau_task, tau_null, tau_obstacle, tau_bias = out
+        tau, tau_task, tau_null, tau_obstacle, tau_bias, en_dot = out
         return ControlOutput(
             tau, tau_task, tau_null, tau_obstacle, tau_bias, xc_ddot, phi_dot, terms.forces, w, terms.max_force,
-            terms.max_speed, terms.min_singular_value,
+            terms.max_speed, terms.min_singular_value, en_dot,
         )  # fmt: skip

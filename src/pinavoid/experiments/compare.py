@@ -40,6 +40,7 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("max_avoid_speed_m_s", "max ‖ẋ_o‖ [m/s]", "{:.3f}"),
     ("min_singular_value", "min σ (J_F N or J_F)", "{:.4f}"),
     ("oscillation_index_per_s", "oscillation [1/s]", "{:.2f}"),
+    ("rms_null_velocity_error_rad_s", "rms ‖ė_n‖ near [rad/s]", "{:.3f}"),
     ("realtime_factor", "realtime ×", "{:.1f}"),
 )
 

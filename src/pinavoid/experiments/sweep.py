@@ -29,6 +29,7 @@ HEATMAPS = (
     ("min_clearance_m", "min clearance [m]", 1.0),
     ("max_tracking_error_m", "max tracking error [mm]", 1e3),
     ("oscillation_index_per_s", "oscillation index [1/s]", 1.0),
+    ("rms_null_velocity_error_rad_s", "rms null-space velocity error near obstacles [rad/s]", 1.0),
 )
 
 
@@ -221,7 +222,7 @@ def write_tables(records: Sequence[dict[str, Any]], params: Sequence[Param], out
     import csv
 
     keys = ["min_clearance_m", "contact_steps", "max_tracking_error_m", "rms_tracking_error_m",
-            "oscillation_index_per_s", "max_joint_speed_rad_s", "max_abs_torque_Nm", "max_force_N",
+            "oscillation_index_per_s", "rms_null_velocity_error_rad_s", "max_joint_speed_rad_s", "max_abs_torque_Nm", "max_force_N",
             "max_avoid_speed_m_s", "mean_manipulability", "status"]  # fmt: skip
     all_keys = list(dict.fromkeys(k for r in records for k in r["metrics"]))
     with (out_dir / "sweep.csv").open("w", newline="") as f:

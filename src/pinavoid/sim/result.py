@@ -31,8 +31,18 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "max_avoid_speed": ("()", "m/s"),
     "min_singular_value": ("()", "-"),
     "phi_dot": ("(nv,)", "rad/s"),
+    "null_velocity_error": ("(nv,)", "rad/s"),
     "kinetic_energy": ("()", "J"),
 }
+
+
+def _rms_near(en_dot: np.ndarray, n_critical: np.ndarray) -> float | None:
+    """RMS of ‖ė_n‖ over the steps with critical points (all steps if there are none) [rad/s]."""
+    if not en_dot.size:
+        return None
+    near = n_critical > 0
+    rows = en_dot[near] if np.any(near) else en_dot
+    return float(np.sqrt(np.mean(np.sum(rows**2, axis=1))))
 
 
 def _nanmin(values: np.ndarray) -> float | None:
@@ -132,6 +142,7 @@ class Result:
             "max_avoid_speed_m_s": fmax(a["max_avoid_speed"]),
             "min_singular_value": _nanmin(a["min_singular_value"]),
             "oscillation_index_per_s": oscillation_index(a["clearance"], a["n_critical"], float(meta["dt_s"])),
+            "rms_null_velocity_error_rad_s": _rms_near(a["null_velocity_error"], a["n_critical"]),
             "Kprox_m": meta.get("Kprox_m"),
         }
 

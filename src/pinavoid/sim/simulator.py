@@ -75,9 +75,9 @@ class Simulation:
         n, nv, m, P = self.steps, self.state.nv, self.state.m, self.distances.n_pairs
         shapes = {"(nv,)": (nv,), "(m,)": (m,), "(P,)": (P,), "()": ()}
         arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
-        # the controller writes its five torque terms straight into these rows
-        terms = np.full((n, 5, nv), np.nan)
-        for i, name in enumerate(("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias")):
+        # the controller writes its torque terms and ė_n straight into these rows
+        terms = np.full((n, 6, nv), np.nan)
+        for i, name in enumerate(("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")):
             arrays[name] = terms[:, i]
         # the target is known in advance: evaluate the whole path at once
         arrays["t"][:] = np.arange(n) * self.dt
