@@ -222,8 +222,8 @@ def write_tables(records: Sequence[dict[str, Any]], params: Sequence[Param], out
     import csv
 
     keys = ["min_clearance_m", "contact_steps", "max_tracking_error_m", "rms_tracking_error_m",
-            "oscillation_index_per_s", "rms_null_velocity_error_rad_s", "max_joint_speed_rad_s", "max_abs_torque_Nm", "max_force_N",
-            "max_avoid_speed_m_s", "mean_manipulability", "status"]  # fmt: skip
+            "oscillation_index_per_s", "rms_null_velocity_error_rad_s", "max_joint_speed_rad_s", "max_abs_torque_Nm",
+            "max_force_N", "max_avoid_speed_m_s", "mean_manipulability", "status"]  # fmt: skip
     all_keys = list(dict.fromkeys(k for r in records for k in r["metrics"]))
     with (out_dir / "sweep.csv").open("w", newline="") as f:
         writer = csv.writer(f, lineterminator="\n")
