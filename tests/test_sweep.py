@@ -83,3 +83,20 @@ def test_sweep_unknown_strategy_exit_2(tmp_path, capsys):
     assert main(["sweep", "paper-fig2", "--param", "control.Kn=1", "--strategies", "magic", "--out", str(out)]) == 2
     assert "unknown strategy magic" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_sweep_on_a_running_scheduler(tmp_path):
+    """--scheduler ADDRESS: the grid goes to an existing cluster (here one started on loopback for the test)."""
+    import logging
+
+    from distributed import LocalCluster
+
+    scene = write_scene(tmp_path, short(duration=0.2))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster:  # fmt: skip
+        out = tmp_path / "remote"
+        code = main(["sweep", str(scene), "--param", "control.Kn=10,20", "--scheduler", cluster.scheduler_address,
+                     "--out", str(out), "--quiet"])  # fmt: skip
+        assert code == 0
+        assert len(list((out / "points").glob("*.json"))) == 2
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
