@@ -123,3 +123,26 @@ def test_velocity_strategy_sums_points_and_moves_away(robot):
         assert np.all(np.einsum("kin,n,ki->k", query.jacobians, dq, query.normals) < 0.0)
     force = ForceStrategy(1000.0, 0.2).compute(state, query)
     assert np.all(force.phi_dot == 0.0)
+
+
+@pytest.mark.parametrize("method", ["mk", "pinv"])
+def test_resolved_rate_loop_on_its_own(method):
+    """Eq. 3 as a kinematic controller: integrate q̇ on the default scene without the criterion's help."""
+    from pinavoid import build_simulation, load_scenario
+
+    sim = build_simulation(load_scenario(), "none")  # reuse the scene's robot, obstacles and path
+    state, field, path = sim.state, sim.distances, sim.path
+    strategy = VelocityStrategy(method, Kprox=0.2, v_max=1.0, damping=0.05, inverse="pinv")
+    controller = ResolvedRateController(state, strategy, Kp=20.0, Km=0.1)
+    q, dt = sim.q0.copy(), 1e-3
+    clearance, error = [], []
+    for k in range(9000):
+        state.update(q, np.zeros(state.nv))
+        query = field.compute(state.data)
+        target = path(k * dt)
+        dq, _ = controller.velocity(state, target, query)
+        clearance.append(query.clearance)
+        error.append(np.linalg.norm(target[0] - state.x))
+        q = q + dt * dq
+    assert 0.0 < min(clearance) < 0.2  # the criterion drives the arm into K_prox; the strategy keeps it off
+    assert max(error) < 0.03
