@@ -95,6 +95,15 @@ BAD = [
     ("shape field", lambda t: t.replace("radius = 0.25              # [m]", "size = [1.0, 1.0, 1.0]"),
      "obstacles[0].radius: required for shape 'sphere'"),
     ("not toml", lambda t: t + "\n[[[", "not valid TOML"),
+    ("tuning length", lambda t: t + "\n[tuning.force]\nKp = [1.0, 2.0, 3.0]\n",
+     "tuning.force.Kp: expected a number or 2 numbers (one per task row), got 3"),
+    ("no step", lambda t: t.replace("duration = 0.3", "duration = 0.0004"),
+     "sim.duration: must be at least one control period (control.dt = 0.001 s)"),
+    ("task not reachable", lambda t: t.replace('task = "xy"  ', 'task = "xyz" ').replace(
+        "[[6.0, -1.5], [7.0, 0.5], [6.0, 2.5], [4.0, 3.5]]", "[[6.0, -1.5, 0.0]]"),
+     "robot.task: the task rows 'xyz' of frame 'tip' are not all controllable at q0 (J has rank 2 of 3)"),
+    ("base frame", lambda t: t.replace('task_frame = "tip"', 'task_frame = "universe"'),
+     "robot.task: the task rows 'xy' of frame 'universe' are not all controllable"),
 ]  # fmt: skip
 
 
@@ -169,3 +178,26 @@ def test_compare_rejects_unknown_strategies(tmp_path, capsys):
         capsys.readouterr().err
     )
     assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_output_folder_that_cannot_be_made_exits_2_before_running(tmp_path, capsys, command):
+    scene = write_scene(tmp_path, short())
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    for out, message in ((blocker, "exists and is not a folder"), (blocker / "sub", "is a file, so")):
+        assert main([command, str(scene), "--quiet", "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "scene.toml"]
+
+
+def test_planar_urdf_onto_a_folder_exits_2(tmp_path, capsys):
+    assert main(["planar-urdf", "3", "-o", str(tmp_path)]) == 2
+    assert "--output: " in capsys.readouterr().err
+
+
+def test_compare_runs_a_repeated_strategy_once(tmp_path):
+    scene = write_scene(tmp_path, short(duration=0.05))
+    out = tmp_path / "c"
+    assert main(["compare", str(scene), "--strategies", "none,none", "--out", str(out), "--quiet"]) == 0
+    assert (out / "comparison.md").read_text().count("| none |") == 1

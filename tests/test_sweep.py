@@ -14,7 +14,7 @@ from test_cli import short, write_scene
 def test_parse_param_checks_the_schema():
     assert parse_param("control.Kn=3,10,30").values == (3.0, 10.0, 30.0)
     assert parse_param("sim.substeps=1,2").values == (1, 2)
-    assert parse_param("control.strategy=force,none").values == ("force", "none")
+    assert parse_param("control.inverse=consistent,pinv").values == ("consistent", "pinv")
     with pytest.raises(ConfigError, match=r"control\.Kd: no such field in the scenario schema; control has: .*Kn"):
         parse_param("control.Kd=1,2")
     with pytest.raises(ConfigError, match=r"control\.Kn: expected a number or an array of numbers"):
@@ -25,12 +25,27 @@ def test_parse_param_checks_the_schema():
         parse_param("robot.q0=1")
     with pytest.raises(ConfigError, match="expected PATH=V1,V2"):
         parse_param("control.Kn")
+    with pytest.raises(ConfigError, match="chosen with --strategies"):
+        parse_param("control.strategy=none,force")
+    assert parse_param("tuning.force.Ks=100,200").values == (100.0, 200.0)
 
 
 def test_swept_control_value_wins_over_tuning():
     document = {"control": {"Kn": 30.0}, "tuning": {"velocity-mk": {"Kn": 100.0, "v_max": 2.0}}}
     apply_param(document, "control.Kn", 3.0)
     assert document == {"control": {"Kn": 3.0}, "tuning": {"velocity-mk": {"v_max": 2.0}}}
+    apply_param(document, "tuning.velocity-mk.v_max", 0.5)
+    assert document["tuning"]["velocity-mk"] == {"v_max": 0.5}
+
+
+def test_point_ids_are_exact_and_tied_to_the_scenario():
+    from pinavoid import load_scenario
+    from pinavoid.experiments.sweep import point_id, scenario_digest
+
+    assert point_id("force", {"control.Kp": 1000000.0}) != point_id("force", {"control.Kp": 1000001.0})
+    base = load_scenario()
+    assert scenario_digest(base) != scenario_digest(base.with_overrides(sim={"duration": 1.0}))
+    assert point_id("force", {"control.Kn": 3.0}, "a") != point_id("force", {"control.Kn": 3.0}, "b")
 
 
 def test_sweep_on_a_local_cluster_and_resume(tmp_path, capsys):
@@ -60,6 +75,27 @@ def test_sweep_on_a_local_cluster_and_resume(tmp_path, capsys):
     assert main([*args, "--resume"]) == 0
     assert all(p.stat().st_mtime_ns == t for p, t in kept.items())
     assert points[0].exists() and json.loads(points[1].read_text())["metrics"]["steps"] == 300
+
+
+def test_resume_does_not_reuse_points_of_an_edited_scenario(tmp_path):
+    out = tmp_path / "s"
+    first = write_scene(tmp_path, short(duration=0.05), "a.toml")
+    second = write_scene(tmp_path, short(duration=0.1), "b.toml")
+    base = ["--param", "control.Kn=10", "--workers", "1", "--out", str(out), "--quiet"]
+    assert main(["sweep", str(first), *base]) == 0
+    assert main(["sweep", str(second), *base, "--resume"]) == 0
+    records = [json.loads(p.read_text()) for p in (out / "points").glob("*.json")]
+    assert sorted(r["metrics"]["steps"] for r in records) == [50, 100]
+    with (out / "sweep.csv").open() as f:
+        assert [row["steps"] for row in csv.DictReader(f)] == ["100"]
+
+
+def test_sweep_unreachable_scheduler_exits_2(tmp_path, capsys):
+    out = tmp_path / "s"
+    args = ["sweep", "paper-fig2", "--param", "control.Kn=1", "--scheduler", "notanaddress::", "--out", str(out)]
+    assert main(args) == 2
+    assert "--scheduler: cannot connect to 'notanaddress::'" in capsys.readouterr().err
+    assert not out.exists()
 
 
 @pytest.mark.parametrize(

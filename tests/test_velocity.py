@@ -146,3 +146,21 @@ def test_resolved_rate_loop_on_its_own(method):
         q = q + dt * dq
     assert 0.0 < min(clearance) < 0.2  # the criterion drives the arm into K_prox; the strategy keeps it off
     assert max(error) < 0.03
+
+
+def test_resolved_rate_takes_the_strategy_inverse(robot):
+    from pinavoid.errors import ConfigError
+
+    state = RobotState(robot, "tip", "xy")
+    strategy = VelocityStrategy("mk", Kprox=0.2, v_max=1.0, damping=0.0, inverse="consistent")
+    assert ResolvedRateController(state, strategy).inverse == "consistent"
+    with pytest.raises(ConfigError, match=r"Eq\. 6 needs the same J#"):
+        ResolvedRateController(state, strategy, inverse="pinv")
+
+
+def test_control_overrides_apply_to_every_strategy():
+    from pinavoid import build_simulation, load_scenario
+
+    scenario = load_scenario().with_overrides(control={"Kn": 10.0})
+    assert build_simulation(scenario, "velocity-mk").controller.Kn[0] == 10.0  # [tuning.velocity-mk] Kn dropped
+    assert build_simulation(load_scenario(), "velocity-mk").controller.Kn[0] == 100.0

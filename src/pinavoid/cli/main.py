@@ -7,6 +7,7 @@ written in both cases; 2 bad input (nothing written).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -75,6 +76,19 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_out(path: Path, field: str = "--out", folder: bool = True) -> None:
+    """Fail before any work if ``path`` cannot be created as a folder (or, ``folder=False``, written as a file)."""
+    if path.exists() and path.is_dir() != folder:
+        raise ConfigError(field, f"{path} exists and is {'not a folder' if folder else 'a folder'}")
+    parent = path.parent if not path.exists() else path
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(field, f"{parent} is a file, so {path} cannot be created")
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(field, f"{parent} is not writable")
+
+
 def _run(args: argparse.Namespace) -> int:
     from ..results import write_run
 
@@ -82,6 +96,7 @@ def _run(args: argparse.Namespace) -> int:
     sim = build_simulation(scenario, args.strategy)
     strategy = sim.meta["strategy"]
     out = args.out or Path("runs") / f"{scenario.name}-{strategy}-{time.strftime('%Y%m%d-%H%M%S')}"
+    _check_out(out)
     bar = None
     progress = None
     if not args.quiet:
@@ -129,12 +144,13 @@ def _compare(args: argparse.Namespace) -> int:
     from ..experiments.compare import markdown_table, run_strategies, write_comparison
 
     scenario = load_scenario(args.scenario)
-    strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
+    strategies = list(dict.fromkeys(s.strip() for s in args.strategies.split(",") if s.strip()))
     unknown = [s for s in strategies if s not in STRATEGY_NAMES]
     if unknown or not strategies:
         raise ConfigError("--strategies", f"unknown strategy {', '.join(unknown) or '(none given)'}; "
                           f"allowed: {', '.join(STRATEGY_NAMES)}")  # fmt: skip
     out = args.out or Path("runs") / f"compare-{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    _check_out(out)
     bar = None
     progress = None
     if not args.quiet:
@@ -171,10 +187,11 @@ def _sweep(args: argparse.Namespace) -> int:
     paths = [p.path for p in params]
     if len(set(paths)) != len(paths):
         raise ConfigError("--param", f"a field is given twice: {', '.join(paths)}")
-    strategies = [s.strip() for s in (args.strategies or scenario.strategy).split(",") if s.strip()]
+    strategies = list(dict.fromkeys(s.strip() for s in (args.strategies or scenario.strategy).split(",") if s.strip()))
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
     out = args.out or Path("runs") / f"sweep-{scenario.name}"
+    _check_out(out)
     bar = None
     progress = None
     if not args.quiet:
@@ -214,6 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         if args.command == "planar-urdf":
             path = args.output or Path(f"planar{args.n}.urdf")
+            _check_out(path, "--output", folder=False)
             write_planar_urdf(
                 path, args.n, link_length=args.link_length, link_mass=args.link_mass,
                 link_radius=args.link_radius, tip_mass=args.tip_mass,
@@ -222,6 +240,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
     except PinavoidError as exc:
         print(f"pinavoid: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file that cannot be read or written
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"pinavoid: error: cannot access{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pinavoid: interrupted", file=sys.stderr)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..distance import DistanceQuery
+from ..errors import ConfigError
 from ..state import RobotState
 from ..strategies import NoAvoidance, VelocityStrategy, generalized_inverse
 from ..tasks import Manipulability
@@ -24,7 +25,8 @@ class ResolvedRateController:
         strategy: a :class:`~pinavoid.strategies.VelocityStrategy` or :class:`~pinavoid.strategies.NoAvoidance`.
         Kp: task position gain [1/s] (kinematic level: ẋ_e = ẋ_d + K_p e).
         Km: manipulability criterion scale (0: none).
-        inverse: J#, ``pinv`` (Moore–Penrose, the kinematic default) or ``consistent`` (J̄, needs H).
+        inverse: J#, ``pinv`` (Moore–Penrose) or ``consistent`` (J̄). Default: the velocity strategy's own
+            ``inverse`` (Eq. 6 needs the same J# in Eq. 3 and Eq. 5), ``pinv`` without one.
     """
 
     def __init__(
@@ -33,8 +35,15 @@ class ResolvedRateController:
         strategy: VelocityStrategy | NoAvoidance,
         Kp: float | np.ndarray = 10.0,
         Km: float = 0.0,
-        inverse: str = "pinv",
+        inverse: str | None = None,
     ) -> None:
+        own = getattr(strategy, "inverse", None)
+        if inverse is None:
+            inverse = own or "pinv"
+        elif own is not None and own != inverse:
+            raise ConfigError(
+                "inverse", f"{inverse!r} differs from the strategy's {own!r}; Eq. 6 needs the same J# in Eq. 3 and 5"
+            )
         self.strategy = strategy
         self.Kp = np.asarray(Kp, dtype=float)
         self.criterion = Manipulability(state, Km)

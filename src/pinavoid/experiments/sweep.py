@@ -3,7 +3,8 @@
 The grid runs on a ``dask.distributed`` cluster — by default a :class:`~distributed.LocalCluster` with one
 single-threaded worker process per core of this machine, on loopback, or any running scheduler given by
 address. Every finished point is written to ``points/<id>.json`` as soon as it completes, so an interrupted sweep
-keeps its results and ``resume=True`` skips the points already on disk.
+keeps its results and ``resume=True`` skips the points already on disk. A point's file name holds its strategy, its
+exact values and a hash of the whole scenario, so an edited scenario never reuses old points.
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ def parse_param(text: str) -> Param:
     path, raw = text.split("=", 1)
     path = path.strip()
     field = lookup(path)
+    if path == "control.strategy" or (path.startswith("tuning.") and path.endswith(".strategy")):
+        raise ConfigError("--param", "control.strategy is chosen with --strategies, not swept with --param")
     if path in ("name", "description") or path.startswith("obstacles") or field.kind in ("vector", "matrix"):
         raise ConfigError("--param", f"{path} cannot be swept; sweep scalar fields such as control.Kn or sim.duration")
     values = []
@@ -76,19 +79,28 @@ def _literal(kind: str, item: str) -> Any:
 
 
 def apply_param(document: dict[str, Any], path: str, value: Any) -> None:
-    """Set ``path`` in a scenario document; a ``control.*`` value then wins over every ``[tuning.*]`` entry."""
-    section, key = path.split(".", 1)
-    document.setdefault(section, {})[key] = value
-    if section == "control":
+    """Set the dotted ``path`` (``control.Kn``, ``tuning.force.Ks``) in a scenario document; a ``control.*`` value
+    then wins over every ``[tuning.*]`` entry of the same key."""
+    *parents, key = path.split(".")
+    node = document
+    for part in parents:
+        node = node.setdefault(part, {})
+    node[key] = value
+    if parents == ["control"]:
         for tuning in document.get("tuning", {}).values():
             tuning.pop(key, None)
 
 
-def point_id(strategy: str, values: dict[str, Any]) -> str:
-    """A stable file name for one grid point."""
-    label = "__".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items())
-    digest = hashlib.sha1(f"{strategy}|{label}".encode()).hexdigest()[:8]
-    return f"{strategy}__{label}__{digest}".replace("/", "_")
+def scenario_digest(scenario: Scenario) -> str:
+    """A short hash of the validated scenario, so results of an edited scenario are never reused."""
+    return hashlib.sha1(json.dumps(scenario.config, sort_keys=True, default=str).encode()).hexdigest()[:10]
+
+
+def point_id(strategy: str, values: dict[str, Any], scenario_hash: str = "") -> str:
+    """A stable file name for one grid point of one scenario (exact values: ``repr``, not a rounded format)."""
+    label = "__".join(f"{k}={v!r}" for k, v in values.items())
+    digest = hashlib.sha1(f"{scenario_hash}|{strategy}|{label}".encode()).hexdigest()[:10]
+    return f"{strategy}__{label}__{digest}".replace("/", "_").replace("'", "")
 
 
 def run_point(config: dict[str, Any], base_dir: str, strategy: str, values: dict[str, Any]) -> dict[str, Any]:
@@ -101,7 +113,7 @@ def run_point(config: dict[str, Any], base_dir: str, strategy: str, values: dict
         result = build_simulation(scenario, strategy).run()
     except SimulationDiverged as exc:
         result = exc.result
-    return {"strategy": strategy, "params": values, "metrics": json_safe(result.metrics())}
+    return {"strategy": strategy, "params": values, "scenario": scenario.name, "metrics": json_safe(result.metrics())}
 
 
 def grid(params: Sequence[Param], strategies: Sequence[str]) -> list[tuple[str, dict[str, Any]]]:
@@ -167,9 +179,9 @@ def sweep(
             apply_param(document, path, value)
         scenario_from_dict(document, base_dir=scenario.base_dir).control(strategy)
     out_dir = Path(out_dir)
-    (out_dir / "points").mkdir(parents=True, exist_ok=True)
     done = load_points(out_dir) if resume else {}
-    ids = [point_id(s, v) for s, v in points]
+    digest = scenario_digest(scenario)
+    ids = [point_id(s, v, digest) for s, v in points]
     todo = [(i, p) for i, p in zip(ids, points, strict=True) if i not in done]
     total, finished = len(points), len(points) - len(todo)
     if progress is not None:
@@ -185,7 +197,13 @@ def sweep(
                 n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                 host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
             )  # fmt: skip
-        client = Client(cluster if cluster is not None else scheduler)
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(scheduler, timeout=10)
+            except (OSError, ValueError, TypeError) as exc:
+                raise ConfigError("--scheduler", f"cannot connect to {scheduler!r}: {exc}") from None
+        (out_dir / "points").mkdir(parents=True, exist_ok=True)
         try:
             futures = {}
             for i, (strategy, values) in todo:
@@ -203,6 +221,7 @@ def sweep(
             client.close()
             if cluster is not None:
                 cluster.close()
+    (out_dir / "points").mkdir(parents=True, exist_ok=True)
     records = [done[i] for i in ids]
     write_tables(records, params, out_dir, scenario.name)
     write_heatmaps(records, params, strategies, out_dir, scenario.name)

@@ -75,12 +75,20 @@ class Scenario:
         return {**self.config["control"], **self.config["tuning"].get(name, {}), "strategy": name}
 
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
-        """A new validated scenario with some values replaced, e.g. ``with_overrides(control={"Kn": 10.0})``."""
+        """A new validated scenario with some values replaced, e.g. ``with_overrides(control={"Kn": 10.0})``.
+
+        A ``control`` value applies to every strategy: the same key is dropped from the ``[tuning.*]`` tables (as
+        ``pinavoid sweep`` does). ``tuning={"velocity-mk": {...}}`` replaces one strategy's table.
+        """
         document = copy.deepcopy(self.config)
         for section, values in sections.items():
             if section not in document or not isinstance(document[section], dict):
                 raise ConfigError(section, "not a table of the scenario")
             document[section].update(values)
+            if section == "control":
+                for tuning in document["tuning"].values():
+                    for key in values:
+                        tuning.pop(key, None)
         return scenario_from_dict(document, base_dir=self.base_dir, source=self.source)
 
 
@@ -123,12 +131,17 @@ def _check_consistency(config: dict[str, Any]) -> None:
             "path.waypoints",
             f"each waypoint needs {m} coordinates for task {config['robot']['task']!r}, got {width}",
         )
-    for key in ("Kp", "Kv"):
-        value = config["control"][key]
-        if isinstance(value, list) and len(value) != m:
-            raise ConfigError(
-                f"control.{key}", f"expected a number or {m} numbers (one per task row), got {len(value)}"
-            )
+    tables = [("control", config["control"])] + [(f"tuning.{n}", t) for n, t in config["tuning"].items()]
+    for where, table in tables:  # [control] and each strategy's merged overrides
+        for key in ("Kp", "Kv"):
+            value = table.get(key)
+            if isinstance(value, list) and len(value) != m:
+                raise ConfigError(f"{where}.{key}", f"expected a number or {m} numbers (one per task row), "
+                                  f"got {len(value)}")  # fmt: skip
+        dt = table.get("dt")
+        if dt is not None and config["sim"]["duration"] < dt:
+            raise ConfigError("sim.duration", f"must be at least one control period ({where}.dt = {dt:g} s), "
+                              f"got {config['sim']['duration']:g} s")  # fmt: skip
     names = set()
     for i, obstacle in enumerate(config["obstacles"]):
         where = f"obstacles[{i}]"
@@ -182,6 +195,14 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     )
     plant = Plant(robot, friction, sim["integrator"], sim["substeps"])
     start = state.update(q0, np.zeros(nv)).x.copy()
+    sigma = np.linalg.svd(state.J, compute_uv=False)
+    if not sigma[-1] > 1e-9 * max(sigma[0], 1e-300):
+        raise ConfigError(
+            "robot.task",
+            f"the task rows {robot_cfg['task']!r} of frame {robot_cfg['task_frame']!r} are not all controllable at "
+            f"q0 (J has rank {int(np.sum(sigma > 1e-9 * max(sigma[0], 1e-300)))} of {state.m}): a planar arm has "
+            "no z, a frame fixed to the base none, a stretched arm loses a row",
+        )
     path = SplinePath(start, np.array(cfg["path"]["waypoints"]), cfg["path"]["duration"])
     return Simulation(
         state,
