@@ -14,6 +14,9 @@ Pseudoinverses are damped least squares, A# = V diag(σ/(σ² + λ²)) Uᵀ with
 λ = 0 is the plain pseudoinverse. Singular values below 1e-9 σ_max are structural (e.g. the z row of a planar
 arm's J_F) and are neither inverted nor reported; the smallest other singular value of the inverted matrix
 ([J_F N] for Eq. 5, J_F for Eq. 7) is reported per step.
+
+At torque level the controller's φ̈ (Eq. 13) is the criterion's d∇p/dt only: the rate of Σφ̇_i, which switches
+with the critical points, is not fed forward, so the gain K_n alone makes the arm track it.
 """
 
 from __future__ import annotations
