@@ -41,6 +41,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<strategy>-<time>)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    run.add_argument("--view", action="store_true", help="show the run live in a browser (meshcat on 127.0.0.1)")
+    run.add_argument("--fast", action="store_true", help="with --view: as fast as possible, not in real time")
+    run.add_argument("--replay", action="store_true", help="also write replay.html, a standalone 3-D animation")
 
     compare = sub.add_parser("compare", help="run several strategies on one scene and write tables and overlays")
     compare.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="a built-in scenario or a TOML file")
@@ -64,6 +67,12 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--resume", action="store_true", help="skip the points already written in --out")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
 
+    still = sub.add_parser("snapshot", help="a PNG of the browser viewer at one instant of a run (headless Chromium)")
+    still.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="a built-in scenario or a TOML file")
+    still.add_argument("--strategy", help="override control.strategy")
+    still.add_argument("--time", type=float, default=None, help="instant to show [s] (default: the end of the run)")
+    still.add_argument("-o", "--output", type=Path, default=Path("viewer.png"), help="PNG to write")
+
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
     urdf = sub.add_parser("planar-urdf", help="write the URDF of an n-R planar arm (the paper's link parameters)")
@@ -78,15 +87,18 @@ def _parser() -> argparse.ArgumentParser:
 
 def _check_out(path: Path, field: str = "--out", folder: bool = True) -> None:
     """Fail before any work if ``path`` cannot be created as a folder (or, ``folder=False``, written as a file)."""
-    if path.exists() and path.is_dir() != folder:
-        raise ConfigError(field, f"{path} exists and is {'not a folder' if folder else 'a folder'}")
-    parent = path.parent if not path.exists() else path
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise ConfigError(field, f"{parent} is a file, so {path} cannot be created")
-    if not os.access(parent, os.W_OK):
-        raise ConfigError(field, f"{parent} is not writable")
+    if path.exists():
+        if path.is_dir() != folder:
+            raise ConfigError(field, f"{path} exists and is {'not a folder' if folder else 'a folder'}")
+        target = path
+    else:
+        target = path.parent
+        while not target.exists():
+            target = target.parent
+        if not target.is_dir():
+            raise ConfigError(field, f"{target} is a file, so {path} cannot be created")
+    if not os.access(target, os.W_OK):
+        raise ConfigError(field, f"{target} is not writable")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -108,8 +120,17 @@ def _run(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
     status = 0
+    server = None
+    observe = None
+    if args.view:
+        from ..viz import LiveView, MeshcatServer, SceneViewer
+
+        server = MeshcatServer().start()
+        print(f"viewer: {server.web_url}", file=sys.stderr, flush=True)
+        viewer = SceneViewer(sim, server.visualizer())
+        observe = LiveView(viewer, realtime=not args.fast)
     try:
-        result = sim.run(progress=progress)
+        result = sim.run(progress=progress, observe=observe)
     except SimulationDiverged as exc:
         result = exc.result
         status = 1
@@ -121,7 +142,15 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+        if server is not None:
+            server.stop()
     write_run(result, out, scene=sim, plots=not args.no_plots)
+    if args.replay:
+        from ..viz import write_replay
+
+        tmp = out / ".replay.html.tmp"
+        write_replay(sim, result, tmp)
+        tmp.replace(out / "replay.html")
     m = result.metrics()
     if status:
         print(f"pinavoid: error: {result.meta['error']}; partial results ({m['steps']} steps) in {out}",
@@ -215,6 +244,26 @@ def _sweep(args: argparse.Namespace) -> int:
     return 1 if any(r["metrics"].get("status") != "ok" for r in records) else 0
 
 
+def _snapshot(args: argparse.Namespace) -> int:
+    from ..viz import snapshot
+
+    scenario = load_scenario(args.scenario)
+    sim = build_simulation(scenario, args.strategy)
+    _check_out(args.output, "--output", folder=False)
+    duration = sim.steps * sim.dt
+    t = duration if args.time is None else args.time
+    if not 0.0 <= t <= duration:
+        raise ConfigError("--time", f"must be within the run, 0 to {duration:g} s, got {t:g}")
+    try:
+        result = sim.run()
+    except SimulationDiverged as exc:
+        result = exc.result
+    k = min(round(t / sim.dt), result.steps - 1)
+    snapshot(sim, result.q[k], k * sim.dt, args.output)
+    print(args.output)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pinavoid`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
@@ -225,6 +274,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _compare(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "snapshot":
+            return _snapshot(args)
         if args.command == "scenarios":
             for name in builtin_scenarios():
                 print(f"{name}: {load_scenario(name).config['description']}")

@@ -61,11 +61,17 @@ class Simulation:
         #: the steps completed before an interrupted :meth:`run` (``status = "interrupted"``), else None
         self.partial_result: Result | None = None
 
-    def run(self, progress: Callable[[int, int], None] | None = None, progress_every: int = 250) -> Result:
+    def run(
+        self,
+        progress: Callable[[int, int], None] | None = None,
+        progress_every: int = 250,
+        observe: Callable[[int, float, np.ndarray], None] | None = None,
+    ) -> Result:
         """Simulate and return the :class:`Result`.
 
         Args:
             progress: called as ``progress(done_steps, total_steps)`` every ``progress_every`` steps.
+            observe: called as ``observe(step, t, q)`` before every step (a live viewer; it must not modify ``q``).
 
         Raises:
             SimulationDiverged: on a non-finite state or torque, a kinetic energy above ``max_kinetic_energy``,
@@ -96,6 +102,8 @@ class Simulation:
         try:
             for k in range(n):
                 t = k * dt
+                if observe is not None:
+                    observe(k, t, q)
                 state.update(q, dq)
                 energy = state.kinetic_energy()
                 if not energy <= self.max_kinetic_energy:

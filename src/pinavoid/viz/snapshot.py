@@ -1,0 +1,49 @@
+"""Still images of the browser viewer, taken in headless Chromium (Debian's ``chromium``, driven by Playwright)."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..sim import Simulation
+from .scene import SceneViewer
+from .server import MeshcatServer, ViewerError
+
+#: Chromium flags for headless WebGL on machines without a GPU
+CHROMIUM_FLAGS = (
+    "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
+    "--disable-component-update", "--no-first-run", "--disable-sync",
+)  # fmt: skip
+
+
+def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: tuple[int, int] = (900, 650)) -> Path:
+    """Draw the scene at (``q``, ``t``) in a loopback meshcat server, photograph it in headless Chromium, stop both."""
+    executable = shutil.which("chromium")
+    if executable is None:
+        raise ViewerError("snapshot needs Debian's chromium (apt-get install chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        raise ViewerError("snapshot needs playwright (pip install playwright; no browser download)") from None
+    path = Path(path)
+    with MeshcatServer() as server, sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+        viewer = SceneViewer(sim, server.visualizer())
+        viewer.show(q, t)
+        context = p.chromium.launch_persistent_context(
+            profile, executable_path=executable, headless=True, args=list(CHROMIUM_FLAGS),
+            viewport={"width": size[0], "height": size[1]},
+        )  # fmt: skip
+        try:
+            page = context.new_page()
+            page.goto(server.web_url)
+            page.wait_for_function("() => typeof viewer !== 'undefined' && 'robot' in "
+                                   "viewer.scene_tree.find(['meshcat']).children", timeout=30000)  # fmt: skip
+            time.sleep(0.5)  # let the WebGL frame settle
+            page.screenshot(path=str(path))
+        finally:
+            context.close()
+    return path
