@@ -201,3 +201,20 @@ def test_compare_runs_a_repeated_strategy_once(tmp_path):
     out = tmp_path / "c"
     assert main(["compare", str(scene), "--strategies", "none,none", "--out", str(out), "--quiet"]) == 0
     assert (out / "comparison.md").read_text().count("| none |") == 1
+
+
+def test_plots_draw_every_obstacle_shape(tmp_path):
+    from pinavoid import build_simulation, scenario_from_dict
+    from pinavoid.results import write_run
+
+    document = tomllib.loads(short(duration=0.05))
+    document["obstacles"] = [
+        {"name": "b", "shape": "box", "position": [2.0, 2.0, 0.0], "size": [0.3, 0.2, 0.2], "rpy": [0.0, 0.0, 0.5]},
+        {"name": "c", "shape": "cylinder", "position": [3.0, 0.0, 0.0], "radius": 0.1, "length": 0.5},
+        {"name": "k", "shape": "capsule", "position": [1.0, 2.5, 0.0], "rpy": [0.0, 1.5708, 0.0],
+         "radius": 0.1, "length": 0.5},
+    ]  # fmt: skip
+    sim = build_simulation(scenario_from_dict(document))
+    written = write_run(sim.run(), tmp_path / "o", scene=sim)
+    assert (tmp_path / "o" / "configurations.png") in written
+    assert (tmp_path / "o" / "configurations.png").stat().st_size > 10_000

@@ -31,12 +31,17 @@ def _obstacle_patch(obstacle: Obstacle, **style: Any) -> patches.Patch:
         r, h = float(obstacle.radius or 0.0), float(obstacle.length or 0.0) / 2.0
         a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
         ring = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)], axis=1)
-        corners = np.vstack([[*ring, 0, 0, h], ring - [0, 0, h]])
+        corners = np.vstack([ring + np.array([0.0, 0.0, h]), ring - np.array([0.0, 0.0, h])])
         if obstacle.shape == "capsule":
             corners = np.vstack([corners, [[0, 0, h + r]], [[0, 0, -h - r]]])
     pts = (corners @ R.T)[:, :2] + [x, y]
     hull = _convex_hull(pts)
     return patches.Polygon(hull, closed=True, **style)
+
+
+def _turn(o: tuple, a: tuple, b: tuple) -> float:
+    """z of (a − o) × (b − o): > 0 for a left turn."""
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
 
 def _convex_hull(points: np.ndarray) -> np.ndarray:
@@ -47,7 +52,7 @@ def _convex_hull(points: np.ndarray) -> np.ndarray:
     def half(seq: list) -> list:
         out: list = []
         for p in seq:
-            while len(out) >= 2 and np.cross(np.subtract(out[-1], out[-2]), np.subtract(p, out[-2])) <= 0:
+            while len(out) >= 2 and _turn(out[-2], out[-1], p) <= 0:
                 out.pop()
             out.append(p)
         return out

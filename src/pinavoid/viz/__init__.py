@@ -3,8 +3,18 @@
 live updates during a run, and offline ``replay.html`` files (:func:`write_replay`). The simulator never imports
 this package; the viewer follows or replays a trajectory."""
 
-from .scene import LiveView, SceneViewer, write_replay
+from .scene import LiveView, SceneViewer, embed_replay, replay_html, write_replay
 from .server import MeshcatServer, ViewerError
 from .snapshot import CHROMIUM_FLAGS, snapshot
 
-__all__ = ["CHROMIUM_FLAGS", "LiveView", "MeshcatServer", "SceneViewer", "ViewerError", "snapshot", "write_replay"]
+__all__ = [
+    "CHROMIUM_FLAGS",
+    "LiveView",
+    "MeshcatServer",
+    "SceneViewer",
+    "ViewerError",
+    "embed_replay",
+    "replay_html",
+    "snapshot",
+    "write_replay",
+]

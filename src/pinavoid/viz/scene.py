@@ -211,14 +211,32 @@ class SceneViewer:
         return animation
 
 
-def write_replay(sim: Simulation, result: Result, path: str | Path, fps: float = 20.0) -> Path:
-    """Write ``replay.html``: a standalone meshcat page (no server, no network) animating ``result``."""
+def replay_html(sim: Simulation, result: Result, fps: float = 20.0) -> str:
+    """A standalone meshcat page (no server, no network) animating ``result``, as HTML text."""
     viewer = SceneViewer(sim)
     animation = viewer.record(result, fps)
     viewer.viewer.set_animation(animation, play=True, repetitions=0)
+    return viewer.viewer.static_html()
+
+
+def write_replay(sim: Simulation, result: Result, path: str | Path, fps: float = 20.0) -> Path:
+    """Write :func:`replay_html` to ``path`` (``replay.html``: open it by double-clicking)."""
     path = Path(path)
-    path.write_text(viewer.viewer.static_html())
+    path.write_text(replay_html(sim, result, fps))
     return path
+
+
+def embed_replay(sim: Simulation, result: Result, height: int = 420, fps: float = 10.0) -> Any:
+    """The replay inside a Jupyter cell (an ``<iframe srcdoc>``; ~1.5 MB in the notebook if its output is saved)."""
+    import html
+    import warnings
+
+    from IPython.display import HTML
+
+    page = html.escape(replay_html(sim, result, fps), quote=True)
+    with warnings.catch_warnings():  # IPython suggests IFrame, which cannot carry a srcdoc
+        warnings.simplefilter("ignore", UserWarning)
+        return HTML(f'<iframe srcdoc="{page}" style="width: 100%; height: {height}px; border: none"></iframe>')
 
 
 class _OfflineWindow:
