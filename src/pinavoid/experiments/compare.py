@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import SimulationDiverged
 from ..results.io import json_safe
-from ..results.plots import draw_configurations
+from ..results.plots import draw_configurations, plot_series
 from ..scenarios import Scenario, build_simulation
 from ..sim import Result, Simulation
 
@@ -94,20 +94,8 @@ def run_strategies(
 
 
 def _overlay(path: Path, runs: Sequence[tuple[str, Simulation, Result]], series: Callable[[Result], np.ndarray],
-             ylabel: str, title: str, hlines: Sequence[tuple[float, str]] = ()) -> None:  # fmt: skip
-    fig, ax = plt.subplots(figsize=(7.5, 3.8))
-    for name, _, result in runs:
-        ax.plot(result.arrays["t"], series(result), linewidth=1.0, label=name)
-    for value, label in hlines:
-        ax.axhline(value, color="k", linestyle="--", linewidth=0.8, label=label)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+             ylabel: str, title: str, hlines: tuple[tuple[float, str], ...] = ()) -> None:  # fmt: skip
+    plot_series(path, [(r.arrays["t"], series(r), name) for name, _, r in runs], ylabel, title, hlines)
 
 
 def save_comparison_plots(runs: Sequence[tuple[str, Simulation, Result]], folder: Path, title: str) -> None:

@@ -113,10 +113,11 @@ def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 
     plt.close(fig)
 
 
-def _series(path: Path, t: np.ndarray, ys: list[tuple[np.ndarray, str]], ylabel: str, title: str,
-            hlines: tuple[tuple[float, str], ...] = ()) -> None:  # fmt: skip
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    for y, label in ys:
+def plot_series(path: Path, curves: list[tuple[np.ndarray, np.ndarray, str]], ylabel: str, title: str,
+                hlines: tuple[tuple[float, str], ...] = ()) -> None:  # fmt: skip
+    """Curves ``(t [s], y, label)`` against time with optional horizontal reference lines, written to ``path``."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    for t, y, label in curves:
         ax.plot(t, y, linewidth=1.0, label=label)
     for value, label in hlines:
         ax.axhline(value, color="k", linestyle="--", linewidth=0.8, label=label)
@@ -124,8 +125,8 @@ def _series(path: Path, t: np.ndarray, ys: list[tuple[np.ndarray, str]], ylabel:
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    if len(ys) + len(hlines) > 1:
-        ax.legend(fontsize=7, ncol=min(5, len(ys) + len(hlines)))
+    if len(curves) + len(hlines) > 1:
+        ax.legend(fontsize=7, ncol=min(5, len(curves) + len(hlines)))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -140,14 +141,15 @@ def save_plots(result: Result, folder: str | Path, scene: Any = None) -> list[Pa
         plot_configurations(result, scene, folder / "configurations.png")
         written.append(folder / "configurations.png")
     name = f"{result.meta.get('scenario')} / {result.meta.get('strategy')}"
-    _series(folder / "tracking_error.png", t, [(result.tracking_error * 1e3, "‖x_d − x‖")], "tracking error [mm]",
-            f"Tracking error — {name}")  # fmt: skip
+    plot_series(folder / "tracking_error.png", [(t, result.tracking_error * 1e3, "‖x_d − x‖")],
+                "tracking error [mm]", f"Tracking error — {name}")  # fmt: skip
     kprox = result.meta.get("Kprox_m")
-    _series(folder / "clearance.png", t, [(a["clearance"], "min link–obstacle distance")], "clearance [m]",
-            f"Clearance — {name}", ((kprox, "K_prox"), (0.0, "contact")) if kprox else ((0.0, "contact"),))  # fmt: skip
-    _series(folder / "manipulability.png", t, [(a["manipulability"], "√det(J Jᵀ)")], "manipulability [-]",
-            f"Manipulability — {name}")  # fmt: skip
-    _series(folder / "torques.png", t, [(a["tau"][:, i], f"τ{i + 1}") for i in range(a["tau"].shape[1])],
-            "joint torque [N m]", f"Joint torques — {name}")  # fmt: skip
+    references = ((kprox, "K_prox"), (0.0, "contact")) if kprox else ((0.0, "contact"),)
+    plot_series(folder / "clearance.png", [(t, a["clearance"], "min link–obstacle distance")], "clearance [m]",
+                f"Clearance — {name}", references)  # fmt: skip
+    plot_series(folder / "manipulability.png", [(t, a["manipulability"], "√det(J Jᵀ)")], "manipulability [-]",
+                f"Manipulability — {name}")  # fmt: skip
+    plot_series(folder / "torques.png", [(t, a["tau"][:, i], f"τ{i + 1}") for i in range(a["tau"].shape[1])],
+                "joint torque [N m]", f"Joint torques — {name}")  # fmt: skip
     written += [folder / f for f in ("tracking_error.png", "clearance.png", "manipulability.png", "torques.png")]
     return written
