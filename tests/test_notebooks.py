@@ -1,4 +1,4 @@
-"""Every notebook executes headless and passes (nbclient, the venv's python3 kernel, matplotlib's Agg backend)."""
+"""Every notebook executes headless and passes (nbclient, the venv's python3 kernel, matplotlib's inline backend)."""
 
 from pathlib import Path
 
@@ -18,13 +18,16 @@ def test_the_four_notebooks_exist():
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs(path, monkeypatch):
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("MPLBACKEND", raising=False)  # Agg would drop the plots; the kernel's inline backend is headless
     notebook = nbformat.read(path, as_version=4)
     assert all(not cell.get("outputs") for cell in notebook.cells if cell.cell_type == "code")  # committed clean
     NotebookClient(notebook, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
                    ).execute()  # fmt: skip
+    # execute() raises CellExecutionError on the first failing cell; what ran must also have shown something
     outputs = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.outputs]
-    assert not [o for o in outputs if o.output_type == "error"]
+    assert any("image/png" in o.get("data", {}) for o in outputs)  # the plots are drawn
+    if path.stem.startswith(("01", "04")):
+        assert any("<iframe srcdoc=" in str(o.get("data", {}).get("text/html", "")) for o in outputs)  # the replay
     if path.stem.startswith("01"):
         text = "".join(str(o.get("data", {}).get("text/plain", "")) for o in outputs)
         assert "'min_clearance_m'" in text

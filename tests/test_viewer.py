@@ -146,6 +146,7 @@ def test_missing_mesh_names_the_file(tmp_path, capsys):
     scene = write_scene(tmp_path, short().replace('urdf = "planar10"', 'urdf = "meshy.urdf"'))
     assert main(["run", str(scene), "--quiet", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
     assert "meshes/link.stl" in err and "could not be found" in err
     assert not (tmp_path / "o").exists()
 
@@ -164,3 +165,78 @@ def test_snapshot_command(browser, tmp_path):
     assert red_pixels(out.read_bytes()) > 200
     bad = snap("--time", "9")
     assert bad.returncode == 2 and "--time: must be within the run" in bad.stderr
+
+
+def tetrahedron_stl(path):
+    """A valid binary STL (a 0.1 m tetrahedron)."""
+    import struct
+
+    v = [(0, 0, 0), (0.1, 0, 0), (0, 0.1, 0), (0, 0, 0.1)]
+    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    data = b"\0" * 80 + struct.pack("<I", len(faces))
+    for f in faces:
+        data += struct.pack("<3f", 0, 0, 0) + b"".join(struct.pack("<3f", *v[i]) for i in f) + b"\0\0"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+
+
+def test_mesh_relative_to_the_urdf_loads(tmp_path):
+    import coal
+
+    from pinavoid.model import Robot, planar_urdf
+
+    tetrahedron_stl(tmp_path / "meshes" / "link.stl")
+    urdf = tmp_path / "meshy.urdf"
+    urdf.write_text(planar_urdf(3).replace('<geometry><cylinder radius="0.05" length="1.0"/></geometry>',
+                                           '<geometry><mesh filename="meshes/link.stl"/></geometry>', 1))  # fmt: skip
+    robot = Robot(urdf)
+    assert isinstance(robot.visual_model.geometryObjects[0].geometry, coal.BVHModelBase)
+
+
+def run_view_and_signal(tmp_path, signum):
+    scene = write_scene(tmp_path, short(duration=6.0))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pinavoid", "run", str(scene), "--view", "--quiet", "--no-plots",
+         "--out", str(tmp_path / "out")], stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    port = None
+    deadline = time.monotonic() + 60
+    while port is None and time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        match = re.search(r"viewer: http://127\.0\.0\.1:(\d+)/static/", line)
+        port = int(match.group(1)) if match else None
+    assert port is not None
+    time.sleep(1.5)  # real-time pacing: the run is under way
+    proc.send_signal(signum)
+    proc.wait(timeout=30)
+    time.sleep(1.0)
+    with pytest.raises(OSError), socket.create_connection(("127.0.0.1", port), timeout=2):
+        pass
+    assert not [
+        p for p in psutil.process_iter(["cmdline"]) if "pinavoid.viz.server" in " ".join(p.info["cmdline"] or [])
+    ]
+    return proc.returncode
+
+
+@pytest.mark.parametrize("signum", [2, 15, 1], ids=["SIGINT", "SIGTERM", "SIGHUP"])
+def test_interrupted_live_view_leaves_no_server(tmp_path, signum):
+    code = run_view_and_signal(tmp_path, signum)
+    assert code == (130 if signum == 2 else 128 + signum)
+    if signum == 2:  # Ctrl-C keeps the steps done
+        assert (tmp_path / "out" / "metrics.json").exists()
+
+
+def test_server_exits_when_its_parent_is_killed(tmp_path):
+    script = ("from pinavoid.viz import MeshcatServer; import time; s = MeshcatServer().start(); "
+              "print(s.pid, flush=True); time.sleep(60)")  # fmt: skip
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    server_pid = int(parent.stdout.readline())
+    assert psutil.pid_exists(server_pid)
+    parent.kill()  # SIGKILL: no atexit, no finally
+    parent.wait()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and psutil.pid_exists(server_pid):
+        if psutil.Process(server_pid).status() == psutil.STATUS_ZOMBIE:
+            break
+        time.sleep(0.2)
+    assert not psutil.pid_exists(server_pid) or psutil.Process(server_pid).status() == psutil.STATUS_ZOMBIE

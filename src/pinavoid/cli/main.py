@@ -264,9 +264,19 @@ def _snapshot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _exit_on(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pinavoid`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
+    # SIGTERM / SIGHUP end the command like an exception, so a live viewer's server is stopped on the way out
+    import signal
+
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name) and signal.getsignal(getattr(signal, name)) in (signal.SIG_DFL, None):
+            signal.signal(getattr(signal, name), _exit_on)
     try:
         if args.command == "run":
             return _run(args)

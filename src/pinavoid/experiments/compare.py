@@ -12,11 +12,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from ..errors import SimulationDiverged
 from ..results.io import json_safe
@@ -109,14 +106,14 @@ def save_comparison_plots(runs: Sequence[tuple[str, Simulation, Result]], folder
              f"Manipulability — {title}")  # fmt: skip
     _overlay(folder / "torques.png", runs, lambda r: np.abs(r.arrays["tau"]).max(axis=1) if r.steps else r.arrays["t"],
              "max_i |τ_i| [N m]", f"Largest joint torque — {title}")  # fmt: skip
-    fig, axes = plt.subplots(1, len(runs), figsize=(4.2 * len(runs), 4.4), squeeze=False)
+    fig = Figure(figsize=(4.2 * len(runs), 4.4))
+    axes = fig.subplots(1, len(runs), squeeze=False)
     for ax, (name, sim, result) in zip(axes[0], runs, strict=True):
         draw_configurations(ax, result, sim, instants=10, colorbar=False)
         ax.set_title(name)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(folder / "configurations.png", dpi=100)
-    plt.close(fig)
 
 
 def write_comparison(runs: Sequence[tuple[str, Simulation, Result]], out_dir: str | Path, scenario: Scenario) -> Path:

@@ -267,18 +267,16 @@ def write_heatmaps(records: Sequence[dict[str, Any]], params: Sequence[Param], s
                    out_dir: Path, name: str) -> None:  # fmt: skip
     """One PNG per metric of :data:`HEATMAPS`: a heat map per strategy over the first two parameters (a line per
     strategy for a one-parameter sweep). Further parameters are fixed at their first value."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.figure import Figure
 
     if not params:
         return
     first = {p.path: p.values[0] for p in params[2:]}
     for key, label, scale in HEATMAPS:
         if len(params) == 1:
-            fig, ax = plt.subplots(figsize=(6, 3.8))
+            fig = Figure(figsize=(6, 3.8))
+            ax = fig.subplots()
             p = params[0]
             for strategy in strategies:
                 ys = [_metric(records, strategy, {p.path: v}, key, scale) for v in p.values]
@@ -290,7 +288,8 @@ def write_heatmaps(records: Sequence[dict[str, Any]], params: Sequence[Param], s
             ax.legend(fontsize=8)
         else:
             px, py = params[0], params[1]
-            fig, axes = plt.subplots(1, len(strategies), figsize=(4.4 * len(strategies), 3.9), squeeze=False)
+            fig = Figure(figsize=(4.4 * len(strategies), 3.9))
+            axes = fig.subplots(1, len(strategies), squeeze=False)
             for ax, strategy in zip(axes[0], strategies, strict=True):
                 grid_values = np.array([[_metric(records, strategy, {px.path: x, py.path: y, **first}, key, scale)
                                          for x in px.values] for y in py.values], dtype=float)  # fmt: skip
@@ -306,7 +305,6 @@ def write_heatmaps(records: Sequence[dict[str, Any]], params: Sequence[Param], s
         fig.suptitle(f"{name}: {label}")
         fig.tight_layout()
         fig.savefig(out_dir / f"sweep_{key}.png", dpi=100)
-        plt.close(fig)
 
 
 def _metric(records: Sequence[dict[str, Any]], strategy: str, where: dict[str, Any], key: str, scale: float) -> float:

@@ -101,7 +101,9 @@ class Robot:
         if not path.is_file():
             raise RobotModelError(f"{field}: URDF file {str(path)!r} does not exist")
         try:
-            model, collision_model, visual_model = pin.buildModelsFromUrdf(str(path), package_dirs or [])
+            # the URDF's own folder first, so meshes given relative to it load
+            dirs = [str(path.resolve().parent), *(package_dirs or [])]
+            model, collision_model, visual_model = pin.buildModelsFromUrdf(str(path), dirs)
         except Exception as exc:  # Pinocchio raises ValueError/RuntimeError with multi-line text
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise RobotModelError(f"{field}: cannot parse URDF {str(path)!r}: {first}") from None

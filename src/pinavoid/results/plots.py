@@ -1,5 +1,6 @@
 """Plots of a run: the configurations at successive instants (the paper's Fig. 2 view), tracking error,
-clearance, manipulability and joint torques. Matplotlib with the Agg backend; nothing is shown on screen."""
+clearance, manipulability and joint torques. Matplotlib figures written to files without pyplot, so importing this
+module never changes the backend a notebook or script uses."""
 
 from __future__ import annotations
 
@@ -7,12 +8,12 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import pinocchio as pin
 from matplotlib import patches
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
 
 from ..distance import Obstacle
 from ..sim import Result
@@ -88,13 +89,13 @@ def draw_configurations(ax: Any, result: Result, scene: Any, instants: int = 12,
             ax.plot(xd[:, 0], xd[:, 1], "k--", linewidth=1.2, label="desired path")
             ax.plot(result.x[:, 0], result.x[:, 1], color="#2e86c1", linewidth=1.0, label="task frame")
         index = np.unique(np.linspace(0, t.size - 1, instants).astype(int))
-        cmap = plt.get_cmap("viridis")
+        cmap = matplotlib.colormaps["viridis"]
         for n, k in enumerate(index):
             pts = _joint_positions(model, result.q[k], state.frame_id)
             color = cmap(n / max(len(index) - 1, 1))
             ax.plot(pts[:, 0], pts[:, 1], "-o", color=color, markersize=2.5, linewidth=1.4, alpha=0.85)
         if colorbar:
-            sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(t[index[0]], t[index[-1]]))
+            sm = ScalarMappable(cmap=cmap, norm=Normalize(t[index[0]], t[index[-1]]))
             ax.figure.colorbar(sm, ax=ax, label="time [s]")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
@@ -104,19 +105,20 @@ def draw_configurations(ax: Any, result: Result, scene: Any, instants: int = 12,
 
 def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 12) -> None:
     """The Fig. 2 view of one run, written to ``path``."""
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig = Figure(figsize=(7, 6))
+    ax = fig.subplots()
     draw_configurations(ax, result, scene, instants)
     ax.set_title(f"{result.meta.get('scenario')} — strategy {result.meta.get('strategy')}")
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_series(path: Path, curves: list[tuple[np.ndarray, np.ndarray, str]], ylabel: str, title: str,
                 hlines: tuple[tuple[float, str], ...] = ()) -> None:  # fmt: skip
     """Curves ``(t [s], y, label)`` against time with optional horizontal reference lines, written to ``path``."""
-    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    fig = Figure(figsize=(7.5, 3.8))
+    ax = fig.subplots()
     for t, y, label in curves:
         ax.plot(t, y, linewidth=1.0, label=label)
     for value, label in hlines:
@@ -129,7 +131,6 @@ def plot_series(path: Path, curves: list[tuple[np.ndarray, np.ndarray, str]], yl
         ax.legend(fontsize=7, ncol=min(5, len(curves) + len(hlines)))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def save_plots(result: Result, folder: str | Path, scene: Any = None) -> list[Path]:

@@ -92,6 +92,7 @@ class SceneViewer:
         self.viz.initViewer(viewer=self.viewer)
         self.viz.loadViewerModel(rootNodeName="robot")
         self.pairs = sim.distances.pairs
+        self._shown: dict[str, np.ndarray] = {}
         self._draw_static()
         self.frame_camera()
 
@@ -175,10 +176,14 @@ class SceneViewer:
         return target[0], query, forces
 
     def show(self, q: np.ndarray, t: float = 0.0) -> None:
-        """Draw the scene at configuration ``q`` and time ``t`` [s] (critical points and forces recomputed)."""
+        """Draw the scene at configuration ``q`` and time ``t`` [s] (critical points and forces recomputed); only
+        the transforms that changed since the last call are sent."""
         target, query, forces = self._instant(q, t)
         for path, transform in self._frame(q, target, query, forces).items():
-            self.viewer[path].set_transform(transform)
+            last = self._shown.get(path)
+            if last is None or not np.array_equal(last, transform):
+                self.viewer[path].set_transform(transform)
+                self._shown[path] = transform
 
     def record(self, result: Result, fps: float = 20.0) -> meshcat.animation.Animation:
         """The run as a meshcat animation.
@@ -321,14 +326,25 @@ class LiveView:
         self._next = 0.0
         self._start: float | None = None
         self.frames = 0
+        #: set when the viewer stopped answering; the run then continues without it
+        self.failed = False
 
     def __call__(self, step: int, t: float, q: np.ndarray) -> None:
-        if t + 1e-12 < self._next:
+        if self.failed or t + 1e-12 < self._next:
             return
         if self._start is None:
             self._start = self._clock() - t
         self._next = t + self.period
-        self.viewer.show(q, t)
+        if self.realtime and self._clock() - (self._start + t) > self.period:
+            return  # behind the wall clock: skip this frame rather than fall further behind
+        try:
+            self.viewer.show(q, t)
+        except Exception as exc:  # the server went away (zmq.Again after the socket timeout) or broke
+            import sys
+
+            self.failed = True
+            print(f"pinavoid: warning: live view stopped ({type(exc).__name__}); the run goes on", file=sys.stderr)
+            return
         self.frames += 1
         if self.realtime:
             ahead = self._start + t - self._clock()

@@ -2,9 +2,9 @@
 
 meshcat 0.3.2 binds its ZeroMQ socket to 127.0.0.1 but its web file server to every interface, and its server
 process outlives a killed parent. :class:`MeshcatServer` runs meshcat's own bridge with the file server bound to
-loopback (``python -m pinavoid.viz.server``), in a new process group, and stops that group on :meth:`stop`,
-on exit of the context manager, and at interpreter exit. A busy port moves to the next free one (meshcat's own
-search).
+loopback (``python -m pinavoid.viz.server PARENT_PID``), in a new process group, and stops that group on
+:meth:`stop`, on exit of the context manager and at interpreter exit; the server also exits by itself as soon as
+its parent process is gone (SIGTERM, SIGHUP, SIGKILL). A busy port moves to the next free one (meshcat's search).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from typing import Any
 
 from ..errors import PinavoidError
 
@@ -39,36 +40,60 @@ class MeshcatServer:
         self.process: subprocess.Popen | None = None
         self.zmq_url = ""
         self.web_url = ""
+        self._registered = False
+        self._errors: Any = None
 
     @property
     def pid(self) -> int | None:
         return None if self.process is None else self.process.pid
 
     def start(self, timeout: float = 20.0) -> MeshcatServer:
-        """Start the server and wait until it prints its addresses."""
+        """Start the server and wait (at most ``timeout`` [s]) until it prints its addresses.
+
+        The server watches this process: it exits by itself when its parent dies, even by SIGKILL.
+        """
+        import queue
+        import tempfile
+        import threading
+
+        errors = tempfile.TemporaryFile()  # noqa: SIM115 (the server's stderr for its whole life; closed in stop())
+        self._errors = errors
         self.process = subprocess.Popen(
-            [sys.executable, "-u", "-m", "pinavoid.viz.server"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+            [sys.executable, "-u", "-m", "pinavoid.viz.server", str(os.getpid())],
+            stdout=subprocess.PIPE, stderr=errors, stdin=subprocess.DEVNULL, start_new_session=True,
         )  # fmt: skip
-        atexit.register(self.stop)
+        if not self._registered:
+            atexit.register(self.stop)
+            self._registered = True
+        lines: queue.Queue[str] = queue.Queue()
+
+        def read(stream) -> None:  # type: ignore[no-untyped-def]
+            for raw in iter(stream.readline, b""):
+                lines.put(raw.decode(errors="replace").strip())
+
+        threading.Thread(target=read, args=(self.process.stdout,), daemon=True).start()
         deadline = time.monotonic() + timeout
-        stdout = self.process.stdout
-        while stdout is not None and not (self.zmq_url and self.web_url):
-            if time.monotonic() > deadline or self.process.poll() is not None:
-                stderr = self.process.stderr
-                err = stderr.read().decode(errors="replace") if stderr and self.process.poll() is not None else ""
-                self.stop()
-                raise ViewerError(f"the meshcat server did not start: {err.strip().splitlines()[-1:] or 'timeout'}")
-            line = stdout.readline().decode(errors="replace").strip()
+        while not (self.zmq_url and self.web_url):
+            try:
+                line = lines.get(timeout=max(0.01, min(0.5, deadline - time.monotonic())))
+            except queue.Empty:
+                line = ""
             if line.startswith("zmq_url="):
                 self.zmq_url = line.split("=", 1)[1]
             elif line.startswith("web_url="):
                 self.web_url = line.split("=", 1)[1]
+            elif time.monotonic() > deadline or self.process.poll() is not None:
+                self.stop()
+                errors.seek(0)
+                tail = errors.read().decode(errors="replace").strip().splitlines()[-1:] or ["no answer in time"]
+                raise ViewerError(f"the meshcat server did not start: {tail[0]}")
         return self
 
     def stop(self) -> None:
         """Stop the server's whole process group (idempotent)."""
         process, self.process = self.process, None
+        if self._errors is not None and process is not None and process.poll() is not None:
+            self._errors.close()
         if process is None or process.poll() is not None:
             return
         try:
@@ -80,15 +105,20 @@ class MeshcatServer:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait(timeout=5)
 
-    def visualizer(self):  # type: ignore[no-untyped-def]
-        """A ``meshcat.Visualizer`` connected to this server (without meshcat's print of the URL)."""
+    def visualizer(self, timeout: float = 10.0):  # type: ignore[no-untyped-def]
+        """A ``meshcat.Visualizer`` connected to this server (without meshcat's print of the URL). A command the
+        server does not answer within ``timeout`` [s] raises ``zmq.Again`` instead of blocking forever."""
         import contextlib
         import io
 
         import meshcat
+        import zmq
 
         with contextlib.redirect_stdout(io.StringIO()):
-            return meshcat.Visualizer(zmq_url=self.zmq_url)
+            vis = meshcat.Visualizer(zmq_url=self.zmq_url)
+        vis.window.zmq_socket.setsockopt(zmq.RCVTIMEO, int(timeout * 1000))
+        vis.window.zmq_socket.setsockopt(zmq.LINGER, 0)
+        return vis
 
     def __enter__(self) -> MeshcatServer:
         return self.start() if self.process is None else self
@@ -108,6 +138,16 @@ def main() -> None:
             app.listen = lambda port, **kwargs: listen(port, address=LOOPBACK, **kwargs)
             return app
 
+    parent = int(sys.argv[1]) if len(sys.argv) > 1 else None
+    if parent is not None:
+        import threading
+
+        def watch() -> None:  # the parent died (even by SIGKILL): we were re-parented, stop
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(0)
+
+        threading.Thread(target=watch, daemon=True).start()
     bridge = LoopbackBridge(host=LOOPBACK)
     print(f"zmq_url={bridge.zmq_url}")
     print(f"web_url={bridge.web_url}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import tempfile
 import time
@@ -30,7 +31,11 @@ def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: t
     except ImportError:
         raise ViewerError("snapshot needs playwright (pip install playwright; no browser download)") from None
     path = Path(path)
-    with MeshcatServer() as server, sync_playwright() as p, tempfile.TemporaryDirectory() as profile:
+    with (
+        MeshcatServer() as server,
+        sync_playwright() as p,
+        tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile,
+    ):
         viewer = SceneViewer(sim, server.visualizer())
         viewer.show(q, t)
         context = p.chromium.launch_persistent_context(
@@ -45,5 +50,6 @@ def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: t
             time.sleep(0.5)  # let the WebGL frame settle
             page.screenshot(path=str(path))
         finally:
-            context.close()
+            with contextlib.suppress(Exception):  # the browser is already gone (e.g. after Ctrl-C)
+                context.close()
     return path
