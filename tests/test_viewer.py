@@ -206,7 +206,7 @@ def run_view_and_signal(tmp_path, signum):
         match = re.search(r"viewer: http://127\.0\.0\.1:(\d+)/static/", line)
         port = int(match.group(1)) if match else None
     assert port is not None
-    time.sleep(1.5)  # real-time pacing: the run is under way
+    time.sleep(3.0)  # real-time pacing: the run is under way (the kernels are loaded within ~1 s)
     proc.send_signal(signum)
     proc.wait(timeout=30)
     time.sleep(1.0)
