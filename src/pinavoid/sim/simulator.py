@@ -136,14 +136,15 @@ class Simulation:
             exc.result = self._result({name: a[: exc.step].copy() for name, a in arrays.items()}, start, "diverged",
                                       str(exc))  # fmt: skip
             raise
-        except (KeyboardInterrupt, SystemError) as exc:
-            # a Ctrl-C that lands inside a compiled kernel surfaces as a SystemError chained to the interrupt
-            if isinstance(exc, SystemError) and not isinstance(exc.__context__, KeyboardInterrupt):
+        except (KeyboardInterrupt, SystemExit, SystemError) as exc:
+            # a signal that lands inside a compiled kernel surfaces as a SystemError chained to the interrupt
+            cause = exc.__context__ if isinstance(exc, SystemError) else exc
+            if not isinstance(cause, (KeyboardInterrupt, SystemExit)):
                 raise
             # rows 0..k-1 are complete; keep them for the caller before letting the interrupt through
             self.partial_result = self._result({name: a[:k].copy() for name, a in arrays.items()}, start,
                                                "interrupted", f"interrupted at t = {k * dt:.4f} s")  # fmt: skip
-            raise KeyboardInterrupt from None
+            raise cause from None
         if progress is not None:
             progress(n, n)
         return self._result(arrays, start, "ok", None)
