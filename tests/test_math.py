@@ -5,7 +5,7 @@ import pinocchio as pin
 import pytest
 
 from conftest import random_state
-from pinavoid.control import consistent_inverse, consistent_inverse_rate, consistent_inverse_rate_times
+from pinavoid.control import consistent_inverse, consistent_inverse_rate
 from pinavoid.distance import point_jacobians
 from pinavoid.linalg import small_inverse
 from pinavoid.state import RobotState, read_kinematic_hessian
@@ -75,10 +75,6 @@ def test_consistent_inverse_rate(robot, rng):
     analytic = consistent_inverse_rate(s.J, s.dJ, s.H_inv, s.dH, Lam)
     numeric = (jbar(q + EPS * dq) - jbar(q - EPS * dq)) / (2 * EPS)
     np.testing.assert_allclose(analytic, numeric, atol=1e-6 * np.abs(numeric).max())
-    v = rng.normal(size=2)
-    np.testing.assert_allclose(
-        consistent_inverse_rate_times(s.J, s.dJ, s.H_inv, s.dH, Lam, s.H_inv @ s.J.T, v), analytic @ v, atol=1e-12
-    )
 
 
 def test_manipulability_gradient_and_rate(robot, rng):

@@ -14,12 +14,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-import numpy as np
-
 from .. import __version__
 from ..errors import ConfigError, PinavoidError, SimulationDiverged
 from ..model import write_planar_urdf
-from ..scenarios import DEFAULT_SCENARIO, STRATEGY_NAMES, build_simulation, builtin_scenarios, load_scenario
+from ..scenarios import (
+    DEFAULT_SCENARIO,
+    STRATEGY_NAMES,
+    build_simulation,
+    builtin_scenarios,
+    check_strategies,
+    load_scenario,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -170,14 +175,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from ..experiments.compare import markdown_table, run_strategies, write_comparison
+    from ..experiments.compare import run_strategies, write_comparison
 
     scenario = load_scenario(args.scenario)
-    strategies = list(dict.fromkeys(s.strip() for s in args.strategies.split(",") if s.strip()))
-    unknown = [s for s in strategies if s not in STRATEGY_NAMES]
-    if unknown or not strategies:
-        raise ConfigError("--strategies", f"unknown strategy {', '.join(unknown) or '(none given)'}; "
-                          f"allowed: {', '.join(STRATEGY_NAMES)}")  # fmt: skip
+    strategies = check_strategies(args.strategies)
     out = args.out or Path("runs") / f"compare-{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     _check_out(out)
     bar = None
@@ -202,8 +203,7 @@ def _compare(args: argparse.Namespace) -> int:
             bar.close()
     write_comparison(runs, out, scenario)
     if not args.quiet:
-        rows = [{**r.metrics(), "Kn": float(np.atleast_1d(scenario.control(n)["Kn"])[0])} for n, _, r in runs]
-        print(markdown_table(rows, f"{scenario.name}: strategies compared"))
+        print((out / "comparison.md").read_text())  # the table just written, not computed a second time
         print(f"results in {out}")
     return 1 if any(r.meta.get("status") != "ok" for _, _, r in runs) else 0
 
@@ -216,7 +216,7 @@ def _sweep(args: argparse.Namespace) -> int:
     paths = [p.path for p in params]
     if len(set(paths)) != len(paths):
         raise ConfigError("--param", f"a field is given twice: {', '.join(paths)}")
-    strategies = list(dict.fromkeys(s.strip() for s in (args.strategies or scenario.strategy).split(",") if s.strip()))
+    strategies = check_strategies(args.strategies or scenario.strategy)
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", f"must be >= 1, got {args.workers}")
     out = args.out or Path("runs") / f"sweep-{scenario.name}"

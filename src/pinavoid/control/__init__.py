@@ -5,7 +5,6 @@ kinematic-level resolved-rate controller of Eq. 3 for the velocity strategies.""
 from .consistent import (
     consistent_inverse,
     consistent_inverse_rate,
-    consistent_inverse_rate_times,
     null_space_projector,
 )
 from .controller import ControlOutput, PriorityController
@@ -17,6 +16,5 @@ __all__ = [
     "ResolvedRateController",
     "consistent_inverse",
     "consistent_inverse_rate",
-    "consistent_inverse_rate_times",
     "null_space_projector",
 ]

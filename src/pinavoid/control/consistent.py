@@ -41,21 +41,3 @@ def consistent_inverse_rate(
 def null_space_projector(J: np.ndarray, J_inv: np.ndarray) -> np.ndarray:
     """N = I − J# J for a generalized inverse J# of J, shape (nv, nv)."""
     return np.eye(J.shape[1]) - J_inv @ J
-
-
-def consistent_inverse_rate_times(
-    J: np.ndarray,
-    dJ: np.ndarray,
-    H_inv: np.ndarray,
-    dH: np.ndarray,
-    Lam: np.ndarray,
-    B: np.ndarray,
-    v: np.ndarray,
-) -> np.ndarray:
-    """J̄̇ v without forming J̄̇ (matrix–vector products only), shape (nv,); same arguments as
-    :func:`consistent_inverse_rate` with ``B`` = H⁻¹Jᵀ required and ``v`` of shape (m,)."""
-    y = Lam @ v
-    By = B @ y
-    dBy = H_inv @ (y @ dJ - dH @ By)  # Ḃ Λ v
-    dLam_v = -Lam @ (dJ @ By + J @ dBy)  # Λ̇ v
-    return dBy + B @ dLam_v

@@ -22,7 +22,7 @@ from typing import Any
 
 from ..errors import ConfigError, SimulationDiverged
 from ..results.io import json_safe
-from ..scenarios import STRATEGY_NAMES, Scenario, build_simulation, lookup, scenario_from_dict
+from ..scenarios import Scenario, build_simulation, check_strategies, lookup, scenario_from_dict
 from ..scenarios.schema import check_field
 
 #: metrics drawn as heat maps: (metrics key, label, scale to the plotted unit)
@@ -168,10 +168,7 @@ def sweep(
     Returns:
         The records of every point of the grid, in grid order.
     """
-    unknown = [s for s in strategies if s not in STRATEGY_NAMES]
-    if unknown or not strategies:
-        raise ConfigError("--strategies", f"unknown strategy {', '.join(unknown) or '(none given)'}; "
-                          f"allowed: {', '.join(STRATEGY_NAMES)}")  # fmt: skip
+    strategies = check_strategies(strategies)
     points = grid(params, strategies)
     for strategy, values in points:  # validate every point before starting any worker
         document = copy.deepcopy(scenario.config)

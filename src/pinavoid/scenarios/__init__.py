@@ -10,7 +10,7 @@ from .loader import (
     load_scenario,
     scenario_from_dict,
 )
-from .schema import SCHEMA, STRATEGY_NAMES, Field, Table, lookup, validate
+from .schema import SCHEMA, STRATEGY_NAMES, Field, Table, check_strategies, lookup, validate
 
 __all__ = [
     "DEFAULT_SCENARIO",
@@ -21,6 +21,7 @@ __all__ = [
     "Table",
     "build_simulation",
     "builtin_scenarios",
+    "check_strategies",
     "load_scenario",
     "lookup",
     "scenario_from_dict",

@@ -7,6 +7,7 @@ in, or raises :class:`~pinavoid.errors.ConfigError` naming the dotted field and 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -188,6 +189,18 @@ def lookup(path: str) -> Field:
 
 
 STRATEGY_NAMES = ("force", "velocity-mk", "velocity-pinv", "none")
+
+
+def check_strategies(names: Sequence[str] | str, field: str = "--strategies") -> list[str]:
+    """Strategy names (a list, or comma-separated text) without repeats, in order; every one must be known."""
+    items = names.split(",") if isinstance(names, str) else names
+    strategies = list(dict.fromkeys(n.strip() for n in items if n.strip()))
+    unknown = [n for n in strategies if n not in STRATEGY_NAMES]
+    if unknown or not strategies:
+        raise ConfigError(field, f"unknown strategy {', '.join(unknown) or '(none given)'}; "
+                          f"allowed: {', '.join(STRATEGY_NAMES)}")  # fmt: skip
+    return strategies
+
 
 CONTROL = Table(
     {
