@@ -1,5 +1,5 @@
 """Controllers: the priority-task torque controller (Eq. 11/15), one pure composition of the task term, the
-null-space term, the strategy's term and the bias torques, all returned in a :class:`ControlOutput`; and the
+null-space terms, the torque terms and the bias torques, all returned in a :class:`ControlOutput`; and the
 kinematic-level resolved-rate controller of Eq. 3 for the velocity strategies."""
 
 from .consistent import (
@@ -7,10 +7,11 @@ from .consistent import (
     consistent_inverse_rate,
     null_space_projector,
 )
-from .controller import ControlOutput, PriorityController
+from .controller import DAMPED, ControlOutput, PriorityController
 from .resolved_rate import ResolvedRateController
 
 __all__ = [
+    "DAMPED",
     "ControlOutput",
     "PriorityController",
     "ResolvedRateController",

@@ -1,25 +1,34 @@
-"""The priority-task torque controller of Eq. 15 (Eq. 11 when the strategy gives no τ_o):
+"""The priority-task torque controller of Eq. 15 (Eq. 11 when no term gives a τ_o):
 
     τ = H(J̄(ẍ_c − J̇q̇) + N̄(φ + J̄̇ẋ)) + N̄ᵀτ_o + h + g + B_v q̇
 
-with ẍ_c from Eq. 12, φ = φ̈ + K_n N̄(φ̇ − q̇) from Eq. 13, φ̇ = ∇p (Eq. 17) plus the strategy's φ̇ (Eq. 14),
-and τ_o = Σ J_F,iᵀ F_o,i (Eq. 16).
+with ẍ_c from the task (Eq. 12), φ = φ̈ + K_n N̄(φ̇ − q̇) from Eq. 13, φ̇ the sum of the null-space terms
+(manipulability, Eq. 17; posture; joint range; a velocity strategy's Eq. 14) and τ_o the sum of the torque terms
+(obstacle and self-collision forces, Eq. 16; joint limits). One pure composition: every term is returned.
 
-The algebra runs in the compiled kernel :func:`pinavoid._kernels.priority_torques`; the tests check it against
-the NumPy formulas of :mod:`pinavoid.control.consistent` (J̄, N̄, J̄̇).
+The algebra runs in the compiled kernel :func:`pinavoid.control._kernels.priority_torques`; the tests check it
+against the NumPy formulas of :mod:`pinavoid.control.consistent` (J̄, N̄, J̄̇).
+
+The controller holds no simulator state: :meth:`PriorityController.compute` takes the time, the updated robot
+state and the step's distances, and works the same in pinavoid's simulator and in a real robot's control loop.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
 
-from .._kernels import priority_torques
-from ..distance import DistanceQuery
+from ..distance import Proximity
+from ..errors import ConfigError
 from ..state import RobotState
-from ..strategies import Strategy
-from ..tasks import Manipulability, TaskSpacePD
+from ..tasks import Target, Task, TaskTerms
+from ..terms import DIAGNOSTICS, NullSpaceTerm, StepContext, TermOutput, TorqueTerm
+from ._kernels import priority_torques
+
+#: kernel status of a step whose task-space inertia was damped
+DAMPED = 2
 
 
 class ControlOutput(NamedTuple):
@@ -29,16 +38,15 @@ class ControlOutput(NamedTuple):
         tau: total joint torque τ [N m], shape (nv,): the sum of the four terms below.
         tau_task: H J̄ (ẍ_c − J̇q̇) [N m], shape (nv,).
         tau_null: H N̄ (φ + J̄̇ẋ) [N m], shape (nv,).
-        tau_obstacle: N̄ᵀτ_o [N m], shape (nv,).
+        tau_obstacle: N̄ᵀτ_o, τ_o the sum of the torque terms [N m], shape (nv,).
         tau_bias: h + g + B_v q̇ (Coriolis/centrifugal, gravity, modelled viscous friction) [N m], shape (nv,).
-        xc_ddot: commanded task acceleration ẍ_c [m/s²], shape (m,).
-        phi_dot: desired null-space velocity φ̇ [rad/s], shape (nv,).
-        forces: artificial forces F_o,i [N], shape (k, 3).
-        manipulability: √det(J Jᵀ) [-] (the criterion without its scale K_m).
-        max_force: the largest ‖F_o,i‖ [N].
-        max_speed: the largest desired critical-point speed ‖ẋ_o,i‖ [m/s] (velocity strategies).
-        min_singular_value: smallest singular value inverted by a velocity strategy this step [-] (else nan).
         en_dot: null-space velocity error ė_n = N̄(φ̇ − q̇) of Eq. 13 [rad/s], shape (nv,).
+        phi_dot: desired null-space velocity φ̇, the sum of the null-space terms [rad/s], shape (nv,).
+        task: the task's quantities at this step (error, J, ẍ_c, ...).
+        terms: each term's output by name (``value`` is its φ̇ or its τ_o before the projection N̄ᵀ).
+        forces: artificial force on each critical point [N], shape (k, 3) (zero where no force term acts).
+        diagnostics: the terms' diagnostics combined (:data:`~pinavoid.terms.DIAGNOSTICS`), plus
+            ``manipulability`` √det(J Jᵀ) [-] and ``task_damped`` (1.0 when the task-space inertia was damped).
     """
 
     tau: np.ndarray
@@ -46,83 +54,132 @@ class ControlOutput(NamedTuple):
     tau_null: np.ndarray
     tau_obstacle: np.ndarray
     tau_bias: np.ndarray
-    xc_ddot: np.ndarray
+    en_dot: np.ndarray
     phi_dot: np.ndarray
+    task: TaskTerms
+    terms: dict[str, TermOutput]
     forces: np.ndarray
-    manipulability: float
-    max_force: float
-    max_speed: float = 0.0
-    min_singular_value: float = float("nan")
-    en_dot: np.ndarray | None = None
+    diagnostics: dict[str, float]
+
+    @property
+    def xc_ddot(self) -> np.ndarray:
+        """Commanded task acceleration ẍ_c of Eq. 12, shape (m,)."""
+        return self.task.xc
+
+
+def _combine(outputs: Sequence[TermOutput]) -> dict[str, float]:
+    combined: dict[str, float] = {}
+    for output in outputs:
+        for key, value in output.diagnostics.items():
+            how = DIAGNOSTICS.get(key, ("", "max"))[1]
+            old = combined.get(key)
+            if old is None or not np.isfinite(old):
+                combined[key] = value
+            elif np.isfinite(value):
+                combined[key] = min(old, value) if how == "min" else max(old, value)
+    return combined
 
 
 class PriorityController:
-    """Eq. 15: task-space PD in the range of J̄, null-space velocity control in N̄, strategy terms on top.
+    """Eq. 15: the task's PD law in the range of J̄, null-space velocity control in N̄, torque terms through N̄ᵀ.
 
     Args:
-        state: the state the controller reads (its task frame and rows define J).
-        task: the task-space law (Eq. 12).
-        strategy: the obstacle-avoidance strategy.
+        task: the main task (Eq. 12) with its reference (``task_reference``).
+        null_terms: the terms whose φ̇ are summed (Eq. 13, 14, 17).
+        torque_terms: the terms whose τ_o are summed (Eq. 15, 16).
         Kn: null-space gain K_n [1/s], scalar or one per joint.
-        Km: scale of the manipulability criterion [-] (0 disables the criterion).
         friction: modelled viscous friction B_v [N m s/rad], scalar or one per joint.
+        reference: the task's reference x_d(t) (a callable returning a :class:`~pinavoid.tasks.Target`), used when
+            :meth:`compute` is given no target.
+        singular: relative threshold ε of the damped task-space inertia [-] (see the kernel; 0: never damped).
     """
 
     def __init__(
         self,
-        state: RobotState,
-        task: TaskSpacePD,
-        strategy: Strategy,
+        task: Task,
+        null_terms: Sequence[NullSpaceTerm] = (),
+        torque_terms: Sequence[TorqueTerm] = (),
         *,
         Kn: float | np.ndarray,
-        Km: float,
         friction: float | np.ndarray = 0.0,
+        reference: Callable[[float], Target] | None = None,
+        singular: float = 1e-6,
     ) -> None:
+        names = [term.name for term in (*null_terms, *torque_terms)]
+        if len(set(names)) != len(names):
+            raise ConfigError("control", f"controller terms need unique names, got {names}")
+        nv = task.model.nv
         self.task = task
-        self.strategy = strategy
-        self.Kn = np.asarray(Kn, dtype=float)
-        self.criterion = Manipulability(state, Km)
-        self.friction = np.asarray(friction, dtype=float)
-        # per-row / per-joint copies of the gains for the compiled kernel
-        self._Kp = np.array(np.broadcast_to(task.Kp, (state.m,)), dtype=float)  # writable copy
-        self._Kv = np.array(np.broadcast_to(task.Kv, (state.m,)), dtype=float)  # writable copy
-        self._Kn = np.array(np.broadcast_to(self.Kn, (state.nv,)), dtype=float)  # writable copy
-        self._friction = np.array(np.broadcast_to(self.friction, (state.nv,)), dtype=float)  # writable copy
-        self._zero = np.zeros(state.nv)
+        self.null_terms = tuple(null_terms)
+        self.torque_terms = tuple(torque_terms)
+        self.reference = reference
+        self.singular = float(singular)
+        # per-joint copies of the gains for the compiled kernel
+        self._Kn = np.array(np.broadcast_to(np.asarray(Kn, dtype=float), (nv,)), dtype=float)  # writable copy
+        self._friction = np.array(np.broadcast_to(np.asarray(friction, dtype=float), (nv,)), dtype=float)
+        self._zero = np.zeros(nv)
+
+    @property
+    def Kn(self) -> np.ndarray:
+        """K_n per joint [1/s], shape (nv,)."""
+        return self._Kn
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        return tuple(term.name for term in (*self.null_terms, *self.torque_terms))
 
     def compute(
         self,
+        t: float,
         state: RobotState,
-        target: tuple[np.ndarray, np.ndarray, np.ndarray],
-        query: DistanceQuery,
+        proximity: Proximity,
+        target: Target | None = None,
         out: np.ndarray | None = None,
     ) -> ControlOutput:
-        """Torques for the updated ``state``, the target (x_d, ẋ_d, ẍ_d) and the step's distances.
+        """Torques at time ``t`` [s] for the updated ``state`` and the step's ``proximity``.
 
-        ``out``, if given, is a (6, nv) array that receives (τ, τ_task, τ_null, τ_obstacle, τ_bias, ė_n); the
-        returned arrays are then its rows.
+        ``target`` is the task's reference at ``t`` (default: ``reference(t)``). ``out``, if given, is a (6, nv)
+        array that receives (τ, τ_task, τ_null, τ_obstacle, τ_bias, ė_n); the returned arrays are then its rows.
+
+        Raises:
+            numpy.linalg.LinAlgError: if JH⁻¹Jᵀ is zero or not finite (a task frame no joint moves).
         """
-        J, dq = state.J, state.dq
-        crit = self.criterion
-        if crit.Km > 0.0:
-            p, grad, grad_rate = crit.gradient_and_rate(state)
-            w = p / crit.Km
-        else:  # criterion off: no gradient to track, manipulability still reported
-            grad = grad_rate = self._zero
-            w = float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
-        terms = self.strategy.compute(state, query, target)
-        phi_dot = grad + terms.phi_dot
+        if target is None:
+            if self.reference is None:
+                raise ConfigError("target", "the controller has no reference: pass the step's target")
+            target = self.reference(t)
+        task = self.task.update(state, target)
+        ctx = StepContext(t, state, proximity, target, task)
+        outputs: dict[str, TermOutput] = {}
+        phi_dot = phi_ddot = None
+        for term in self.null_terms:
+            result = outputs[term.name] = term.compute(ctx)
+            phi_dot = result.value if phi_dot is None else phi_dot + result.value
+            if result.rate is not None:
+                phi_ddot = result.rate if phi_ddot is None else phi_ddot + result.rate
+        tau_o = None
+        forces = np.zeros((proximity.n_points, 3))
+        for term in self.torque_terms:
+            result = outputs[term.name] = term.compute(ctx)
+            tau_o = result.value if tau_o is None else tau_o + result.value
+            if result.forces is not None and result.points is not None and len(result.points):
+                forces[result.points] = result.forces
+        phi_dot = self._zero if phi_dot is None else phi_dot
+        phi_ddot = self._zero if phi_ddot is None else phi_ddot
+        tau_o = self._zero if tau_o is None else tau_o
         if out is None:
             out = np.empty((6, state.nv))
-        xc_ddot = np.empty(state.m)
-        ok = priority_torques(
-            state.H, state.H_inv, J, state.dJ, state.C, state.nle, dq, state.x, target[0], target[1], target[2],
-            self._Kp, self._Kv, self._Kn, self._friction, phi_dot, grad_rate, terms.tau_o, out, xc_ddot,
+        status = priority_torques(
+            state.H, state.H_inv, task.J, task.dJ, state.C, state.nle, state.dq, task.dx, task.a, self._Kn,
+            self._friction, phi_dot, phi_ddot, tau_o, out, self.singular,
         )  # fmt: skip
-        if not ok:
-            raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (task Jacobian lost rank)")
+        if not status:
+            raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
+        diagnostics = _combine(list(outputs.values()))
+        if "manipulability" not in diagnostics:
+            J = task.J
+            diagnostics["manipulability"] = float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+        diagnostics["task_damped"] = 1.0 if status == DAMPED else 0.0
         tau, tau_task, tau_null, tau_obstacle, tau_bias, en_dot = out
-        return ControlOutput(
-            tau, tau_task, tau_null, tau_obstacle, tau_bias, xc_ddot, phi_dot, terms.forces, w, terms.max_force,
-            terms.max_speed, terms.min_singular_value, en_dot,
-        )  # fmt: skip
+        return ControlOutput(tau, tau_task, tau_null, tau_obstacle, tau_bias, en_dot, phi_dot, task, outputs, forces,
+                             diagnostics)  # fmt: skip

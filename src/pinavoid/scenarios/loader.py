@@ -11,13 +11,26 @@ from typing import Any
 import numpy as np
 
 from ..control import PriorityController
-from ..distance import SHAPE_FIELDS, Obstacle, ObstacleDistances
+from ..distance import OBSTACLE, SELF, SHAPES, Distances, Obstacle, make_obstacle
 from ..errors import ConfigError
-from ..model import Robot, parse_task, resolve_urdf
+from ..limits import JointLimitTorque
+from ..model import Robot, get_example_robot, load_example_robot, resolve_urdf
 from ..sim import Plant, Simulation
 from ..state import RobotState
 from ..strategies import STRATEGIES
-from ..tasks import SplinePath, TaskSpacePD
+from ..tasks import (
+    JointRange,
+    Manipulability,
+    OrientationPath,
+    PoseTask,
+    PoseTrajectory,
+    PositionTask,
+    Posture,
+    SplinePath,
+    Task,
+    task_rows,
+)
+from ..terms import NullSpaceTerm, TorqueTerm
 from .schema import STRATEGY_NAMES, validate
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
@@ -53,18 +66,14 @@ class Scenario:
 
     @property
     def obstacles(self) -> tuple[Obstacle, ...]:
-        return tuple(
-            Obstacle(
-                name=o["name"],
-                shape=o["shape"],
-                position=tuple(o["position"]),
-                rpy=tuple(o["rpy"]),
-                radius=o["radius"],
-                length=o["length"],
-                size=tuple(o["size"]) if o["size"] is not None else None,
-            )
-            for o in self.config["obstacles"]
-        )
+        """The obstacles, one shape class each (mesh files resolved against :attr:`base_dir`)."""
+        return tuple(make_obstacle(o, self.base_dir, f"obstacles[{i}]") for i, o in enumerate(self.config["obstacles"]))
+
+    @property
+    def task(self) -> str:
+        """``robot.task`` with its default: ``xy`` for a URDF, ``xyz`` for an example-robot-data model."""
+        task = self.config["robot"]["task"]
+        return task if task is not None else ("xyz" if self.config["robot"]["model"] else "xy")
 
     def control(self, strategy: str | None = None) -> dict[str, Any]:
         """The ``[control]`` values a run of ``strategy`` (default: ``control.strategy``) uses: ``[control]``
@@ -123,14 +132,32 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
 
 def _check_consistency(config: dict[str, Any]) -> None:
     """Checks across fields that need no robot model."""
-    rows = parse_task(config["robot"]["task"])
-    m = len(rows)
+    robot = config["robot"]
+    if (robot["urdf"] is None) == (robot["model"] is None):
+        raise ConfigError("robot", "give exactly one of robot.urdf (a URDF file, a shipped name or planarN) and "
+                          "robot.model (an example-robot-data robot, see `pinavoid robots`)")  # fmt: skip
+    if robot["urdf"] is not None:
+        for key in ("task_frame", "q0"):
+            if robot[key] is None:
+                raise ConfigError(f"robot.{key}", "missing required field (a URDF robot has no default)")
+    elif robot["srdf"] is not None or robot["package_dirs"] is not None:
+        raise ConfigError("robot.srdf" if robot["srdf"] is not None else "robot.package_dirs",
+                          "only for robot.urdf: a robot.model comes with its SRDF and meshes")  # fmt: skip
+    task = robot["task"] if robot["task"] is not None else ("xyz" if robot["model"] else "xy")
+    rows = task_rows(task)
+    p = sum(1 for r in rows if r < 3)
     width = len(config["path"]["waypoints"][0])
-    if width != m:
-        raise ConfigError(
-            "path.waypoints",
-            f"each waypoint needs {m} coordinates for task {config['robot']['task']!r}, got {width}",
-        )
+    if width != p:
+        raise ConfigError("path.waypoints",
+                          f"each waypoint needs {p} coordinates for task {task!r} (its position rows), got {width}")  # fmt: skip
+    orientations = config["path"]["orientations"]
+    if orientations is not None:
+        if task != "pose":
+            raise ConfigError("path.orientations", f"only for task = 'pose', the task is {task!r}")
+        if len(orientations) != len(config["path"]["waypoints"]):
+            raise ConfigError("path.orientations", f"needs one [roll, pitch, yaw] per waypoint: "
+                              f"{len(config['path']['waypoints'])} waypoints, {len(orientations)} orientations")  # fmt: skip
+    m = len(rows)
     tables = [("control", config["control"])] + [(f"tuning.{n}", t) for n, t in config["tuning"].items()]
     for where, table in tables:  # [control] and each strategy's merged overrides
         for key in ("Kp", "Kv"):
@@ -148,16 +175,17 @@ def _check_consistency(config: dict[str, Any]) -> None:
         if obstacle["name"] in names:
             raise ConfigError(f"{where}.name", f"duplicate obstacle name {obstacle['name']!r}")
         names.add(obstacle["name"])
-        needed = SHAPE_FIELDS[obstacle["shape"]]
-        for key in ("radius", "length", "size"):
-            if key in needed and obstacle[key] is None:
-                raise ConfigError(
-                    f"{where}.{key}", f"required for shape {obstacle['shape']!r} (needs {', '.join(needed)})"
-                )
-            if key not in needed and obstacle[key] is not None:
-                raise ConfigError(
-                    f"{where}.{key}", f"not used by shape {obstacle['shape']!r} (it takes {', '.join(needed)})"
-                )
+        cls = SHAPES[obstacle["shape"]]
+        for key, value in obstacle.items():
+            if key in ("name", "shape"):
+                continue
+            if value is not None and key not in cls.fields:
+                raise ConfigError(f"{where}.{key}", f"not used by shape {obstacle['shape']!r} (it takes "
+                                  f"{', '.join(cls.fields)})")  # fmt: skip
+        for key in cls.required:
+            if obstacle.get(key) is None:
+                raise ConfigError(f"{where}.{key}", f"required for shape {obstacle['shape']!r} (needs "
+                                  f"{', '.join(cls.required)})")  # fmt: skip
 
 
 def _per_joint(value: float | list[float], nv: int, field: str) -> np.ndarray:
@@ -168,51 +196,130 @@ def _per_joint(value: float | list[float], nv: int, field: str) -> np.ndarray:
     return np.full(nv, float(value))
 
 
+def build_robot(scenario: Scenario) -> Robot:
+    """The scenario's robot: an example-robot-data ``model`` or a ``urdf`` (with its SRDF and package folders)."""
+    cfg = scenario.config["robot"]
+    q0 = cfg["q0"]
+    if cfg["model"] is not None:
+        get_example_robot(cfg["model"])  # unknown names: the list of those that work
+        return load_example_robot(cfg["model"], locked_joints=cfg["locked_joints"], collision=cfg["collision"],
+                                  gravity=cfg["gravity"], capsules=cfg["capsules"])  # fmt: skip
+    base = scenario.base_dir
+    urdf = resolve_urdf(cfg["urdf"], base)
+    dirs = [str(d if Path(d).is_absolute() else base / d) for d in (cfg["package_dirs"] or [])]
+    srdf = None
+    if cfg["srdf"] is not None:
+        srdf = Path(cfg["srdf"]) if Path(cfg["srdf"]).is_absolute() else base / cfg["srdf"]
+        if not srdf.is_file():
+            raise ConfigError("robot.srdf", f"SRDF file {str(srdf)!r} not found")
+    return Robot(urdf, gravity=cfg["gravity"], capsules=cfg["capsules"], package_dirs=dirs, srdf=srdf,
+                 locked_joints=cfg["locked_joints"] or (), lock_reference=q0 if isinstance(q0, str) else None,
+                 collision=cfg["collision"])  # fmt: skip
+
+
+def initial_configuration(scenario: Scenario, robot: Robot) -> np.ndarray:
+    """q0 [rad], shape (nv,): the list given, an SRDF configuration by name, or a model's default; inside the
+    joint limits."""
+    cfg = scenario.config["robot"]
+    q0 = cfg["q0"]
+    if q0 is None:  # only for a model (checked by the schema)
+        return robot.check_configuration(get_example_robot(cfg["model"]).default_q0(robot))
+    if isinstance(q0, str):
+        if q0 not in robot.reference_configurations:
+            names = ", ".join(sorted(robot.reference_configurations)) or "none (no SRDF)"
+            raise ConfigError("robot.q0", f"unknown SRDF configuration {q0!r}; the robot has: {names}")
+        return robot.check_configuration(robot.reference_configurations[q0])
+    q = np.array(q0, dtype=float)
+    if q.size != robot.nv:
+        raise ConfigError("robot.q0", f"expected {robot.nv} joint positions for {robot.name} (nv = {robot.nv}, "
+                          f"joints {', '.join(robot.joint_names)}), got {q.size}")  # fmt: skip
+    return robot.check_configuration(q)
+
+
+def build_task(scenario: Scenario, robot: Robot, control: dict[str, Any]) -> Task:
+    """The main task of ``robot.task`` on ``robot.task_frame`` (a model's default frame when not given)."""
+    cfg = scenario.config["robot"]
+    frame = cfg["task_frame"] or get_example_robot(cfg["model"]).task_frame
+    if scenario.task == "pose":
+        if robot.nv < 6:
+            raise ConfigError("robot.task", f"'pose' needs at least 6 joints, {robot.name} has {robot.nv} left "
+                              "(after robot.locked_joints); use position axes such as 'xyz'")  # fmt: skip
+        return PoseTask(robot, frame, control["Kp"], control["Kv"])
+    return PositionTask(robot, frame, scenario.task, control["Kp"], control["Kv"])
+
+
+def build_reference(scenario: Scenario, task: Task, q0: np.ndarray) -> SplinePath | PoseTrajectory:
+    """The task's reference from ``[path]``, starting at the task frame's pose at q0."""
+    path = scenario.config["path"]
+    start = task.placement(q0)
+    positions = SplinePath(start.translation[task.position_rows], np.array(path["waypoints"]), path["duration"])
+    if not isinstance(task, PoseTask):
+        return positions
+    import pinocchio as pin
+
+    if path["orientations"] is None:  # hold the orientation at q0
+        rotations = np.repeat(start.rotation[None], len(path["waypoints"]), axis=0)
+    else:
+        rotations = np.array([pin.rpy.rpyToMatrix(*map(float, rpy)) for rpy in path["orientations"]])
+    return PoseTrajectory(positions, OrientationPath(start.rotation, rotations, path["duration"]))
+
+
+def build_terms(robot: Robot, task: Task, control: dict[str, Any], q0: np.ndarray,
+                kinds: list[int]) -> tuple[list[NullSpaceTerm], list[TorqueTerm]]:  # fmt: skip
+    """The null-space and torque terms the ``[control]`` values switch on, then the strategy's."""
+    null_terms: list[NullSpaceTerm] = []
+    torque_terms: list[TorqueTerm] = []
+    if control["Km"] > 0.0:
+        null_terms.append(Manipulability(task, control["Km"]))
+    posture = _per_joint(control["K_posture"], robot.nv, "control.K_posture")
+    if np.any(posture > 0.0):
+        null_terms.append(Posture(q0, posture))
+    if control["K_range"] > 0.0:
+        null_terms.append(JointRange(robot.lower, robot.upper, control["K_range"]))
+    if control["K_limits"] > 0.0:
+        torque_terms.append(JointLimitTorque(robot.lower, robot.upper, control["K_limits"], control["limit_margin"]))
+    for term in STRATEGIES[control["strategy"]].terms(control, kinds):
+        (null_terms if isinstance(term, NullSpaceTerm) else torque_terms).append(term)  # type: ignore[arg-type]
+    return null_terms, torque_terms
+
+
 def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulation:
     """Everything a run needs, built from ``scenario`` (with ``strategy`` overriding ``control.strategy``)."""
     cfg = scenario.config
     robot_cfg, sim = cfg["robot"], cfg["sim"]
     control = scenario.control(strategy)
-    urdf = resolve_urdf(robot_cfg["urdf"], scenario.base_dir)
-    robot = Robot(urdf, gravity=robot_cfg["gravity"], capsules=robot_cfg["capsules"])
+    robot = build_robot(scenario)
     nv = robot.nv
-    q0 = np.array(robot_cfg["q0"])
-    if q0.size != nv:
-        raise ConfigError("robot.q0", f"expected {nv} joint positions for {urdf.name} (nv = {nv}), got {q0.size}")
-    state = RobotState(robot, robot_cfg["task_frame"], robot_cfg["task"])
+    q0 = initial_configuration(scenario, robot)
+    state = RobotState(robot)
     friction = _per_joint(robot_cfg["friction"], nv, "robot.friction")
     Kn = _per_joint(control["Kn"], nv, "control.Kn")
-    if robot.collision_model.ngeoms == 0 and cfg["obstacles"]:
-        raise ConfigError("robot.urdf", f"{urdf.name} has no collision geometry, so no distance to obstacles")
-    distances = ObstacleDistances(robot, scenario.obstacles, control["Kprox"])
-    controller = PriorityController(
-        state,
-        TaskSpacePD(control["Kp"], control["Kv"]),
-        STRATEGIES[control["strategy"]](control),
-        Kn=Kn,
-        Km=control["Km"],
-        friction=friction,
-    )
-    plant = Plant(robot, friction, sim["integrator"], sim["substeps"])
-    start = state.update(q0, np.zeros(nv)).x.copy()
-    sigma = np.linalg.svd(state.J, compute_uv=False)
+    if robot.collision_model.ngeoms == 0 and (cfg["obstacles"] or robot_cfg["self_collision"]):
+        raise ConfigError("robot.urdf", f"{robot.name} has no collision geometry, so no distance to obstacles")
+    self_pairs = robot.self_collision_pairs() if robot_cfg["self_collision"] else ()
+    distances = Distances(robot, scenario.obstacles, control["Kprox"], self_pairs, control["Kprox_self"])
+    kinds = [OBSTACLE] + ([SELF] if self_pairs else [])
+    task = build_task(scenario, robot, control)
+    null_terms, torque_terms = build_terms(robot, task, control, q0, kinds)
+    path = build_reference(scenario, task, q0)
+    controller = PriorityController(task, null_terms, torque_terms, Kn=Kn, friction=friction, reference=path,
+                                    singular=control["task_singular"])  # fmt: skip
+    saturate = robot_cfg["saturate"] if robot_cfg["saturate"] is not None else robot_cfg["model"] is not None
+    plant = Plant(robot, friction, sim["integrator"], sim["substeps"], robot.effort_limit if saturate else None)
+    J = task.update(state.update(q0, np.zeros(nv)), path(0.0)).J
+    sigma = np.linalg.svd(J, compute_uv=False)
     if not sigma[-1] > 1e-9 * max(sigma[0], 1e-300):
         raise ConfigError(
             "robot.task",
-            f"the task rows {robot_cfg['task']!r} of frame {robot_cfg['task_frame']!r} are not all controllable at "
-            f"q0 (J has rank {int(np.sum(sigma > 1e-9 * max(sigma[0], 1e-300)))} of {state.m}): a planar arm has "
-            "no z, a frame fixed to the base none, a stretched arm loses a row",
+            f"the task rows {scenario.task!r} of frame {task.frame!r} are not all controllable at q0 (J has rank "
+            f"{int(np.sum(sigma > 1e-9 * max(sigma[0], 1e-300)))} of {task.m}): a planar arm has no z, a frame "
+            "fixed to the base none, a stretched arm loses a row",
         )
-    path = SplinePath(start, np.array(cfg["path"]["waypoints"]), cfg["path"]["duration"])
-    return Simulation(
-        state,
-        distances,
-        controller,
-        plant,
-        path,
-        q0,
-        dt=control["dt"],
-        duration=sim["duration"],
-        max_kinetic_energy=sim["max_kinetic_energy"],
-        meta={"scenario": scenario.name, "strategy": control["strategy"]},
-    )
+    meta = {
+        "scenario": scenario.name, "strategy": control["strategy"], "robot": robot.name, "task": scenario.task,
+        "task_frame": task.frame, "lower": robot.lower.tolist(), "upper": robot.upper.tolist(),
+        "velocity_limit": robot.velocity_limit.tolist(), "effort_limit": robot.effort_limit.tolist(),
+        "saturate": bool(saturate), "joint_names": list(robot.joint_names),
+    }  # fmt: skip
+    return Simulation(state, distances, controller, plant, path, q0, dt=control["dt"], duration=sim["duration"],
+                      max_kinetic_energy=sim["max_kinetic_energy"], meta=meta)  # fmt: skip

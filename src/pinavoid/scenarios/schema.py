@@ -11,7 +11,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from ..distance import SHAPES
 from ..errors import ConfigError
+from ..model import COLLISION_MODELS
+from ..sim import INTEGRATORS
+from ..strategies import INVERSES, STRATEGIES
 
 _MISSING = object()
 
@@ -22,7 +26,8 @@ class Field:
 
     Attributes:
         kind: ``str`` | ``number`` | ``int`` | ``bool`` | ``vector`` (list of numbers) | ``scalar_or_vector`` |
-            ``matrix`` (list of equal-length lists of numbers).
+            ``matrix`` (list of equal-length lists of numbers) | ``str_list`` (list of strings) |
+            ``vector_or_str`` (a list of numbers or a name).
         default: value when absent; ``_MISSING`` makes the field required.
         minimum: inclusive lower bound of every number.
         exclusive_minimum: exclusive lower bound of every number.
@@ -113,6 +118,16 @@ def check_field(field: Field, path: str, value: Any) -> Any:
         return value
     if kind == "number":
         return _num(field, path, value)
+    if kind == "str_list":
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(path, f"expected an array of strings, got {_show(value)}")
+        return list(value)
+    if kind == "vector_or_str":
+        if isinstance(value, str):
+            return value
+        if not isinstance(value, list):
+            raise ConfigError(path, f"expected an array of numbers{_unit(field)} or a name, got {_show(value)}")
+        return _vector(field, path, value, field.length)
     if kind == "vector":
         return _vector(field, path, value, field.length)
     if kind == "scalar_or_vector":
@@ -188,7 +203,7 @@ def lookup(path: str) -> Field:
     return node
 
 
-STRATEGY_NAMES = ("force", "velocity-mk", "velocity-pinv", "none")
+STRATEGY_NAMES = tuple(STRATEGIES)
 
 
 def check_strategies(names: Sequence[str] | str, field: str = "--strategies") -> list[str]:
@@ -200,6 +215,19 @@ def check_strategies(names: Sequence[str] | str, field: str = "--strategies") ->
         raise ConfigError(field, f"unknown strategy {', '.join(unknown) or '(none given)'}; "
                           f"allowed: {', '.join(STRATEGY_NAMES)}")  # fmt: skip
     return strategies
+
+
+def _shape_fields() -> dict[str, Field]:
+    """The union of every obstacle shape's fields (which shape takes which is checked when the obstacle is made)."""
+    fields: dict[str, Field] = {}
+    for cls in SHAPES.values():
+        for key, spec in cls.fields.items():
+            if key in fields:
+                continue
+            positive = spec.unit == "m" and key not in ("position", "offset") or key == "scale"
+            fields[key] = Field(spec.kind, default=None, length=spec.length, unit=spec.unit, doc=spec.doc,
+                                exclusive_minimum=0.0 if positive else None)  # fmt: skip
+    return fields
 
 
 CONTROL = Table(
@@ -218,8 +246,22 @@ CONTROL = Table(
         "damping": Field(
             "number", default=0.05, minimum=0.0, unit="m", doc="velocity strategies: damping λ of the pseudoinverses"
         ),
-        "inverse": Field(
-            "str", default="consistent", choices=("consistent", "pinv"), doc="velocity strategies: J# of Eq. 3-8"
+        "inverse": Field("str", default="consistent", choices=INVERSES, doc="velocity strategies: J# of Eq. 3-8"),
+        "Kprox_self": Field(
+            "number", default=0.05, exclusive_minimum=0.0, unit="m", doc="critical distance of robot–robot pairs"
+        ),
+        "K_posture": Field(
+            "scalar_or_vector", default=0.0, minimum=0.0, unit="1/s", doc="null-space pull toward q0 (0: off)"
+        ),
+        "K_range": Field("number", default=0.0, minimum=0.0, unit="rad/s", doc="joint-range criterion gain (0: off)"),
+        "K_limits": Field(
+            "number", default=100.0, minimum=0.0, unit="N m/rad", doc="joint-limit torque stiffness (0: off)"
+        ),
+        "limit_margin": Field(
+            "number", default=0.1, exclusive_minimum=0.0, unit="rad", doc="distance to a joint limit where its torque starts"
+        ),
+        "task_singular": Field(
+            "number", default=1e-6, minimum=0.0, doc="damped task-space inertia below this relative eigenvalue"
         ),
         "dt": Field("number", default=0.001, exclusive_minimum=0.0, unit="s", doc="control period"),
     },
@@ -232,10 +274,26 @@ SCHEMA = Table(
         "description": Field("str", default="", doc="what the scene shows"),
         "robot": Table(
             {
-                "urdf": Field("str", doc="a shipped URDF by name, planarN, or a path relative to this file"),
-                "task_frame": Field("str", doc="operational frame of the task"),
-                "task": Field("str", default="xy", doc="task rows: position axes from 'xyz'"),
-                "q0": Field("vector", unit="rad", doc="initial joint positions, one per joint"),
+                "urdf": Field(
+                    "str", default=None, doc="a shipped URDF by name, planarN, or a path relative to this file"
+                ),
+                "model": Field("str", default=None, doc="an example-robot-data robot by name (see pinavoid robots)"),
+                "package_dirs": Field(
+                    "str_list", default=None, doc="folders package:// URIs resolve against, relative to this file"
+                ),
+                "srdf": Field("str", default=None, doc="SRDF file (reference configurations, disabled pairs)"),
+                "task_frame": Field("str", default=None, doc="operational frame of the task (model: its default)"),
+                "task": Field(
+                    "str", default=None, doc="pose, or position axes from 'xyz' (default xy; xyz for a model)"
+                ),
+                "q0": Field(
+                    "vector_or_str", default=None, unit="rad",
+                    doc="initial joint positions, one per joint, or an SRDF configuration's name",
+                ),
+                "locked_joints": Field("str_list", default=None, doc="joints held at their q0 value (model: grippers)"),
+                "collision": Field("str", default="convex", choices=COLLISION_MODELS, doc="collision meshes as"),
+                "self_collision": Field("bool", default=False, doc="robot–robot pairs (except SRDF-disabled, adjacent)"),
+                "saturate": Field("bool", default=None, doc="saturate torques at the effort limits (model: true)"),
                 "gravity": Field("vector", default=[0.0, 0.0, -9.81], length=3, unit="m/s^2", doc="gravity"),
                 "friction": Field(
                     "scalar_or_vector", default=0.0, minimum=0.0, unit="N m s/rad", doc="viscous joint friction B_v"
@@ -246,18 +304,18 @@ SCHEMA = Table(
         "path": Table(
             {
                 "waypoints": Field("matrix", unit="m", doc="points after the start, one row per point"),
+                "orientations": Field(
+                    "matrix", default=None, length=3, unit="rad",
+                    doc="pose task: roll, pitch, yaw (world frame) per waypoint; default: held at q0",
+                ),
                 "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="time to the last point"),
             }
         ),
         "obstacles": Table(
             {
                 "name": Field("str", doc="unique obstacle name"),
-                "shape": Field("str", choices=("sphere", "box", "cylinder", "capsule"), doc="obstacle shape"),
-                "position": Field("vector", length=3, unit="m", doc="centre, world frame"),
-                "rpy": Field("vector", default=[0.0, 0.0, 0.0], length=3, unit="rad", doc="orientation"),
-                "radius": Field("number", default=None, exclusive_minimum=0.0, unit="m", doc="radius"),
-                "length": Field("number", default=None, exclusive_minimum=0.0, unit="m", doc="length"),
-                "size": Field("vector", default=None, length=3, exclusive_minimum=0.0, unit="m", doc="box size"),
+                "shape": Field("str", choices=tuple(SHAPES), doc="obstacle shape"),
+                **_shape_fields(),
             },
             many=True,
             required=False,
@@ -274,7 +332,7 @@ SCHEMA = Table(
         "sim": Table(
             {
                 "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="simulated time"),
-                "integrator": Field("str", default="rk4", choices=("rk4", "semi-implicit-euler"), doc="integrator"),
+                "integrator": Field("str", default="rk4", choices=INTEGRATORS, doc="integrator"),
                 "substeps": Field("int", default=1, minimum=1, doc="integration substeps per control period"),
                 "max_kinetic_energy": Field(
                     "number", default=1.0e5, exclusive_minimum=0.0, unit="J", doc="divergence threshold"

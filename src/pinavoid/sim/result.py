@@ -8,8 +8,10 @@ from typing import Any
 
 import numpy as np
 
-#: arrays of a :class:`Result`, their per-row shape (in terms of nv, m = task rows, P = link–obstacle pairs)
-#: and unit
+#: arrays of a :class:`Result`, their per-row shape and unit; nv joints, m task rows, p position rows of the task,
+#: o = 3 orientation rows (pose tasks; 0 otherwise), P pairs (robot–obstacle, then robot–robot). Besides these,
+#: each controller term has its own array: ``tau_o_<name>`` (nv,) [N m] for a torque term (before N̄ᵀ) and
+#: ``phi_dot_<name>`` (nv,) [rad/s] for a null-space term (:data:`TERM_ARRAYS`).
 ARRAYS: dict[str, tuple[str, str]] = {
     "t": ("()", "s"),
     "q": ("(nv,)", "rad"),
@@ -19,21 +21,27 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "tau_null": ("(nv,)", "N m"),
     "tau_obstacle": ("(nv,)", "N m"),
     "tau_bias": ("(nv,)", "N m"),
-    "x": ("(m,)", "m"),
-    "xd": ("(m,)", "m"),
-    "xd_dot": ("(m,)", "m/s"),
-    "xd_ddot": ("(m,)", "m/s^2"),
+    "x": ("(p,)", "m"),
+    "xd": ("(p,)", "m"),
+    "xd_dot": ("(m,)", "m/s, rad/s"),
+    "xd_ddot": ("(m,)", "m/s^2, rad/s^2"),
+    "orientation_error": ("(o,)", "rad"),
     "clearance": ("()", "m"),
+    "self_clearance": ("()", "m"),
     "distances": ("(P,)", "m"),
     "manipulability": ("()", "-"),
     "n_critical": ("()", "-"),
     "max_force": ("()", "N"),
     "max_avoid_speed": ("()", "m/s"),
     "min_singular_value": ("()", "-"),
+    "task_damped": ("()", "-"),
     "phi_dot": ("(nv,)", "rad/s"),
     "null_velocity_error": ("(nv,)", "rad/s"),
     "kinetic_energy": ("()", "J"),
 }
+
+#: per-term arrays: prefix -> (shape, unit) (the term's name follows the prefix)
+TERM_ARRAYS: dict[str, tuple[str, str]] = {"tau_o_": ("(nv,)", "N m"), "phi_dot_": ("(nv,)", "rad/s")}
 
 
 def _rms_near(en_dot: np.ndarray, n_critical: np.ndarray) -> float | None:
@@ -43,6 +51,36 @@ def _rms_near(en_dot: np.ndarray, n_critical: np.ndarray) -> float | None:
     near = n_critical > 0
     rows = en_dot[near] if np.any(near) else en_dot
     return float(np.sqrt(np.mean(np.sum(rows**2, axis=1))))
+
+
+def _finite_min(values: np.ndarray) -> float | None:
+    finite = values[np.isfinite(values)]
+    return float(finite.min()) if finite.size else None
+
+
+def _limit_metrics(a: dict[str, np.ndarray], meta: dict[str, Any]) -> dict[str, Any]:
+    """Joint position, velocity and effort figures against the robot's limits (None when a limit is unknown)."""
+    out: dict[str, Any] = dict.fromkeys(("max_joint_limit_violation_rad", "min_joint_limit_margin_rad",
+                                         "max_velocity_ratio", "max_effort_ratio"))  # fmt: skip
+    out["saturated_steps"] = 0
+    q, dq, tau = a["q"], a["dq"], a["tau"]
+    if not q.shape[0]:
+        return out
+    if meta.get("lower") is not None:
+        lower, upper = np.asarray(meta["lower"]), np.asarray(meta["upper"])
+        margin = np.minimum(q - lower, upper - q)  # negative outside the limits
+        out["min_joint_limit_margin_rad"] = float(margin.min())
+        out["max_joint_limit_violation_rad"] = float(max(-margin.min(), 0.0))
+    if meta.get("velocity_limit") is not None:
+        vmax = np.asarray(meta["velocity_limit"])
+        with np.errstate(divide="ignore"):
+            out["max_velocity_ratio"] = float(np.max(np.abs(dq) / np.where(vmax > 0, vmax, np.inf)))
+    if meta.get("effort_limit") is not None:
+        tmax = np.asarray(meta["effort_limit"])
+        ratio = np.abs(tau) / np.where(tmax > 0, tmax, np.inf)
+        out["max_effort_ratio"] = float(np.max(ratio))
+        out["saturated_steps"] = int(np.count_nonzero(np.any(ratio > 1.0, axis=1)))
+    return out
 
 
 def _nanmin(values: np.ndarray) -> float | None:
@@ -114,11 +152,13 @@ class Result:
         sim_time = steps * float(meta["dt_s"])
         clearance = a["clearance"]
         finite_clear = clearance[np.isfinite(clearance)]
+        orientation = np.degrees(np.linalg.norm(a["orientation_error"], axis=1)) if a["orientation_error"].shape[1] \
+            else np.zeros(0)  # fmt: skip
 
         def fmax(v: np.ndarray) -> float | None:
             return float(np.max(v)) if v.size else None
 
-        return {
+        metrics = {
             "scenario": meta.get("scenario"),
             "strategy": meta.get("strategy"),
             "status": meta.get("status", "ok"),
@@ -128,12 +168,18 @@ class Result:
             "sim_time_s": sim_time,
             "wall_time_s": wall,
             "realtime_factor": sim_time / wall if wall > 0 else None,
+            "robot": meta.get("robot"),
+            "task": meta.get("task"),
             "min_clearance_m": float(finite_clear.min()) if finite_clear.size else None,
+            "min_self_clearance_m": _finite_min(a["self_clearance"]),
             "contact_steps": int(np.count_nonzero(clearance < 0.0)),
             "proximity_steps": int(np.count_nonzero(a["n_critical"] > 0)),
             "max_tracking_error_m": fmax(err),
             "rms_tracking_error_m": float(np.sqrt(np.mean(err**2))) if steps else None,
             "final_tracking_error_m": float(err[-1]) if steps else None,
+            "max_orientation_error_deg": fmax(orientation) if orientation.size else None,
+            "rms_orientation_error_deg": float(np.sqrt(np.mean(orientation**2))) if orientation.size else None,
+            "final_orientation_error_deg": float(orientation[-1]) if orientation.size else None,
             "mean_manipulability": float(np.mean(a["manipulability"])) if steps else None,
             "min_manipulability": float(np.min(a["manipulability"])) if steps else None,
             "max_abs_torque_Nm": fmax(np.abs(a["tau"])),
@@ -144,9 +190,19 @@ class Result:
             "oscillation_index_per_s": oscillation_index(a["clearance"], a["n_critical"], float(meta["dt_s"])),
             "rms_null_velocity_error_rad_s": _rms_near(a["null_velocity_error"], a["n_critical"]),
             "Kprox_m": meta.get("Kprox_m"),
+            **_limit_metrics(a, meta),
+            "task_damped_steps": int(np.count_nonzero(a["task_damped"] > 0)),
         }
+        for name in meta.get("terms", ()):
+            for prefix, unit in (("tau_o_", "Nm"), ("phi_dot_", "rad_s")):
+                values = a.get(prefix + name)
+                if values is not None:
+                    norm = np.linalg.norm(values, axis=1) if values.size else values[:, 0]
+                    metrics[f"max_norm_{prefix}{name}_{unit}"] = fmax(norm)
+        return metrics
 
     def save_npz(self, path: str | Path) -> None:
         """Write every array (and the pair names) to a compressed ``.npz``."""
-        pairs = np.array([f"{link}|{obstacle}" for link, obstacle in self.meta.get("pairs", ())], dtype=str)
-        np.savez_compressed(path, pairs=pairs, **self.arrays)  # type: ignore[arg-type]
+        pairs = np.array([f"{first}|{second}" for first, second in self.meta.get("pairs", ())], dtype=str)
+        kinds = np.array(self.meta.get("pair_kinds", ()), dtype=str)
+        np.savez_compressed(path, pairs=pairs, pair_kinds=kinds, **self.arrays)  # type: ignore[arg-type]

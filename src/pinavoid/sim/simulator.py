@@ -5,42 +5,46 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
-from .._kernels import warm_up
+from .._jit import warm_up
 from ..control import PriorityController
-from ..distance import ObstacleDistances
+from ..distance import PAIR_KINDS, Distances
 from ..errors import SimulationDiverged
 from ..state import RobotState
-from ..tasks import SplinePath
+from ..tasks import PoseTrajectory, SplinePath, Target
 from .plant import Plant
 from .result import ARRAYS, Result
 
+#: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
+_TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
+
 
 class Simulation:
-    """A closed-loop run: a controller driving a plant along a path among obstacles.
+    """A closed-loop run: a controller driving a plant along a reference among obstacles.
 
     Args:
-        state: the controller's state (robot, task frame and rows).
-        distances: link–obstacle distances of the scene.
-        controller: the controller of Eq. 15.
+        state: the controller's robot state.
+        distances: the scene's collision pairs.
+        controller: the controller of Eq. 15 (its task and terms).
         plant: the simulated robot.
-        path: desired task trajectory.
+        path: the task's reference trajectory.
         q0: initial joint positions [rad], shape (nv,); the robot starts at rest.
         dt: control period [s]; τ is held over each period.
         duration: simulated time [s].
         max_kinetic_energy: a run whose kinetic energy exceeds this [J] is stopped as diverged.
-        meta: extra metadata copied into the :class:`Result` (scenario name, strategy, ...).
+        meta: extra metadata copied into the :class:`Result` (scenario name, strategy, limits, ...).
     """
 
     def __init__(
         self,
         state: RobotState,
-        distances: ObstacleDistances,
+        distances: Distances,
         controller: PriorityController,
         plant: Plant,
-        path: SplinePath,
+        path: SplinePath | PoseTrajectory,
         q0: np.ndarray,
         *,
         dt: float,
@@ -61,6 +65,22 @@ class Simulation:
         #: the steps completed before an interrupted :meth:`run` (``status = "interrupted"``), else None
         self.partial_result: Result | None = None
 
+    @property
+    def task(self) -> Any:
+        """The controller's main task."""
+        return self.controller.task
+
+    def _allocate(self, n: int) -> dict[str, np.ndarray]:
+        task = self.task
+        nv, m, p, P = self.state.nv, task.m, task.p, self.distances.n_pairs
+        shapes = {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(P,)": (P,), "()": ()}
+        arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
+        for term in self.controller.null_terms:
+            arrays[f"phi_dot_{term.name}"] = np.full((n, nv), np.nan)
+        for term in self.controller.torque_terms:
+            arrays[f"tau_o_{term.name}"] = np.full((n, nv), np.nan)
+        return arrays
+
     def run(
         self,
         progress: Callable[[int, int], None] | None = None,
@@ -75,26 +95,32 @@ class Simulation:
 
         Raises:
             SimulationDiverged: on a non-finite state or torque, a kinetic energy above ``max_kinetic_energy``,
-                or a singular task Jacobian; its ``result`` holds every step completed before.
+                or a task frame no joint moves; its ``result`` holds every step completed before.
             KeyboardInterrupt: passed through; :attr:`partial_result` then holds the steps completed before.
         """
-        n, nv, m, P = self.steps, self.state.nv, self.state.m, self.distances.n_pairs
-        shapes = {"(nv,)": (nv,), "(m,)": (m,), "(P,)": (P,), "()": ()}
-        arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
+        n, nv = self.steps, self.state.nv
+        arrays = self._allocate(n)
         # the controller writes its torque terms and ė_n straight into these rows
         terms = np.full((n, 6, nv), np.nan)
-        for i, name in enumerate(("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")):
+        for i, name in enumerate(_TERM_ROWS):
             arrays[name] = terms[:, i]
-        # the target is known in advance: evaluate the whole path at once
+        # the target is known in advance: evaluate the whole reference at once
         arrays["t"][:] = np.arange(n) * self.dt
-        xd, xd_dot, xd_ddot = self.path.evaluate(arrays["t"])
+        reference = self.path.evaluate(arrays["t"])
+        xd, xd_dot, xd_ddot, Rd = reference
         arrays["xd"][:], arrays["xd_dot"][:], arrays["xd_ddot"][:] = xd, xd_dot, xd_ddot
-        logged = (arrays["q"], arrays["dq"], arrays["x"], arrays["clearance"], arrays["distances"],
-                  arrays["manipulability"], arrays["n_critical"], arrays["max_force"], arrays["phi_dot"],
-                  arrays["kinetic_energy"], arrays["max_avoid_speed"], arrays["min_singular_value"])  # fmt: skip
+        term_logs = [(name, arrays[f"phi_dot_{name}"]) for name in (t.name for t in self.controller.null_terms)]
+        term_logs += [(name, arrays[f"tau_o_{name}"]) for name in (t.name for t in self.controller.torque_terms)]
+        a_q, a_dq, a_x, a_oe = arrays["q"], arrays["dq"], arrays["x"], arrays["orientation_error"]
+        a_clear, a_self, a_dist, a_ncrit = arrays["clearance"], arrays["self_clearance"], arrays["distances"], \
+            arrays["n_critical"]  # fmt: skip
+        a_manip, a_force, a_speed, a_sigma, a_damped = (arrays[k] for k in (
+            "manipulability", "max_force", "max_avoid_speed", "min_singular_value", "task_damped"))  # fmt: skip
+        a_phi, a_energy = arrays["phi_dot"], arrays["kinetic_energy"]
+        p = self.task.p
         q = self.q0.copy()
         dq = np.zeros(nv)
-        state, dt = self.state, self.dt
+        state, dt, controller = self.state, self.dt, self.controller
         k = 0
         self.partial_result = None
         warm_up()  # numba's start-up is not part of the loop's wall time
@@ -112,17 +138,27 @@ class Simulation:
                         f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
                         k,
                     )
-                query = self.distances.compute(state.data)
+                proximity = self.distances.compute(state.data)
+                target = Target(xd[k], xd_dot[k], xd_ddot[k], None if Rd is None else Rd[k])
                 try:
-                    out = self.controller.compute(state, (xd[k], xd_dot[k], xd_ddot[k]), query, terms[k])
+                    out = controller.compute(t, state, proximity, target, terms[k])
                 except np.linalg.LinAlgError:
                     raise SimulationDiverged(
-                        f"simulation stopped at t = {t:.4f} s: the task Jacobian is singular", k
+                        f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k
                     ) from None
-                row = (q, dq, state.x, query.clearance, query.distances, out.manipulability, query.n_points,
-                       out.max_force, out.phi_dot, energy, out.max_speed, out.min_singular_value)  # fmt: skip
-                for array, value in zip(logged, row, strict=True):
-                    array[k] = value
+                diagnostics = out.diagnostics
+                a_q[k], a_dq[k], a_x[k] = q, dq, out.task.x
+                if p < out.task.e.size:
+                    a_oe[k] = out.task.e[p:]
+                a_clear[k], a_self[k], a_dist[k] = proximity.clearance, proximity.self_clearance, proximity.distances
+                a_ncrit[k], a_manip[k], a_phi[k], a_energy[k] = proximity.n_points, diagnostics["manipulability"], \
+                    out.phi_dot, energy  # fmt: skip
+                a_force[k] = diagnostics.get("max_force", 0.0)
+                a_speed[k] = diagnostics.get("max_avoid_speed", 0.0)
+                a_sigma[k] = diagnostics.get("min_singular_value", math.nan)
+                a_damped[k] = diagnostics["task_damped"]
+                for name, log in term_logs:
+                    log[k] = out.terms[name].value
                 if not math.isfinite(out.tau.sum()):
                     raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
                 q, dq = self.plant.step(q, dq, out.tau, dt)
@@ -157,6 +193,8 @@ class Simulation:
             status=status,
             error=error,
             pairs=self.distances.pairs,
+            pair_kinds=tuple(PAIR_KINDS[int(k)] for k in self.distances.kinds),
             Kprox_m=self.distances.Kprox,
+            terms=self.controller.term_names,
         )
         return Result(arrays, meta)

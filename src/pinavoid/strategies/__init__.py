@@ -1,21 +1,18 @@
 """Obstacle-avoidance strategies: a strategy maps the critical points of a step to joint torques τ_o ∈ ℝⁿ
 (force strategy, Eq. 9 and 16, applied as N̄ᵀτ_o) and/or a desired null-space velocity φ̇ ∈ ℝⁿ (velocity
-strategies, Eq. 14).
+strategies, Eq. 14), as controller terms (:mod:`pinavoid.terms`), one per pair kind.
 
-:data:`STRATEGIES` is the registry used by scenario files and the CLI: name -> factory taking the validated
-``[control]`` table.
+:data:`STRATEGIES` is the registry used by scenario files and the CLI (the schema's choices come from it).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from typing import Any
-
-from .base import Strategy, StrategyOutput
-from .force import ForceStrategy, artificial_force
+from .base import Strategy
+from .force import ArtificialForces, ForceStrategy, artificial_force
 from .none import NoAvoidance
 from .velocity import (
     INVERSES,
+    AvoidanceVelocity,
     VelocityStrategy,
     avoidance_speed,
     dls_pinv,
@@ -24,20 +21,19 @@ from .velocity import (
     pinv_null_velocity,
 )
 
-STRATEGIES: dict[str, Callable[[Mapping[str, Any]], Strategy]] = {
-    "force": lambda c: ForceStrategy(Ks=c["Ks"], Kprox=c["Kprox"], p=c["p"]),
-    "velocity-mk": lambda c: VelocityStrategy("mk", c["Kprox"], c["v_max"], c["damping"], c["inverse"]),
-    "velocity-pinv": lambda c: VelocityStrategy("pinv", c["Kprox"], c["v_max"], c["damping"], c["inverse"]),
-    "none": lambda c: NoAvoidance(),
+#: strategies by scenario name
+STRATEGIES: dict[str, Strategy] = {
+    s.name: s for s in (ForceStrategy(), VelocityStrategy("mk"), VelocityStrategy("pinv"), NoAvoidance())
 }
 
 __all__ = [
     "INVERSES",
     "STRATEGIES",
+    "ArtificialForces",
+    "AvoidanceVelocity",
     "ForceStrategy",
     "NoAvoidance",
     "Strategy",
-    "StrategyOutput",
     "VelocityStrategy",
     "artificial_force",
     "avoidance_speed",

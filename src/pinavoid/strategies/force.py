@@ -1,17 +1,22 @@
 """The force strategy (section 3.2, 4.2): artificial forces at the critical points (Eq. 9), τ_o = Σ J_F,iᵀ F_o,i
-(Eq. 16), applied by the controller through N̄ᵀτ_o (Eq. 15)."""
+(Eq. 16), applied by the controller through N̄ᵀτ_o (Eq. 15). Robot–robot points use the relative Jacobian
+J_F = J(p₁) − J(p₂), so each force acts on both links, equal and opposite."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import Any
+
 import numpy as np
 
-from .._kernels import force_torques
-from ..distance import DistanceQuery
-from ..state import RobotState
-from .base import Strategy, StrategyOutput
+from ..distance import OBSTACLE, SELF
+from ..terms import StepContext, Term, TermOutput, TorqueTerm
+from ._kernels import force_torques
+from .base import Strategy
 
 
-def artificial_force(distance: np.ndarray, normal: np.ndarray, Ks: float, Kprox: float, p: float) -> np.ndarray:
+def artificial_force(distance: np.ndarray, normal: np.ndarray, Ks: float, Kprox: float | np.ndarray,
+                     p: float) -> np.ndarray:  # fmt: skip
     """Eq. 9: F_o = −K_s (K_prox − d)^p n for d < K_prox, else 0 [N], for k points at once.
 
     ``d`` (shape (k,)) is the signed distance [m] and ``n`` (shape (k, 3)) the unit normal from the link to the
@@ -22,28 +27,37 @@ def artificial_force(distance: np.ndarray, normal: np.ndarray, Ks: float, Kprox:
     return -magnitude[..., None] * normal
 
 
-class ForceStrategy(Strategy):
-    """Artificial-force obstacle avoidance.
+class ArtificialForces(TorqueTerm):
+    """τ_o of Eq. 9 and 16 over the critical points of one pair kind.
 
     Args:
         Ks: artificial-force gain K_s [N/m^p].
-        Kprox: critical distance K_prox [m].
         p: exponent of the force law [-].
+        kind: ``OBSTACLE`` (robot–obstacle points) or ``SELF`` (robot–robot points).
     """
 
-    name = "force"
-
-    def __init__(self, Ks: float, Kprox: float, p: float = 1.0) -> None:
+    def __init__(self, Ks: float, p: float = 1.0, kind: int = OBSTACLE) -> None:
         self.Ks = float(Ks)
-        self.Kprox = float(Kprox)
         self.p = float(p)
+        self.kind = kind
+        self.name = "obstacle_forces" if kind == OBSTACLE else "self_collision_forces"
 
-    def compute(self, state: RobotState, query: DistanceQuery, target: tuple = ()) -> StrategyOutput:
-        zero = np.zeros(state.nv)
-        if query.n_points == 0:
-            return StrategyOutput(zero, zero, query.normals)
+    def compute(self, ctx: StepContext) -> TermOutput:
+        points, index = ctx.proximity.select(self.kind)
+        if points.n_points == 0:
+            return TermOutput(np.zeros(ctx.state.nv), forces=np.zeros((0, 3)), points=index,
+                              diagnostics={"max_force": 0.0})  # fmt: skip
         # artificial_force and Σ_i J_F,iᵀ F_o,i, fused in one compiled loop
-        tau_o, forces, largest = force_torques(
-            query.point_distances, query.normals, query.jacobians, self.Ks, self.Kprox, self.p
-        )
-        return StrategyOutput(tau_o, zero, forces, largest)
+        tau_o, forces, largest = force_torques(points.point_distances, points.normals, points.jacobians, self.Ks,
+                                               points.kprox, self.p)  # fmt: skip
+        return TermOutput(tau_o, forces=forces, points=index, diagnostics={"max_force": largest})
+
+
+class ForceStrategy(Strategy):
+    """Artificial forces (Eq. 9) on every critical point, applied through N̄ᵀ (Eq. 15, 16)."""
+
+    name = "force"
+    doc = "artificial forces at the critical points through N̄ᵀ (Eq. 9, 15, 16)"
+
+    def terms(self, control: Mapping[str, Any], kinds: Sequence[int]) -> list[Term]:
+        return [ArtificialForces(control["Ks"], control["p"], kind) for kind in (OBSTACLE, SELF) if kind in kinds]

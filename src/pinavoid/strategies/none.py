@@ -1,19 +1,19 @@
-"""No avoidance: the controller of Eq. 15 with τ_o = 0 and only the criterion in the null space."""
+"""No avoidance: the controller of Eq. 15 with τ_o = 0 and only the criteria in the null space."""
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Mapping, Sequence
+from typing import Any
 
-from ..distance import DistanceQuery
-from ..state import RobotState
-from .base import Strategy, StrategyOutput
+from ..terms import Term
+from .base import Strategy
 
 
 class NoAvoidance(Strategy):
     """Ignores the critical points (the baseline that shows what avoidance buys)."""
 
     name = "none"
+    doc = "no avoidance: the baseline"
 
-    def compute(self, state: RobotState, query: DistanceQuery, target: tuple = ()) -> StrategyOutput:
-        zero = np.zeros(state.nv)
-        return StrategyOutput(zero, zero, np.zeros((0, 3)))
+    def terms(self, control: Mapping[str, Any], kinds: Sequence[int]) -> list[Term]:
+        return []

@@ -1,6 +1,7 @@
 """The velocity strategies (sections 3.1 and 4.1): a desired velocity ẋ_o of each critical point away from the
 obstacle, turned into a null-space velocity φ̇ (Eq. 5 or Eq. 7), summed over the points (Eq. 14) and tracked by the
 null-space controller of Eq. 13; at the kinematic level the same φ̇ enters q̇ = J#ẋ_e + N φ̇ (Eq. 3, 6, 8).
+Robot–robot critical points are treated alike, with their relative Jacobian J_F = J(p₁) − J(p₂).
 
 Desired critical-point velocity (after Maciejewski & Klein, the paper's ref. [7]): with the signed distance d and
 the unit normal n from the link to the obstacle, and s(d) = clip((K_prox − d)/K_prox, 0, 1),
@@ -23,11 +24,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..distance import DistanceQuery
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from ..distance import OBSTACLE, SELF, Proximity
 from ..errors import ConfigError
 from ..linalg import small_inverse
-from ..state import RobotState
-from .base import Strategy, StrategyOutput
+from ..terms import NullSpaceTerm, StepContext, Term, TermOutput
+from .base import Strategy
 
 #: generalized inverses J# usable in Eq. 3–8
 INVERSES = ("consistent", "pinv")
@@ -57,7 +61,7 @@ def generalized_inverse(J: np.ndarray, H_inv: np.ndarray, kind: str) -> np.ndarr
     return B @ small_inverse(J @ B)[0]
 
 
-def avoidance_speed(distance: np.ndarray, Kprox: float, v_max: float) -> tuple[np.ndarray, np.ndarray]:
+def avoidance_speed(distance: np.ndarray, Kprox: float | np.ndarray, v_max: float) -> tuple[np.ndarray, np.ndarray]:
     """(‖ẋ_o‖ [m/s], α_h [-]) for signed distances ``distance`` [m]: v_max s(d) and 3s² − 2s³."""
     s = np.clip((Kprox - np.asarray(distance, dtype=float)) / Kprox, 0.0, 1.0)
     return v_max * s, s * s * (3.0 - 2.0 * s)
@@ -77,62 +81,81 @@ def pinv_null_velocity(J_F: np.ndarray, xo_dot: np.ndarray, damping: float) -> t
     return A_inv @ xo_dot, sigma
 
 
-class VelocityStrategy(Strategy):
-    """Velocity strategy: φ̇ = Σ_i α_h(d_i) φ̇_i with φ̇_i from Eq. 5 (``method="mk"``) or Eq. 7 (``"pinv"``).
+class AvoidanceVelocity(NullSpaceTerm):
+    """φ̇ = Σ_i α_h(d_i) φ̇_i over the critical points of one pair kind, φ̇_i from Eq. 5 (``method="mk"``) or Eq. 7
+    (``"pinv"``).
 
     Args:
         method: ``mk`` (Eq. 5/6) or ``pinv`` (Eq. 7/8).
-        Kprox: critical distance K_prox [m].
         v_max: avoidance speed at contact [m/s].
         damping: damping λ of the pseudoinverses [m] (0: undamped).
         inverse: J# of Eq. 3–8, ``consistent`` (J̄, default) or ``pinv`` (Moore–Penrose).
+        kind: ``OBSTACLE`` or ``SELF`` points.
     """
 
-    def __init__(self, method: str, Kprox: float, v_max: float, damping: float, inverse: str = "consistent") -> None:
+    def __init__(self, method: str, v_max: float, damping: float, inverse: str = "consistent",
+                 kind: int = OBSTACLE) -> None:  # fmt: skip
         if method not in ("mk", "pinv"):
             raise ConfigError("strategy", f"unknown velocity method {method!r}; allowed: mk, pinv")
         if inverse not in INVERSES:
             raise ConfigError("control.inverse", f"unknown inverse {inverse!r}; allowed: {', '.join(INVERSES)}")
         self.method = method
-        self.name = f"velocity-{method}"
-        self.Kprox = float(Kprox)
         self.v_max = float(v_max)
         self.damping = float(damping)
         self.inverse = inverse
+        self.kind = kind
+        self.name = "obstacle_avoidance" if kind == OBSTACLE else "self_collision_avoidance"
 
     def null_velocities(
-        self, state: RobotState, query: DistanceQuery, xe_dot: np.ndarray
+        self, points: Proximity, J: np.ndarray, H_inv: np.ndarray, xe_dot: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per critical point: (α_h φ̇_i of shape (k, nv), ẋ_o,i of shape (k, 3), σ_min,i of shape (k,))."""
-        k, nv = query.n_points, state.nv
-        speed, alpha = avoidance_speed(query.point_distances, self.Kprox, self.v_max)
-        xo_dot = -speed[:, None] * query.normals
+        """Per critical point: (α_h φ̇_i of shape (k, nv), ẋ_o,i of shape (k, 3), σ_min,i of shape (k,)) for the task
+        Jacobian ``J``, H⁻¹ and the task velocity ``xe_dot`` of Eq. 5."""
+        k, nv = points.n_points, J.shape[1]
+        speed, alpha = avoidance_speed(points.point_distances, points.kprox, self.v_max)
+        xo_dot = -speed[:, None] * points.normals
         phi = np.zeros((k, nv))
         sigma = np.full(k, np.nan)
         if k == 0:
             return phi, xo_dot, sigma
         if self.method == "mk":
-            J_inv = generalized_inverse(state.J, state.H_inv, self.inverse)
-            N = np.eye(nv) - J_inv @ state.J
+            J_inv = generalized_inverse(J, H_inv, self.inverse)
+            N = np.eye(nv) - J_inv @ J
             for i in range(k):
-                phi[i], sigma[i] = mk_null_velocity(query.jacobians[i], N, J_inv, xe_dot, xo_dot[i], self.damping)
+                phi[i], sigma[i] = mk_null_velocity(points.jacobians[i], N, J_inv, xe_dot, xo_dot[i], self.damping)
         else:
             for i in range(k):
-                phi[i], sigma[i] = pinv_null_velocity(query.jacobians[i], xo_dot[i], self.damping)
+                phi[i], sigma[i] = pinv_null_velocity(points.jacobians[i], xo_dot[i], self.damping)
         return alpha[:, None] * phi, xo_dot, sigma
 
-    def compute(self, state: RobotState, query: DistanceQuery, target: tuple) -> StrategyOutput:
-        phi, xo_dot, sigma = self.null_velocities(state, query, target[1])
-        zero = np.zeros(state.nv)
-        if query.n_points == 0:
-            return StrategyOutput(zero, zero, np.zeros((0, 3)))
+    def compute(self, ctx: StepContext) -> TermOutput:
+        points, _ = ctx.proximity.select(self.kind)
+        zero = np.zeros(ctx.state.nv)
+        if points.n_points == 0:
+            return TermOutput(zero, diagnostics={"max_avoid_speed": 0.0})
+        phi, xo_dot, sigma = self.null_velocities(points, ctx.task.J, ctx.state.H_inv, ctx.target.dx)
         speeds = np.sqrt((xo_dot**2).sum(axis=1))
         finite = sigma[np.isfinite(sigma)]
-        return StrategyOutput(
-            zero,
+        return TermOutput(
             phi.sum(axis=0),  # Eq. 14
-            np.zeros((query.n_points, 3)),
-            0.0,
-            max_speed=float(speeds.max()),
-            min_singular_value=float(finite.min()) if finite.size else float("nan"),
-        )
+            diagnostics={"max_avoid_speed": float(speeds.max()),
+                         "min_singular_value": float(finite.min()) if finite.size else float("nan")},
+        )  # fmt: skip
+
+
+class VelocityStrategy(Strategy):
+    """A desired velocity of every critical point away from its obstacle, tracked in the null space (Eq. 5 or 7).
+
+    Args:
+        method: ``mk`` (Eq. 5/6) or ``pinv`` (Eq. 7/8).
+    """
+
+    def __init__(self, method: str) -> None:
+        self.method = method
+        self.name = f"velocity-{method}"
+        self.doc = {"mk": "Maciejewski–Klein null-space velocity φ̇ = [J_F N]#(ẋ_o − J_F J#ẋ_e) (Eq. 5, 6)",
+                    "pinv": "φ̇ = J_F# ẋ_o (Eq. 7, 8)"}[method]  # fmt: skip
+
+    def terms(self, control: Mapping[str, Any], kinds: Sequence[int]) -> list[Term]:
+        return [AvoidanceVelocity(self.method, control["v_max"], control["damping"], control["inverse"], kind)
+                for kind in (OBSTACLE, SELF) if kind in kinds]  # fmt: skip

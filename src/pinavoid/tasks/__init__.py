@@ -1,9 +1,44 @@
-"""Tasks: the main task (desired path and the task-space PD law of Eq. 12) and the secondary criterion whose
-gradient the null-space controller tracks (Eq. 17). Each task maps the :class:`~pinavoid.state.RobotState` of a
-step to a desired acceleration or velocity."""
+"""Tasks: the main task of the priority controller (a frame's position rows or its pose, with the PD law of
+Eq. 12 and a reference trajectory) and the secondary criteria tracked in its null space (Eq. 13, 17):
+manipulability, posture, joint range.
 
-from .manipulability import Manipulability
-from .path import SplinePath
-from .task_space import TaskSpacePD
+:data:`TASKS` is the registry of main tasks used by scenario files (``robot.task``): a string of position axes
+(``"xy"``, ``"xyz"``) builds a :class:`PositionTask`, ``"pose"`` a :class:`PoseTask`.
+"""
 
-__all__ = ["Manipulability", "SplinePath", "TaskSpacePD"]
+from .base import Target, Task, TaskTerms
+from .manipulability import Manipulability, ancestry
+from .pose import PoseTask, orientation_error
+from .position import TASK_AXES, PositionTask, parse_axes
+from .posture import JointRange, Posture
+from .trajectory import OrientationPath, PoseTrajectory, SplinePath, left_jacobian_and_rate
+
+#: main tasks by scenario name; any other ``robot.task`` value is a set of position axes
+TASKS = {"pose": PoseTask, "position": PositionTask}
+
+
+def task_rows(task: str, field: str = "robot.task") -> tuple[int, ...]:
+    """Rows of the 6-D frame Jacobian the scenario task ``task`` controls (``"pose"`` or position axes)."""
+    return (0, 1, 2, 3, 4, 5) if task == "pose" else parse_axes(task, field)
+
+
+__all__ = [
+    "TASKS",
+    "TASK_AXES",
+    "JointRange",
+    "Manipulability",
+    "OrientationPath",
+    "PoseTask",
+    "PoseTrajectory",
+    "PositionTask",
+    "Posture",
+    "SplinePath",
+    "Target",
+    "Task",
+    "TaskTerms",
+    "ancestry",
+    "left_jacobian_and_rate",
+    "orientation_error",
+    "parse_axes",
+    "task_rows",
+]

@@ -6,7 +6,7 @@ For chains of 1-DoF joints (revolute, prismatic: every robot :class:`~pinavoid.m
 closed form in the columns of the frame Jacobian itself, ∂J_c/∂q_k = ω_a × J_b with (a, b) = (k, c) when joint k
 is joint c or one of its ancestors and (c, k) otherwise (ω: angular, J: linear columns of the LOCAL_WORLD_ALIGNED
 frame Jacobian), and so does its time derivative, from J̇. This gives ∇p and d∇p/dt = ∇²p q̇ (the φ̈ of Eq. 13)
-exactly, without third derivatives of the kinematics (:func:`pinavoid._kernels.manipulability_terms`).
+exactly, without third derivatives of the kinematics (:func:`pinavoid.tasks._kernels.manipulability_terms`).
 :meth:`Manipulability.value_and_gradient` computes ∇p from Pinocchio's kinematic Hessian instead: the reference
 the tests check the closed form against, with central finite differences of p and ∇p.
 """
@@ -16,35 +16,49 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .._kernels import manipulability_gradient, manipulability_terms
-from ..state import RobotState
+from ..terms import NullSpaceTerm, StepContext, TermOutput
+from ._kernels import manipulability_gradient, manipulability_terms
+from .base import Task
 
 
-class Manipulability:
-    """The criterion p(q) = K_m √det(J Jᵀ) on the task Jacobian of a :class:`~pinavoid.state.RobotState`.
+def ancestry(model: pin.Model) -> np.ndarray:
+    """before[k, c]: the joint of velocity k is joint c's or one of its ancestors, shape (nv, nv)."""
+    before = np.zeros((model.nv, model.nv), dtype=np.bool_)
+    for j in range(1, model.njoints):
+        c = model.joints[j].idx_v
+        for a in model.supports[j]:
+            if a > 0:
+                before[model.joints[a].idx_v : model.joints[a].idx_v + model.joints[a].nv, c] = True
+    return before
+
+
+class Manipulability(NullSpaceTerm):
+    """The criterion p(q) = K_m √det(J Jᵀ) on the task Jacobian; φ̇ = ∇p, φ̈ = d∇p/dt (Eq. 17 with K = I).
 
     Args:
-        state: the state whose model, task frame and task rows define J.
-        Km: scale K_m of the criterion [-] (Eq. 17 then uses K = I).
+        task: the task whose frame and rows define J.
+        Km: scale K_m of the criterion [-].
     """
 
-    def __init__(self, state: RobotState, Km: float) -> None:
+    name = "manipulability"
+
+    def __init__(self, task: Task, Km: float) -> None:
         self.Km = float(Km)
-        self.model = state.model
-        self.frame_id = state.frame_id
-        self.rows = state.rows
-        self._data = state.model.createData()
-        self._sel = state._sel
-        self._shape = (state.nv, state.nv, 6)
-        model = state.model
-        # before[k, c]: joint of velocity k is joint c's or one of its ancestors
-        before = np.zeros((state.nv, state.nv), dtype=np.bool_)
-        for j in range(1, model.njoints):
-            c = model.joints[j].idx_v
-            for a in model.supports[j]:
-                if a > 0:
-                    before[model.joints[a].idx_v : model.joints[a].idx_v + model.joints[a].nv, c] = True
-        self._before = before
+        self.model = task.model
+        self.frame_id = task.frame_id
+        self.rows = task.rows
+        self._sel = task._sel
+        self._data = task.model.createData()
+        self._shape = (task.model.nv, task.model.nv, 6)
+        self._before = ancestry(task.model)
+
+    def compute(self, ctx: StepContext) -> TermOutput:
+        p, grad, rate = self.gradient_and_rate(ctx.task.J6, ctx.task.dJ6, ctx.state.dq)
+        return TermOutput(grad, rate, diagnostics={"manipulability": p / self.Km if self.Km > 0.0 else 0.0})
+
+    def gradient_and_rate(self, J6: np.ndarray, dJ6: np.ndarray, dq: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """p [-], ∇p and d∇p/dt (shape (nv,) each) from the task frame's J6, J̇6 and q̇, in closed form."""
+        return manipulability_terms(J6, dJ6, self.rows, self._before, dq, self.Km)
 
     def value_and_gradient(self, J: np.ndarray, data: pin.Data) -> tuple[float, np.ndarray]:
         """p [-] and ∇p (shape (nv,)) from Pinocchio's kinematic Hessian (the reference implementation).
@@ -63,7 +77,3 @@ class Manipulability:
         pin.computeJointJacobians(self.model, data, q)
         J = pin.getFrameJacobian(self.model, data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)[self._sel]
         return self.value_and_gradient(J, data)
-
-    def gradient_and_rate(self, state: RobotState) -> tuple[float, np.ndarray, np.ndarray]:
-        """p [-], ∇p and d∇p/dt (shape (nv,) each) at an updated :class:`RobotState`, in closed form."""
-        return manipulability_terms(state.J6, state.dJ6, self.rows, self._before, state.dq, self.Km)

@@ -1,0 +1,127 @@
+"""Shared pieces of the compiled (numba) kernels: small dense linear algebra and the warm-up registry.
+
+At the sizes of a control step (n ≈ 7–10 joints, m ≈ 2–6 task rows) NumPy spends ~0.5–1 µs of call overhead per
+operation, which dominates the step. The kernels fuse those operations into explicit loops. Each kernel lives beside
+its consumer (``tasks/_kernels.py``, ``control/_kernels.py``, ``distance/_kernels.py``, ``strategies/_kernels.py``,
+``sim/_kernels.py``) and has a readable NumPy or Pinocchio counterpart that the tests use as its oracle.
+
+Compiled once per machine (``cache=True``), so only the first run pays the compilation. A kernel module registers a
+function calling its kernels with the array layouts of the control loop (:func:`warms_up`); :func:`warm_up` runs all
+of them, so a timed loop does not pay numba's one-off start-up or a per-signature load.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+_WARM_UPS: list[Callable[[], None]] = []
+
+
+def warms_up(function: Callable[[], None]) -> Callable[[], None]:
+    """Register ``function`` (no arguments) as the warm-up of a kernel module; returns it unchanged."""
+    _WARM_UPS.append(function)
+    return function
+
+
+def warm_up() -> None:
+    """Load (or compile) every registered kernel now."""
+    # the kernel modules register themselves on import
+    from .control import _kernels as _control  # noqa: F401
+    from .distance import _kernels as _distance  # noqa: F401
+    from .sim import _kernels as _sim  # noqa: F401
+    from .strategies import _kernels as _strategies  # noqa: F401
+    from .tasks import _kernels as _tasks  # noqa: F401
+
+    for function in _WARM_UPS:
+        function()
+
+
+@njit(cache=True, inline="always")
+def spd_inverse(A: np.ndarray) -> tuple[np.ndarray, float]:
+    """Inverse and determinant of a small symmetric positive-definite matrix (Gauss–Jordan, no pivoting needed).
+
+    Returns a determinant <= 0 (and an arbitrary matrix) when ``A`` is not positive definite.
+    """
+    m = A.shape[0]
+    work = A.copy()
+    inv = np.eye(m)
+    det = 1.0
+    for i in range(m):
+        pivot = work[i, i]
+        if not pivot > 1e-300:
+            return inv, 0.0
+        det *= pivot
+        scale = 1.0 / pivot
+        for j in range(m):
+            work[i, j] *= scale
+            inv[i, j] *= scale
+        for r in range(m):
+            if r != i:
+                f = work[r, i]
+                if f != 0.0:
+                    for j in range(m):
+                        work[r, j] -= f * work[i, j]
+                        inv[r, j] -= f * inv[i, j]
+    return inv, det
+
+
+@njit(cache=True, inline="always")
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B with plain loops (no BLAS call: cheaper at these sizes)."""
+    r, k = A.shape
+    c = B.shape[1]
+    out = np.zeros((r, c))
+    for i in range(r):
+        for t in range(k):
+            a = A[i, t]
+            for j in range(c):
+                out[i, j] += a * B[t, j]
+    return out
+
+
+@njit(cache=True, inline="always")
+def matmul_bt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ Bᵀ with plain loops."""
+    r, k = A.shape
+    c = B.shape[0]
+    out = np.zeros((r, c))
+    for i in range(r):
+        for j in range(c):
+            s = 0.0
+            for t in range(k):
+                s += A[i, t] * B[j, t]
+            out[i, j] = s
+    return out
+
+
+@njit(cache=True, inline="always")
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A @ x with plain loops."""
+    r, c = A.shape
+    out = np.zeros(r)
+    for i in range(r):
+        s = 0.0
+        for j in range(c):
+            s += A[i, j] * x[j]
+        out[i] = s
+    return out
+
+
+@njit(cache=True, inline="always")
+def matTvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Aᵀ @ x with plain loops."""
+    r, c = A.shape
+    out = np.zeros(c)
+    for i in range(r):
+        xi = x[i]
+        for j in range(c):
+            out[j] += A[i, j] * xi
+    return out
+
+
+@warms_up
+def _warm() -> None:
+    spd_inverse(np.eye(2))

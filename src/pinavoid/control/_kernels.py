@@ -1,0 +1,107 @@
+"""Compiled kernel of the priority-task controller (Eq. 15); its NumPy oracle is :mod:`pinavoid.control.consistent`
+with the reference controller of the tests."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .._jit import matTvec, matvec, spd_inverse, warms_up
+
+
+@njit(cache=True)
+def priority_torques(
+    H: np.ndarray,
+    H_inv: np.ndarray,
+    J: np.ndarray,
+    dJ: np.ndarray,
+    C: np.ndarray,
+    nle: np.ndarray,
+    dq: np.ndarray,
+    dx: np.ndarray,
+    a: np.ndarray,
+    Kn: np.ndarray,
+    friction: np.ndarray,
+    phi_dot: np.ndarray,
+    phi_ddot: np.ndarray,
+    tau_o: np.ndarray,
+    terms: np.ndarray,
+    singular: float,
+) -> int:
+    """Eq. 15 with Eq. 13 for the task's ẋ = J q̇ (``dx``) and a = ẍ_c − J̇q̇ (``a``, Eq. 12 from the task);
+    fills ``terms`` (6, n) = (τ, τ_task, τ_null, τ_obstacle, τ_bias, ė_n), with ė_n = N̄(φ̇ − q̇) the null-space
+    velocity error of Eq. 13.
+
+    Uses H J̄ = JᵀΛ and N̄ᵀτ = τ − JᵀΛBᵀτ, N̄u = u − BΛJu with B = H⁻¹Jᵀ, Λ = (JB)⁻¹, so no n×n product is formed;
+    J̄̇ẋ = ḂΛẋ + BΛ̇ẋ with Ḃ = H⁻¹(J̇ᵀ − ḢB), Λ̇ = −Λ(J̇B + JḂ)Λ and Ḣ = C + Cᵀ (C the Coriolis matrix).
+    Damped task-space inertia: with ℓ_min the smallest eigenvalue of Λ⁻¹ = JH⁻¹Jᵀ and ε = ``singular`` × tr(Λ⁻¹),
+    Λ = (Λ⁻¹ + μI)⁻¹ with μ = ε (1 − (ℓ_min/ε)²) when ℓ_min < ε (0 otherwise: the exact law), so a task at a
+    singularity or out of reach keeps a bounded torque and leaves an error instead of stopping the run.
+
+    Returns 1 (exact), 2 (damped) or 0 when JH⁻¹Jᵀ is zero or not finite.
+    """
+    m, n = J.shape
+    # B = H⁻¹ Jᵀ (n, m); Λ⁻¹ = J B
+    B = np.zeros((n, m))
+    for i in range(n):
+        for r in range(m):
+            s = 0.0
+            for j in range(n):
+                s += H_inv[i, j] * J[r, j]
+            B[i, r] = s
+    L = np.zeros((m, m))
+    for r in range(m):
+        for t in range(m):
+            s = 0.0
+            for j in range(n):
+                s += J[r, j] * B[j, t]
+            L[r, t] = s
+    Lam, det = spd_inverse(L)
+    status = 1
+    if m > 1 and singular > 0.0:
+        trace = 0.0
+        for r in range(m):
+            trace += L[r, r]
+        threshold = singular * trace
+        # ℓ_min >= det / tr^(m-1): the eigenvalues are needed only when this bound is below the threshold
+        if not (det > 0.0 and det / trace ** (m - 1) >= threshold):
+            smallest = max(np.linalg.eigvalsh(L)[0], 0.0)
+            if smallest < threshold:
+                mu = threshold * (1.0 - (smallest / threshold) ** 2)
+                for r in range(m):
+                    L[r, r] += mu
+                Lam, det = spd_inverse(L)
+                status = 2
+    if not det > 0.0:
+        return 0
+    # task term: JᵀΛ(xc − J̇q̇)
+    tau_task = matTvec(J, matvec(Lam, a))
+    # null-space law: φ = φ̈ + Kn N̄(φ̇ − q̇), N̄u = u − BΛJu
+    u = phi_dot - dq
+    Nu = u - matvec(B, matvec(Lam, matvec(J, u)))
+    # J̄̇ẋ = Ḃy + BΛ̇ẋ, y = Λẋ
+    y = matvec(Lam, dx)
+    By = matvec(B, y)
+    w = matTvec(dJ, y) - matvec(C, By) - matTvec(C, By)  # (J̇ᵀ − Ḣ B) y
+    dBy = matvec(H_inv, w)
+    dLam_dx = -matvec(Lam, matvec(dJ, By) + matvec(J, dBy))
+    z = phi_ddot + Kn * Nu + dBy + matvec(B, dLam_dx)
+    # null term: H N̄ z = H z − JᵀΛJz
+    tau_null = matvec(H, z) - matTvec(J, matvec(Lam, matvec(J, z)))
+    # obstacle term: N̄ᵀτ_o = τ_o − JᵀΛBᵀτ_o
+    tau_obs = tau_o - matTvec(J, matvec(Lam, matTvec(B, tau_o)))
+    for k in range(n):
+        bias = nle[k] + friction[k] * dq[k]
+        terms[1, k] = tau_task[k]
+        terms[2, k] = tau_null[k]
+        terms[3, k] = tau_obs[k]
+        terms[4, k] = bias
+        terms[5, k] = Nu[k]
+        terms[0, k] = tau_task[k] + tau_null[k] + tau_obs[k] + bias
+    return status
+
+
+@warms_up
+def _warm() -> None:
+    n, z, e = 3, np.zeros(3), np.eye(3)
+    priority_torques(e, e, e[:2], e[:2], e, z, z, z[:2], z[:2], z, z, z, z, z, np.empty((6, n)), 1e-3)

@@ -1,0 +1,249 @@
+"""Minimal distances of the robot's collision pairs, and the critical points A_F they define.
+
+Pairs are of two kinds: robot–obstacle (a link geometry and an obstacle) and robot–robot (two link geometries,
+for self-collision). For every pair coal computes the signed distance d [m] (negative when penetrating), the
+nearest points p₁ on the first body (always a link) and p₂ on the second (obstacle or link), world frame, and the
+unit normal n from the first body to the second. A pair with d < K_prox (its kind's critical distance, owned here)
+yields a critical point whose Jacobian J_F maps joint velocities to the velocity of p₁ relative to p₂:
+
+    J_F = J(p₁)            robot–obstacle (the obstacle is fixed),
+    J_F = J(p₁) − J(p₂)    robot–robot (each point fixed to its link),
+
+so ḋ = −nᵀ J_F q̇ for either kind, and a force F on the critical point applied as J_Fᵀ F acts on both links of a
+robot–robot pair, equal and opposite.
+
+Under penetration coal's nearest points swap sides (p₂ − p₁ points into the link), but the normal stays from the
+first body to the second, so every direction here is taken from the normal and stays defined at contact (d = 0)
+and beyond.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from ..model import Robot
+from ._kernels import point_jacobians as _point_jacobians
+from .shapes import Obstacle
+
+#: pair kinds: index in :attr:`Distances.kinds` -> name
+PAIR_KINDS = ("obstacle", "self")
+OBSTACLE, SELF = 0, 1
+
+
+class CriticalPoint(NamedTuple):
+    """A robot point close to an obstacle or to another link (the paper's A_F).
+
+    Attributes:
+        distance: signed distance of the pair [m], negative when penetrating.
+        p_robot: nearest point on the (first) link, world frame [m], shape (3,).
+        p_other: nearest point on the obstacle or on the second link, world frame [m], shape (3,).
+        normal: unit vector from the first body towards the second, world frame, shape (3,).
+        jacobian: J_F (relative for robot–robot pairs), shape (3, nv).
+        link: name of the first link's collision geometry.
+        other: name of the obstacle or of the second link's geometry.
+        pair: index of the pair in :attr:`Distances.pairs`.
+        kind: ``obstacle`` or ``self``.
+    """
+
+    distance: float
+    p_robot: np.ndarray
+    p_other: np.ndarray
+    normal: np.ndarray
+    jacobian: np.ndarray
+    link: str
+    other: str
+    pair: int
+    kind: str
+
+
+class Proximity(NamedTuple):
+    """The distances of one step: every pair's distance and the k critical points, stacked.
+
+    Attributes:
+        distances: signed distance of every pair [m], shape (n_pairs,).
+        clearance: the minimum over the robot–obstacle pairs [m] (``inf`` without obstacles).
+        self_clearance: the minimum over the robot–robot pairs [m] (``inf`` without self-collision pairs).
+        pair_index: pair of each critical point (the pairs closer than their K_prox), shape (k,).
+        point_distances: signed distance of each critical point [m], shape (k,).
+        p_robot: nearest points on the first links, world frame [m], shape (k, 3).
+        p_other: nearest points on the obstacles / second links, world frame [m], shape (k, 3).
+        normals: unit normals from the first to the second body, world frame, shape (k, 3).
+        jacobians: J_F of each critical point, shape (k, 3, nv).
+        kprox: critical distance K_prox of each point's pair kind [m], shape (k,).
+        kinds: kind of each point (0 robot–obstacle, 1 robot–robot), shape (k,).
+        pairs: (first, second) names of every pair.
+        pair_kinds: kind of every pair, shape (n_pairs,).
+    """
+
+    distances: np.ndarray
+    clearance: float
+    self_clearance: float
+    pair_index: np.ndarray
+    point_distances: np.ndarray
+    p_robot: np.ndarray
+    p_other: np.ndarray
+    normals: np.ndarray
+    jacobians: np.ndarray
+    kprox: np.ndarray
+    kinds: np.ndarray
+    pairs: tuple[tuple[str, str], ...] = ()
+    pair_kinds: np.ndarray | None = None
+
+    @property
+    def n_points(self) -> int:
+        """Number k of critical points."""
+        return int(self.pair_index.size)
+
+    @property
+    def points(self) -> tuple[CriticalPoint, ...]:
+        """The critical points as :class:`CriticalPoint` values, in pair order."""
+        return tuple(
+            CriticalPoint(float(self.distances[i]), self.p_robot[k], self.p_other[k], self.normals[k],
+                          self.jacobians[k], self.pairs[i][0], self.pairs[i][1], int(i),
+                          PAIR_KINDS[int(self.kinds[k])])  # fmt: skip
+            for k, i in enumerate(self.pair_index)
+        )
+
+    def select(self, kind: int) -> tuple[Proximity, np.ndarray]:
+        """The critical points of one pair kind (``OBSTACLE`` or ``SELF``) and their indices among all, shape (k',)."""
+        mask = self.kinds == kind
+        if mask.all():
+            return self, np.arange(self.n_points)
+        index = np.flatnonzero(mask)
+        return self._replace(
+            pair_index=self.pair_index[index], point_distances=self.point_distances[index],
+            p_robot=self.p_robot[index], p_other=self.p_other[index], normals=self.normals[index],
+            jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index],
+        ), index  # fmt: skip
+
+
+class Distances:
+    """The collision pairs of a robot in a static scene, evaluated with one batched coal call per update.
+
+    The obstacles are added to a copy of the robot's collision model as geometries fixed to the world. Pairs:
+    every (link geometry, obstacle), then the given robot–robot ``self_pairs``.
+
+    Args:
+        robot: the robot.
+        obstacles: the obstacles.
+        Kprox: critical distance K_prox of robot–obstacle pairs [m].
+        self_pairs: robot–robot pairs as indices (a, b) into ``robot.collision_model.geometryObjects``.
+        Kprox_self: critical distance of robot–robot pairs [m] (default ``Kprox``).
+    """
+
+    def __init__(self, robot: Robot, obstacles: Sequence[Obstacle], Kprox: float,
+                 self_pairs: Sequence[tuple[int, int]] = (), Kprox_self: float | None = None) -> None:  # fmt: skip
+        self.robot = robot
+        self.obstacles = tuple(obstacles)
+        self.Kprox = float(Kprox)
+        self.Kprox_self = float(Kprox if Kprox_self is None else Kprox_self)
+        gm = pin.GeometryModel()
+        link_ids = [gm.addGeometryObject(pin.GeometryObject(geom)) for geom in robot.collision_model.geometryObjects]
+        obstacle_ids = []
+        for obstacle in self.obstacles:
+            go = pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement(), obstacle.geometry())
+            obstacle_ids.append(gm.addGeometryObject(go))
+        pairs, bodies = [], []
+        names = [g.name for g in gm.geometryObjects]
+        for li in link_ids:
+            for oi, obstacle in zip(obstacle_ids, self.obstacles, strict=True):
+                gm.addCollisionPair(pin.CollisionPair(li, oi))
+                pairs.append((names[li], obstacle.name))
+                bodies.append((li, None))
+        self.n_obstacle_pairs = len(pairs)
+        for a, b in self_pairs:
+            gm.addCollisionPair(pin.CollisionPair(link_ids[a], link_ids[b]))
+            pairs.append((names[link_ids[a]], names[link_ids[b]]))
+            bodies.append((link_ids[a], link_ids[b]))
+        self.geometry_model = gm
+        self.geometry_data = pin.GeometryData(gm)
+        #: (first, second) names of every pair, in evaluation order: robot–obstacle pairs, then robot–robot
+        self.pairs: tuple[tuple[str, str], ...] = tuple(pairs)
+        #: kind of every pair (0 robot–obstacle, 1 robot–robot), shape (n_pairs,)
+        self.kinds = np.array([OBSTACLE] * self.n_obstacle_pairs + [SELF] * len(self_pairs), dtype=np.int64)
+        self._results = list(self.geometry_data.distanceResults)
+        nv = robot.nv
+        zero = np.zeros(nv)
+        # per pair: which joints move the first and the second body, shape (n_pairs, nv)
+        self._masks = np.array([robot.support_mask(gm.geometryObjects[a].parentJoint) for a, _ in bodies],
+                               dtype=float).reshape(len(pairs), nv)  # fmt: skip
+        self._other_masks = np.array([zero if b is None else robot.support_mask(gm.geometryObjects[b].parentJoint)
+                                      for _, b in bodies], dtype=float).reshape(len(pairs), nv)  # fmt: skip
+        self._relative = self.kinds == SELF
+        self._thresholds = [self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs)
+        self._kprox = np.array(self._thresholds)
+        self._empty = (np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                       np.zeros((0, 3, nv)), np.zeros(0), np.zeros(0, dtype=np.int64))  # fmt: skip
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.pairs)
+
+    @property
+    def n_self_pairs(self) -> int:
+        return self.n_pairs - self.n_obstacle_pairs
+
+    def compute(self, data: pin.Data) -> Proximity:
+        """Distances and critical points at the configuration whose kinematics ``data`` holds.
+
+        ``data`` must hold the joint placements and the joint Jacobians in the WORLD convention (``data.J`` from
+        ``computeJointJacobians`` or ``computeJointJacobiansTimeVariation``).
+        """
+        model = self.robot.model
+        pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)
+        pin.computeDistances(self.geometry_model, self.geometry_data)
+        results = self._results
+        values = [res.min_distance for res in results]  # plain lists: cheaper than NumPy at these sizes
+        d = np.array(values)
+        n_obs = self.n_obstacle_pairs
+        if n_obs == len(values):
+            clearance = min(values) if values else float("inf")
+            self_clearance = float("inf")
+            kprox = self.Kprox
+            near_list = [i for i, v in enumerate(values) if v < kprox]
+        else:
+            clearance = min(values[:n_obs]) if n_obs else float("inf")
+            self_clearance = min(values[n_obs:])
+            near_list = [i for i, (v, k) in enumerate(zip(values, self._thresholds, strict=True)) if v < k]
+        if not near_list:
+            return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds)
+        near = np.array(near_list)
+        picked = [results[i] for i in near_list]
+        # one concatenation, laid out (3, k, 3) so each of the three blocks is contiguous
+        flat = [res.getNearestPoint1() for res in picked]
+        flat += [res.getNearestPoint2() for res in picked]
+        flat += [res.normal for res in picked]
+        p_robot, p_other, normal = np.concatenate(flat).reshape(3, -1, 3)
+        jacobians = _point_jacobians(data.J, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
+        return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
+                         self._kprox[near], self.kinds[near], self.pairs, self.kinds)  # fmt: skip
+
+
+# skew(p).ravel() = p @ _SKEW: the cross-product matrix of each point in one product
+_SKEW = np.zeros((3, 9))
+_SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = -1, 1, 1, -1, -1, 1
+
+
+def point_jacobians(J_world: np.ndarray, points: np.ndarray, masks: np.ndarray) -> np.ndarray:
+    """(NumPy reference of the compiled :func:`pinavoid.distance._kernels.point_jacobians` used in the loop.)
+
+    Linear Jacobians of world points fixed to bodies, from the WORLD-convention joint Jacobians.
+
+    A column of ``J_world`` is the spatial velocity (v at the world origin, ω) that a unit velocity of that joint
+    gives; the point p moves with ``v + ω × p``. Columns that do not support the point's body are masked out.
+    A robot–robot pair's J_F is the difference of two such Jacobians.
+
+    Args:
+        J_world: ``data.J``, shape (6, nv).
+        points: world positions [m], shape (k, 3).
+        masks: which columns move each point's body, shape (k, nv), 0/1.
+
+    Returns:
+        Jacobians of shape (k, 3, nv).
+    """
+    skew = (points @ _SKEW).reshape(-1, 3, 3)  # skew(p) w = p × w
+    return (J_world[:3] - skew @ J_world[3:]) * masks[:, None, :]

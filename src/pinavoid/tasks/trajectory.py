@@ -1,0 +1,191 @@
+"""Desired task trajectories: the reference :class:`~pinavoid.tasks.Target` of a task at time t.
+
+- :class:`SplinePath`: a clamped cubic spline of positions through waypoints at uniform knot times.
+- :class:`OrientationPath`: orientations through one rotation per waypoint, at the same knots, as a clamped cubic
+  spline in the exponential coordinates about the start orientation: R(t) = R₀ exp(φ(t)) with φ(t_i) = log₃(R₀ᵀR_i).
+  Its world-frame angular velocity and acceleration are exact: ω = R₀ J_l(φ) φ̇, ω̇ = R₀ (J̇_l(φ) φ̇ + J_l(φ) φ̈),
+  J_l the left Jacobian of SO(3). Zero at both ends, like the positions.
+- :class:`PoseTrajectory`: both together, the reference of a pose task.
+
+After ``duration`` each holds its last value with zero velocity and acceleration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from scipy.interpolate import CubicSpline
+
+from ..errors import ConfigError
+from .base import Target
+
+
+class SplinePath:
+    """Clamped cubic spline through ``start`` and ``waypoints`` at uniform knot times over ``duration``.
+
+    The spline has zero velocity at both ends ("clamped"); after ``duration`` the
+    target stays at the last waypoint with zero velocity and acceleration.
+
+    Args:
+        start: first point (the task frame's position at q0) [m], shape (m,).
+        waypoints: the points after the start [m], shape (k, m), k >= 1.
+        duration: time to reach the last waypoint [s].
+    """
+
+    def __init__(self, start: np.ndarray, waypoints: np.ndarray, duration: float) -> None:
+        start = np.asarray(start, dtype=float)
+        waypoints = np.atleast_2d(np.asarray(waypoints, dtype=float))
+        if waypoints.shape[1] != start.size:
+            raise ConfigError(
+                "path.waypoints",
+                f"each waypoint needs {start.size} coordinates (the task's rows), got {waypoints.shape[1]}",
+            )
+        if not duration > 0.0:
+            raise ConfigError("path.duration", f"must be > 0 [s], got {duration!r}")
+        self.points = np.vstack([start, waypoints])
+        self.duration = float(duration)
+        self.knots = np.linspace(0.0, self.duration, len(self.points))
+        self._spline = CubicSpline(self.knots, self.points, bc_type="clamped", axis=0)
+        # per-segment power-basis coefficients c[i, s] of (t - t_s)^(3 - i): evaluated by hand in __call__,
+        # a few µs cheaper per control step than three scipy calls
+        c = self._spline.c  # (4, segments, m), coefficient i of (t - t_s)^(3 - i)
+        m = c.shape[2]
+        # rows: x (m), ẋ (m), ẍ (m); columns: τ³, τ², τ, 1
+        poly = np.zeros((c.shape[1], 3 * m, 4))
+        poly[:, :m, :] = c.transpose(1, 2, 0)
+        poly[:, m : 2 * m, 1:] = (c[:3] * np.array([3.0, 2.0, 1.0])[:, None, None]).transpose(1, 2, 0)
+        poly[:, 2 * m :, 2:] = (c[:2] * np.array([6.0, 2.0])[:, None, None]).transpose(1, 2, 0)
+        self._poly = poly
+        self._m = m
+        self._segment = self.duration / (len(self.points) - 1)
+        self._end = self.points[-1].copy()
+        self._zero = np.zeros_like(self._end)
+
+    def __call__(self, t: float) -> Target:
+        """(x_d [m], ẋ_d [m/s], ẍ_d [m/s²]) at time ``t`` [s]."""
+        if t >= self.duration:
+            return Target(self._end, self._zero, self._zero)
+        t = max(t, 0.0)
+        s = min(int(t / self._segment), self._poly.shape[0] - 1)
+        tau = t - s * self._segment
+        out = self._poly[s] @ np.array([tau * tau * tau, tau * tau, tau, 1.0])
+        m = self._m
+        return Target(out[:m], out[m : 2 * m], out[2 * m :])
+
+    def evaluate(self, t: np.ndarray) -> Target:
+        """The target at every time of ``t`` [s], each field of shape (len(t), m); held at the end."""
+        t = np.asarray(t, dtype=float)
+        inside = t < self.duration
+        tc = np.clip(t, 0.0, self.duration)
+        x = self._spline(tc)
+        v = np.where(inside[:, None], self._spline(tc, 1), 0.0)
+        a = np.where(inside[:, None], self._spline(tc, 2), 0.0)
+        x[~inside] = self._end
+        return Target(x, v, a)
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        """Positions x_d at times ``t`` [s], shape (len(t), m)."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        return self._spline(t)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """[v]×, shape (..., 3, 3)."""
+    out = np.zeros((*v.shape[:-1], 3, 3))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return out
+
+
+def _left_jacobian_coefficients(theta: np.ndarray) -> tuple[np.ndarray, ...]:
+    """a = (1 − cos θ)/θ², b = (θ − sin θ)/θ³ and a'(θ)/θ, b'(θ)/θ, with series below θ = 0.1 (shape of θ)."""
+    small = theta < 0.1
+    t = np.where(small, 1.0, theta)  # placeholder where the series is used
+    t2 = theta * theta
+    a = np.where(small, 1 / 2 - t2 / 24 + t2**2 / 720 - t2**3 / 40320, (1 - np.cos(t)) / t**2)
+    b = np.where(small, 1 / 6 - t2 / 120 + t2**2 / 5040 - t2**3 / 362880, (t - np.sin(t)) / t**3)
+    da = np.where(small, -1 / 12 + t2 / 180 - t2**2 / 6720 + t2**3 / 453600,
+                  (t * np.sin(t) - 2 * (1 - np.cos(t))) / t**4)  # fmt: skip
+    db = np.where(small, -1 / 60 + t2 / 1260 - t2**2 / 60480 + t2**3 / 4989600,
+                  (1 - np.cos(t)) / t**4 - 3 * (t - np.sin(t)) / t**5)  # fmt: skip
+    return a, b, da, db
+
+
+def left_jacobian_and_rate(phi: np.ndarray, dphi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """J_l(φ) = I + a[φ]× + b[φ]×² and its time derivative along φ̇, for stacked φ, φ̇ of shape (n, 3)."""
+    theta = np.linalg.norm(phi, axis=-1)
+    a, b, da, db = _left_jacobian_coefficients(theta)
+    S, dS = _skew(phi), _skew(dphi)
+    S2 = S @ S
+    rate = np.einsum("...i,...i->...", phi, dphi)  # θ θ̇
+    eye = np.eye(3)
+    Jl = eye + a[..., None, None] * S + b[..., None, None] * S2
+    dJl = ((da * rate)[..., None, None] * S + a[..., None, None] * dS + (db * rate)[..., None, None] * S2
+           + b[..., None, None] * (dS @ S + S @ dS))  # fmt: skip
+    return Jl, dJl
+
+
+class OrientationPath:
+    """Orientations through ``rotations`` at uniform knot times over ``duration``, starting at ``start``.
+
+    Args:
+        start: orientation at t = 0 (the task frame's at q0), world frame, shape (3, 3).
+        rotations: one orientation per waypoint, world frame, shape (k, 3, 3); each less than 180° from ``start``.
+        duration: time to reach the last one [s].
+    """
+
+    def __init__(self, start: np.ndarray, rotations: np.ndarray, duration: float) -> None:
+        self.start = np.asarray(start, dtype=float)
+        rotations = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+        phis = [np.zeros(3)]
+        for i, R in enumerate(rotations):
+            phi = pin.log3(self.start.T @ R)
+            if np.linalg.norm(phi) > np.pi - 1e-6:
+                raise ConfigError(f"path.orientations[{i}]", "must be less than 180° from the start orientation "
+                                  "(the exponential coordinates about it are ambiguous there)")  # fmt: skip
+            phis.append(phi)
+        self.duration = float(duration)
+        self.knots = np.linspace(0.0, self.duration, len(phis))
+        self.phis = np.array(phis)
+        self._spline = CubicSpline(self.knots, self.phis, bc_type="clamped", axis=0)
+        self.end = self.start @ pin.exp3(self.phis[-1])
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(R_d (n, 3, 3), ω_d [rad/s] (n, 3), ω̇_d [rad/s²] (n, 3)) at every time of ``t`` [s], world frame."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        inside = (t < self.duration)[:, None]
+        tc = np.clip(t, 0.0, self.duration)
+        phi = self._spline(tc)
+        dphi = np.where(inside, self._spline(tc, 1), 0.0)
+        ddphi = np.where(inside, self._spline(tc, 2), 0.0)
+        R = np.array([self.start @ pin.exp3(p) for p in phi])
+        Jl, dJl = left_jacobian_and_rate(phi, dphi)
+        omega = np.einsum("ij,njk,nk->ni", self.start, Jl, dphi)
+        domega = np.einsum("ij,njk,nk->ni", self.start, dJl, dphi) + np.einsum("ij,njk,nk->ni", self.start, Jl,
+                                                                              ddphi)  # fmt: skip
+        return R, omega, domega
+
+
+class PoseTrajectory:
+    """The reference of a pose task: a :class:`SplinePath` of positions and an :class:`OrientationPath`."""
+
+    def __init__(self, position: SplinePath, orientation: OrientationPath) -> None:
+        self.position = position
+        self.orientation = orientation
+        self.duration = position.duration
+
+    def __call__(self, t: float) -> Target:
+        """The target at time ``t`` [s]: x_d [m] (3,), (ẋ_d, ω_d) (6,), (ẍ_d, ω̇_d) (6,) and R_d (3, 3)."""
+        p = self.position(t)
+        R, w, dw = self.orientation.evaluate(np.array([t]))
+        return Target(p.x, np.concatenate([p.dx, w[0]]), np.concatenate([p.ddx, dw[0]]), R[0])
+
+    def evaluate(self, t: np.ndarray) -> Target:
+        """The target at every time of ``t``: fields of shape (n, 3), (n, 6), (n, 6) and (n, 3, 3)."""
+        p = self.position.evaluate(t)
+        R, w, dw = self.orientation.evaluate(t)
+        return Target(p.x, np.hstack([p.dx, w]), np.hstack([p.ddx, dw]), R)
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        """Positions x_d at times ``t`` [s], shape (len(t), 3)."""
+        return self.position.sample(t)

@@ -1,0 +1,89 @@
+"""What every controller term reads and returns: the :class:`StepContext` of one control step, and the two kinds
+of terms the priority controller of Eq. 15 sums.
+
+- A :class:`NullSpaceTerm` contributes to the desired null-space velocity φ̇ of Eq. 13 (and its rate φ̈): the
+  manipulability gradient (Eq. 17), a posture or joint-range criterion, a velocity strategy's φ̇ (Eq. 14).
+- A :class:`TorqueTerm` contributes to τ_o, applied through N̄ᵀ (Eq. 15): the artificial obstacle forces (Eq. 9,
+  16), self-collision forces, joint-limit torques.
+
+Each term returns a :class:`TermOutput`; the controller reports every term separately.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .distance import Proximity
+    from .state import RobotState
+    from .tasks import Target, TaskTerms
+
+
+class StepContext(NamedTuple):
+    """Everything known at one control step; the controller builds it, the terms read it.
+
+    Attributes:
+        t: time [s].
+        state: the robot's kinematics and dynamics at (q, q̇).
+        proximity: the step's distances and critical points.
+        target: the task's reference at ``t``.
+        task: the task's error, Jacobian and commanded acceleration at this step (Eq. 12).
+    """
+
+    t: float
+    state: RobotState
+    proximity: Proximity
+    target: Target
+    task: TaskTerms
+
+
+class TermOutput(NamedTuple):
+    """One term's contribution at one step.
+
+    Attributes:
+        value: φ̇ [rad/s] for a null-space term, τ_o [N m] for a torque term, shape (nv,).
+        rate: φ̇'s time derivative φ̈ [rad/s²], fed forward in Eq. 13 (null-space terms), shape (nv,); ``None``: 0.
+        forces: artificial force on each critical point the term acts on, world frame [N], shape (k, 3); ``None``
+            for terms without forces.
+        points: indices (into the step's critical points) of the points ``forces`` belong to, shape (k,).
+        diagnostics: named scalars of the step (``max_force`` [N], ``max_avoid_speed`` [m/s],
+            ``min_singular_value`` [-], ``manipulability`` [-]); see :data:`DIAGNOSTICS`.
+    """
+
+    value: np.ndarray
+    rate: np.ndarray | None = None
+    forces: np.ndarray | None = None
+    points: np.ndarray | None = None
+    diagnostics: Mapping[str, float] = {}
+
+
+#: diagnostics a term may report: name -> (unit, how the values of several terms combine)
+DIAGNOSTICS: dict[str, tuple[str, str]] = {
+    "max_force": ("N", "max"),
+    "max_avoid_speed": ("m/s", "max"),
+    "min_singular_value": ("-", "min"),
+    "manipulability": ("-", "max"),
+}
+
+
+class Term(ABC):
+    """A controller term with a ``name`` (unique within a controller, used in results: ``tau_o_<name>``,
+    ``phi_dot_<name>``)."""
+
+    name: str = ""
+
+    @abstractmethod
+    def compute(self, ctx: StepContext) -> TermOutput:
+        """The term's contribution at the step ``ctx``."""
+
+
+class NullSpaceTerm(Term):
+    """Contributes to φ̇ (and φ̈) of Eq. 13."""
+
+
+class TorqueTerm(Term):
+    """Contributes to τ_o, applied through N̄ᵀ in Eq. 15."""
