@@ -5,9 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pinavoid.distance import Distances
 from pinavoid.model import Robot, resolve_urdf
 from pinavoid.scenarios import build_simulation, load_scenario
 from pinavoid.state import RobotState
+from pinavoid.tasks import PositionTask, Target, TaskTerms
+from pinavoid.terms import StepContext
 
 
 @pytest.fixture(scope="session")
@@ -22,13 +25,35 @@ def rng() -> np.random.Generator:
 
 @pytest.fixture
 def state(robot: Robot) -> RobotState:
-    return RobotState(robot, "tip", "xy")
+    return RobotState(robot)
 
 
-def random_state(robot: Robot, rng: np.random.Generator, task: str = "xy") -> tuple[RobotState, np.ndarray, np.ndarray]:
+def task_terms(robot: Robot, q: np.ndarray, dq: np.ndarray, axes: str = "xy", frame: str = "tip",
+               target: Target | None = None) -> tuple[RobotState, TaskTerms]:  # fmt: skip
+    """The state at (q, q̇) and a position task's quantities (target: the frame's position at q, at rest)."""
+    state = RobotState(robot).update(q, dq)
+    task = PositionTask(robot, frame, axes, 1000.0, 80.0)
+    if target is None:
+        zero = np.zeros(task.m)
+        target = Target(task.placement(q).translation[task.rows], zero, zero)
+    return state, task.update(state, target)
+
+
+def random_state(robot: Robot, rng: np.random.Generator, task: str = "xy"
+                 ) -> tuple[RobotState, TaskTerms, np.ndarray, np.ndarray]:  # fmt: skip
     q = rng.uniform(-1.2, 1.2, robot.nv)
     dq = rng.uniform(-1.0, 1.0, robot.nv)
-    return RobotState(robot, "tip", task).update(q, dq), q, dq
+    state, terms = task_terms(robot, q, dq, task)
+    return state, terms, q, dq
+
+
+def context(robot: Robot, q: np.ndarray, dq: np.ndarray, obstacles=(), Kprox: float = 0.2, axes: str = "xy",
+            target: Target | None = None, self_pairs=(), Kprox_self: float | None = None) -> StepContext:  # fmt: skip
+    """The step context of the planar arm (or any robot with a ``tip`` frame) at (q, q̇) among ``obstacles``."""
+    state, terms = task_terms(robot, q, dq, axes, target=target)
+    proximity = Distances(robot, obstacles, Kprox, self_pairs, Kprox_self).compute(state.data)
+    zero = np.zeros(terms.J.shape[0])
+    return StepContext(0.0, state, proximity, target or Target(terms.x.copy(), zero, zero), terms)
 
 
 @pytest.fixture(scope="session")

@@ -1,77 +1,80 @@
 """Oracle tests: each compiled kernel of the control loop against a plain NumPy / Pinocchio reference."""
 
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import random_state
-from pinavoid import _kernels as kernels
+from conftest import context, random_state, task_terms
 from pinavoid.control import (
     PriorityController,
     consistent_inverse,
     consistent_inverse_rate,
     null_space_projector,
 )
-from pinavoid.distance import Obstacle, ObstacleDistances, point_jacobians
-from pinavoid.model import Robot
+from pinavoid.control._kernels import priority_torques
+from pinavoid.distance import Distances, Sphere, point_jacobians
+from pinavoid.model import Robot, load_example_robot
 from pinavoid.sim import Plant
 from pinavoid.state import RobotState, read_kinematic_hessian
-from pinavoid.strategies import ForceStrategy, artificial_force
-from pinavoid.tasks import Manipulability, TaskSpacePD
+from pinavoid.strategies import ArtificialForces, artificial_force
+from pinavoid.tasks import Manipulability, PositionTask, Target, ancestry
+from pinavoid.tasks._kernels import frame_jacobian_hessian
 
 
 @pytest.fixture(scope="session")
 def panda() -> Robot:
-    """A 3-D tree with revolute and prismatic joints, from the installed example-robot-data files (no download)."""
-    import example_robot_data.robots_loader as loader
-
-    robots = Path(loader.getModelPath("panda_description")).resolve()
-    return Robot(robots / "panda_description" / "urdf" / "panda.urdf", package_dirs=[str(robots.parent.parent)],
-                 gravity=[0.0, 0.0, -9.81])  # fmt: skip
+    """A 3-D tree with revolute and prismatic joints (fingers not locked), from the installed example-robot-data."""
+    return load_example_robot("panda", locked_joints=[], gravity=[0.0, 0.0, -9.81])
 
 
 def panda_state(panda, rng, frame="panda_hand", task="xyz"):
-    state = RobotState(panda, frame, task)
     q = pin.randomConfiguration(panda.model)
-    return state.update(q, rng.uniform(-1.0, 1.0, panda.nv)), q
+    state, terms = task_terms(panda, q, rng.uniform(-1.0, 1.0, panda.nv), task, frame)
+    return state, terms, q
 
 
 @pytest.mark.parametrize("which", ["planar", "panda"])
 def test_closed_form_hessian_matches_pinocchio(robot, panda, rng, which):
     for _ in range(3):
         if which == "planar":
-            s, _, _ = random_state(robot, rng)
+            s, t, _, _ = random_state(robot, rng)
+            frame = robot.frame_id("tip")
         else:
-            s, _ = panda_state(panda, rng)
-        crit = Manipulability(s, 0.1)
+            s, t, _ = panda_state(panda, rng)
+            frame = panda.frame_id("panda_hand")
         pin.computeJointKinematicHessians(s.model, s.data)
-        frame_hessian = pin.getFrameKinematicHessian(s.model, s.data, s.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        frame_hessian = pin.getFrameKinematicHessian(s.model, s.data, frame, pin.LOCAL_WORLD_ALIGNED)
         reference = read_kinematic_hessian(frame_hessian)
-        np.testing.assert_allclose(kernels.frame_jacobian_hessian(s.J6, crit._before), reference, atol=1e-12)
+        np.testing.assert_allclose(frame_jacobian_hessian(t.J6, ancestry(s.model)), reference, atol=1e-12)
 
 
-def test_manipulability_rate_on_a_3d_tree(panda, rng):
-    s, q = panda_state(panda, rng)
-    crit = Manipulability(s, 0.1)
-    _, grad, rate = crit.gradient_and_rate(s)
-    np.testing.assert_allclose(grad, crit.value_and_gradient(s.J, s.data)[1], atol=1e-13)
+@pytest.mark.parametrize("task", ["xyz", "pose"])
+def test_manipulability_rate_on_a_3d_tree(panda, rng, task):
+    s, t, q = panda_state(panda, rng)
+    rows = "xyz" if task == "xyz" else None
+    crit = Manipulability(PositionTask(panda, "panda_hand", "xyz", 1.0, 1.0), 0.1) if rows else None
+    if crit is None:
+        from pinavoid.tasks import PoseTask
+
+        crit = Manipulability(PoseTask(panda, "panda_hand", 1.0, 1.0), 0.1)
+    J = t.J6[crit.rows]
+    _, grad, rate = crit.gradient_and_rate(t.J6, t.dJ6, s.dq)
+    np.testing.assert_allclose(grad, crit.value_and_gradient(J, s.data)[1], atol=1e-13)
     h = 1e-5
     central = (crit.at(q + h * s.dq)[1] - crit.at(q - h * s.dq)[1]) / (2 * h)
     np.testing.assert_allclose(rate, central, rtol=1e-6, atol=1e-9)
 
 
-def reference_control(state, Kp, Kv, Kn, friction, target, phi_dot, phi_ddot, tau_o):
+def reference_control(state, terms, task, Kn, friction, target, phi_dot, phi_ddot, tau_o):
     """Eq. 12, 13, 15 written with the NumPy formulas of pinavoid.control.consistent."""
-    J, dq = state.J, state.dq
+    J, dq = terms.J, state.dq
     J_bar, Lam = consistent_inverse(J, state.H_inv)
     N_bar = null_space_projector(J, J_bar)
-    dJ_bar = consistent_inverse_rate(J, state.dJ, state.H_inv, state.dH, Lam)
+    dJ_bar = consistent_inverse_rate(J, terms.dJ, state.H_inv, state.dH, Lam)
     dx = J @ dq
-    xc = TaskSpacePD(Kp, Kv).acceleration(state.x, dx, *target)
+    xc = task.acceleration(terms.e, dx, target)
     phi = phi_ddot + Kn * (N_bar @ (phi_dot - dq))
-    tau_task = state.H @ J_bar @ (xc - state.dJ_dq)
+    tau_task = state.H @ J_bar @ (xc - terms.dJ @ dq)
     tau_null = state.H @ N_bar @ (phi + dJ_bar @ dx)
     tau_obstacle = N_bar.T @ tau_o
     tau_bias = state.nle + friction * dq
@@ -79,53 +82,74 @@ def reference_control(state, Kp, Kv, Kn, friction, target, phi_dot, phi_ddot, ta
     return tau_task + tau_null + tau_obstacle + tau_bias, tau_task, tau_null, tau_obstacle, tau_bias, en_dot, xc
 
 
-@pytest.mark.parametrize("which", ["planar", "panda"])
+@pytest.mark.parametrize("which", ["planar", "panda", "panda-pose"])
 def test_priority_torques_match_the_numpy_reference(robot, panda, rng, which):
+    from pinavoid.tasks import PoseTask
+
     if which == "planar":
-        s, _, _ = random_state(robot, rng)
+        model, q, frame = robot, rng.uniform(-1.2, 1.2, robot.nv), "tip"
     else:
-        s, _ = panda_state(panda, rng)
-    n, m = s.nv, s.m
+        model, q, frame = panda, pin.randomConfiguration(panda.model), "panda_hand"
+    n = model.nv
+    m = 6 if which == "panda-pose" else 2
     Kp, Kv = rng.uniform(100, 1000, m), rng.uniform(10, 80, m)
+    task = PoseTask(model, frame, Kp, Kv) if m == 6 else PositionTask(model, frame, "xy", Kp, Kv)
+    state = RobotState(model).update(q, rng.uniform(-1, 1, n))
+    here = task.placement(q)
+    R = pin.exp3(rng.normal(size=3) * 0.1) @ here.rotation if m == 6 else None
+    target = Target(here.translation[task.position_rows] + rng.normal(size=task.p) * 0.01, rng.normal(size=m),
+                    rng.normal(size=m), R)  # fmt: skip
+    terms = task.update(state, target)
+    np.testing.assert_allclose(terms.xc, task.acceleration(terms.e, terms.J @ state.dq, target), rtol=1e-12,
+                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(terms.a, terms.xc - terms.dJ @ state.dq, rtol=1e-12, atol=1e-12)
     Kn, friction = rng.uniform(1, 50, n), rng.uniform(0, 1, n)
-    target = (s.x + rng.normal(size=m) * 0.01, rng.normal(size=m), rng.normal(size=m))
     phi_dot, phi_ddot, tau_o = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n) * 10
-    terms, xc = np.empty((6, n)), np.empty(m)
-    ok = kernels.priority_torques(s.H, s.H_inv, s.J, s.dJ, s.C, s.nle, s.dq, s.x, *target, Kp, Kv, Kn, friction,
-                            phi_dot, phi_ddot, tau_o, terms, xc)  # fmt: skip
-    assert ok
-    expected = reference_control(s, Kp, Kv, Kn, friction, target, phi_dot, phi_ddot, tau_o)
-    for got, want in zip((*terms, xc), expected, strict=True):
+    out = np.empty((6, n))
+    status = priority_torques(state.H, state.H_inv, terms.J, terms.dJ, state.C, state.nle, state.dq, terms.dx,
+                              terms.a, Kn, friction, phi_dot, phi_ddot, tau_o, out, 0.0)  # fmt: skip
+    assert status == 1
+    expected = reference_control(state, terms, task, Kn, friction, target, phi_dot, phi_ddot, tau_o)
+    for got, want in zip((*out, terms.xc), expected, strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(want).max()))
 
 
-def test_singular_task_is_reported(robot):
-    s = RobotState(robot, "tip", "xy").update(np.zeros(robot.nv), np.zeros(robot.nv))  # stretched: J rank 1
-    terms, xc = np.empty((6, robot.nv)), np.empty(2)
-    z = np.zeros(robot.nv)
-    ok = kernels.priority_torques(s.H, s.H_inv, s.J, s.dJ, s.C, s.nle, s.dq, s.x, s.x, np.zeros(2), np.zeros(2),
-                            np.ones(2), np.ones(2), z, z, z, z, z, terms, xc)  # fmt: skip
-    assert not ok
-    ctrl = PriorityController(s, TaskSpacePD(1.0, 1.0), ForceStrategy(1.0, 0.2), Kn=1.0, Km=0.1)
+def test_singular_task_is_damped_not_fatal(robot):
+    """The stretched planar arm (J of rank 1): the damped task-space inertia keeps the torque finite; with the
+    damping off the kernel reports the singularity and the controller raises."""
+    zero = np.zeros(robot.nv)
+    target = Target(np.array([10.5, 0.3]), np.zeros(2), np.zeros(2))  # out of reach, the x row singular
+    ctx = context(robot, zero, zero, target=target)
+    task = PositionTask(robot, "tip", "xy", 1.0, 1.0)
+    damped = PriorityController(task, Kn=1.0)
+    out = damped.compute(0.0, ctx.state, ctx.proximity, target)
+    assert out.diagnostics["task_damped"] == 1.0
+    assert np.all(np.isfinite(out.tau)) and np.abs(out.tau_task).max() > 0.0
+    exact = PriorityController(task, Kn=1.0, singular=0.0)
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
-        ctrl.compute(s, (s.x, np.zeros(2), np.zeros(2)), ObstacleDistances(robot, [], 0.2).compute(s.data))
+        exact.compute(0.0, ctx.state, ctx.proximity, target)
+    # away from the singularity the damped and exact laws are the same to the last bit
+    q = np.array([1.5707963] + [-0.4] * 9)
+    ctx = context(robot, q, zero)
+    a = damped.compute(0.0, ctx.state, ctx.proximity, ctx.target).tau
+    b = exact.compute(0.0, ctx.state, ctx.proximity, ctx.target).tau
+    assert np.array_equal(a, b)
 
 
 def test_point_jacobians_and_forces_match_the_references(robot, rng):
-    s, _, _ = random_state(robot, rng)
-    obstacles = [
-        Obstacle(f"s{i}", "sphere", (rng.uniform(0, 4), rng.uniform(-2, 2), 0.0), radius=0.3) for i in range(6)
-    ]
-    field = ObstacleDistances(robot, obstacles, Kprox=3.0)  # large K_prox: many critical points
-    query = field.compute(s.data)
+    _, _, q, dq = random_state(robot, rng)
+    obstacles = [Sphere(f"s{i}", (rng.uniform(0, 4), rng.uniform(-2, 2), 0.0), radius=0.3) for i in range(6)]
+    ctx = context(robot, q, dq, obstacles, Kprox=3.0)  # large K_prox: many critical points
+    query = ctx.proximity
     assert query.n_points > 5
+    field = Distances(robot, obstacles, Kprox=3.0)
     masks = field._masks[query.pair_index]
-    np.testing.assert_allclose(query.jacobians, point_jacobians(s.data.J, query.p_robot, masks), atol=1e-13)
-    out = ForceStrategy(Ks=500.0, Kprox=3.0, p=1.5).compute(s, query)
+    np.testing.assert_allclose(query.jacobians, point_jacobians(ctx.state.data.J, query.p_robot, masks), atol=1e-13)
+    out = ArtificialForces(Ks=500.0, p=1.5).compute(ctx)
     forces = artificial_force(query.point_distances, query.normals, 500.0, 3.0, 1.5)
     np.testing.assert_allclose(out.forces, forces, atol=1e-10)
-    np.testing.assert_allclose(out.tau_o, np.einsum("kin,ki->n", query.jacobians, forces), atol=1e-9)
-    assert out.max_force == pytest.approx(np.linalg.norm(forces, axis=1).max())
+    np.testing.assert_allclose(out.value, np.einsum("kin,ki->n", query.jacobians, forces), atol=1e-9)
+    assert out.diagnostics["max_force"] == pytest.approx(np.linalg.norm(forces, axis=1).max())
 
 
 def test_rk4_kernels_match_a_numpy_rk4(robot, rng):
@@ -143,25 +167,3 @@ def test_rk4_kernels_match_a_numpy_rk4(robot, rng):
     q_new, dq_new = plant.step(q, dq, tau, h)
     np.testing.assert_allclose(q_new, q_ref, atol=1e-14)
     np.testing.assert_allclose(dq_new, dq_ref, atol=1e-11)
-
-
-def test_core_runs_a_3d_arm(panda):
-    """Nothing in the core is planar: the Panda tracks a 3-D path past a sphere with the force strategy."""
-    from pinavoid.sim import Simulation
-    from pinavoid.tasks import SplinePath
-
-    q0 = np.array([0.0, -0.4, 0.0, -2.2, 0.0, 1.8, 0.8, 0.02, 0.02])
-    state = RobotState(panda, "panda_hand", "xyz")
-    start = state.update(q0, np.zeros(panda.nv)).x.copy()
-    obstacle = Obstacle("ball", "sphere", tuple(start + np.array([0.0, 0.25, -0.25])), radius=0.08)
-    distances = ObstacleDistances(panda, [obstacle], Kprox=0.15)
-    controller = PriorityController(state, TaskSpacePD(400.0, 40.0), ForceStrategy(Ks=300.0, Kprox=0.15), Kn=10.0,
-                                    Km=0.05, friction=0.1)  # fmt: skip
-    path = SplinePath(start, start + np.array([[0.0, 0.2, 0.0], [0.1, 0.3, -0.1]]), duration=1.0)
-    sim = Simulation(state, distances, controller, Plant(panda, friction=0.1), path, q0, dt=1e-3, duration=1.2)
-    result = sim.run()
-    m = result.metrics()
-    assert m["status"] == "ok" and result.steps == 1200
-    assert m["max_tracking_error_m"] < 0.01
-    assert np.isfinite(m["min_clearance_m"])
-    assert result.x.shape == (1200, 3)

@@ -4,7 +4,8 @@ import pinocchio as pin
 import pytest
 
 from pinavoid.errors import ConfigError, FrameNotFound, RobotModelError
-from pinavoid.model import Robot, parse_task, planar_urdf, resolve_urdf, write_planar_urdf
+from pinavoid.model import Robot, planar_urdf, resolve_urdf, write_planar_urdf
+from pinavoid.tasks import task_rows
 
 
 def test_planar10_matches_the_paper(robot):
@@ -69,7 +70,8 @@ def test_unknown_frame_lists_frames(robot):
 
 
 def test_task_rows():
-    assert parse_task("xy") == (0, 1)
-    assert parse_task("xyz") == (0, 1, 2)
-    with pytest.raises(ConfigError, match=r"robot\.task"):
-        parse_task("pose")
+    assert task_rows("xy") == (0, 1)
+    assert task_rows("xyz") == (0, 1, 2)
+    assert task_rows("pose") == (0, 1, 2, 3, 4, 5)
+    with pytest.raises(ConfigError, match=r"robot\.task: unknown task 'xw'; allowed: pose"):
+        task_rows("xw")

@@ -24,7 +24,11 @@ def test_planar_scene_metrics_unchanged(key):
     for name, expected in BASELINE[key].items():
         value = metrics[name]
         if isinstance(expected, float) and not isinstance(expected, bool):
-            assert value is not None and math.isclose(value, expected, rel_tol=1e-9, abs_tol=0.0), (name, value, expected)
+            assert value is not None and math.isclose(value, expected, rel_tol=1e-9, abs_tol=0.0), (
+                name,
+                value,
+                expected,
+            )
             compared += 1
         else:
             assert value == expected, (name, value, expected)

@@ -159,8 +159,8 @@ class PriorityController:
                 phi_ddot = result.rate if phi_ddot is None else phi_ddot + result.rate
         tau_o = None
         forces = np.zeros((proximity.n_points, 3))
-        for term in self.torque_terms:
-            result = outputs[term.name] = term.compute(ctx)
+        for torque_term in self.torque_terms:
+            result = outputs[torque_term.name] = torque_term.compute(ctx)
             tau_o = result.value if tau_o is None else tau_o + result.value
             if result.forces is not None and result.points is not None and len(result.points):
                 forces[result.points] = result.forces

@@ -49,7 +49,9 @@ class ResolvedRateController:
         self.Kp = np.asarray(Kp, dtype=float)
         self.inverse = inverse
 
-    def velocity(self, t: float, state: RobotState, proximity: Proximity, target: Target) -> tuple[np.ndarray, np.ndarray]:
+    def velocity(
+        self, t: float, state: RobotState, proximity: Proximity, target: Target
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(q̇ [rad/s], φ̇ [rad/s]) at time ``t`` for the updated ``state``, the reference and the critical points."""
         terms = self.task.update(state, target)
         xe_dot = target.dx + self.Kp * terms.e

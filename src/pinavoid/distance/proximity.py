@@ -102,9 +102,17 @@ class Proximity(NamedTuple):
     def points(self) -> tuple[CriticalPoint, ...]:
         """The critical points as :class:`CriticalPoint` values, in pair order."""
         return tuple(
-            CriticalPoint(float(self.distances[i]), self.p_robot[k], self.p_other[k], self.normals[k],
-                          self.jacobians[k], self.pairs[i][0], self.pairs[i][1], int(i),
-                          PAIR_KINDS[int(self.kinds[k])])  # fmt: skip
+            CriticalPoint(
+                float(self.distances[i]),
+                self.p_robot[k],
+                self.p_other[k],
+                self.normals[k],
+                self.jacobians[k],
+                self.pairs[i][0],
+                self.pairs[i][1],
+                int(i),
+                PAIR_KINDS[int(self.kinds[k])],
+            )
             for k, i in enumerate(self.pair_index)
         )
 

@@ -217,7 +217,9 @@ class Capsule(Cylinder):
         import meshcat.geometry as g
 
         r, h = float(self.radius), float(self.length) / 2.0
-        ends = [(g.Sphere(r), np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, z], [0, 0, 0, 1.0]])) for z in (h, -h)]
+        ends = [
+            (g.Sphere(r), np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, z], [0, 0, 0, 1.0]])) for z in (h, -h)
+        ]
         return [*super().viewer_parts(), *ends]
 
 

@@ -51,7 +51,11 @@ def parse_param(text: str) -> Param:
     field = lookup(path)
     if path == "control.strategy" or (path.startswith("tuning.") and path.endswith(".strategy")):
         raise ConfigError("--param", "control.strategy is chosen with --strategies, not swept with --param")
-    if path in ("name", "description") or path.startswith("obstacles") or field.kind in ("vector", "matrix"):
+    if (
+        path in ("name", "description")
+        or path.startswith("obstacles")
+        or field.kind in ("vector", "matrix", "vector_or_str", "str_list")
+    ):
         raise ConfigError("--param", f"{path} cannot be swept; sweep scalar fields such as control.Kn or sim.duration")
     values = []
     for item in raw.split(","):

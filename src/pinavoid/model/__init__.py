@@ -9,12 +9,11 @@ hulls or bounding capsules, see :data:`COLLISION_MODELS`).
 from .example_robots import EXAMPLE_ROBOTS, ExampleRobot, example_robot_names, get_example_robot, load_example_robot
 from .geometry import bounding_capsule, convex_hull, fit_capsule, load_convex_mesh, mesh_vertices
 from .planar import planar_urdf, write_planar_urdf
-from .robot import COLLISION_MODELS, TASK_AXES, Robot, parse_task, resolve_urdf, shipped_urdfs, urdf_dir
+from .robot import COLLISION_MODELS, Robot, resolve_urdf, shipped_urdfs, urdf_dir
 
 __all__ = [
     "COLLISION_MODELS",
     "EXAMPLE_ROBOTS",
-    "TASK_AXES",
     "ExampleRobot",
     "Robot",
     "bounding_capsule",
@@ -25,7 +24,6 @@ __all__ = [
     "load_convex_mesh",
     "load_example_robot",
     "mesh_vertices",
-    "parse_task",
     "planar_urdf",
     "resolve_urdf",
     "shipped_urdfs",

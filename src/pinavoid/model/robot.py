@@ -17,9 +17,6 @@ from ..errors import ConfigError, FrameNotFound, RobotModelError
 from .geometry import bounding_capsule, convex_hull
 from .planar import planar_urdf
 
-#: Task axes a task string may name, and the row of the 6-D LOCAL_WORLD_ALIGNED frame Jacobian each selects.
-TASK_AXES = {"x": 0, "y": 1, "z": 2}
-
 #: How a robot's collision meshes are represented: ``"convex"`` their convex hulls (exact signed distance, also
 #: when penetrating), ``"capsules"`` a bounding capsule each (fastest), ``"mesh"`` the BVH meshes as loaded (no
 #: penetration depth: overlapping meshes read distance 0).
@@ -72,17 +69,6 @@ def resolve_urdf(name_or_path: str, base_dir: Path | None = None, field: str = "
             "or planarN for a generated N-R planar arm, or a path relative to the scenario file",
         )
     return path
-
-
-def parse_task(task: str, field: str = "robot.task") -> tuple[int, ...]:
-    """Rows of the 6-D frame Jacobian a task string selects: ``"xy"`` -> ``(0, 1)``, ``"xyz"`` -> ``(0, 1, 2)``."""
-    if not isinstance(task, str) or not task or any(c not in TASK_AXES for c in task) or len(set(task)) != len(task):
-        raise ConfigError(
-            field,
-            f"unknown task {task!r}; allowed: a non-empty set of position axes from 'xyz' such as 'xy' or 'xyz' "
-            "(orientation tasks such as 'pose' are not supported yet)",
-        )
-    return tuple(TASK_AXES[c] for c in task)
 
 
 class Robot:

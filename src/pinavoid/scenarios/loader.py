@@ -148,15 +148,19 @@ def _check_consistency(config: dict[str, Any]) -> None:
     p = sum(1 for r in rows if r < 3)
     width = len(config["path"]["waypoints"][0])
     if width != p:
-        raise ConfigError("path.waypoints",
-                          f"each waypoint needs {p} coordinates for task {task!r} (its position rows), got {width}")  # fmt: skip
+        raise ConfigError(
+            "path.waypoints", f"each waypoint needs {p} coordinates for task {task!r} (its position rows), got {width}"
+        )
     orientations = config["path"]["orientations"]
     if orientations is not None:
         if task != "pose":
             raise ConfigError("path.orientations", f"only for task = 'pose', the task is {task!r}")
         if len(orientations) != len(config["path"]["waypoints"]):
-            raise ConfigError("path.orientations", f"needs one [roll, pitch, yaw] per waypoint: "
-                              f"{len(config['path']['waypoints'])} waypoints, {len(orientations)} orientations")  # fmt: skip
+            count = len(config["path"]["waypoints"])
+            raise ConfigError(
+                "path.orientations",
+                f"needs one [roll, pitch, yaw] per waypoint: {count} waypoints, {len(orientations)} orientations",
+            )
     m = len(rows)
     tables = [("control", config["control"])] + [(f"tuning.{n}", t) for n, t in config["tuning"].items()]
     for where, table in tables:  # [control] and each strategy's merged overrides
@@ -176,16 +180,14 @@ def _check_consistency(config: dict[str, Any]) -> None:
             raise ConfigError(f"{where}.name", f"duplicate obstacle name {obstacle['name']!r}")
         names.add(obstacle["name"])
         cls = SHAPES[obstacle["shape"]]
-        for key, value in obstacle.items():
-            if key in ("name", "shape"):
-                continue
-            if value is not None and key not in cls.fields:
-                raise ConfigError(f"{where}.{key}", f"not used by shape {obstacle['shape']!r} (it takes "
-                                  f"{', '.join(cls.fields)})")  # fmt: skip
         for key in cls.required:
             if obstacle.get(key) is None:
                 raise ConfigError(f"{where}.{key}", f"required for shape {obstacle['shape']!r} (needs "
                                   f"{', '.join(cls.required)})")  # fmt: skip
+        for key, value in obstacle.items():
+            if key not in ("name", "shape") and value is not None and key not in cls.fields:
+                raise ConfigError(f"{where}.{key}", f"not used by shape {obstacle['shape']!r} (it takes "
+                                  f"{', '.join(cls.fields)})")  # fmt: skip
 
 
 def _per_joint(value: float | list[float], nv: int, field: str) -> np.ndarray:

@@ -224,7 +224,7 @@ def _shape_fields() -> dict[str, Field]:
         for key, spec in cls.fields.items():
             if key in fields:
                 continue
-            positive = spec.unit == "m" and key not in ("position", "offset") or key == "scale"
+            positive = (spec.unit == "m" and key not in ("position", "offset")) or key == "scale"
             fields[key] = Field(spec.kind, default=None, length=spec.length, unit=spec.unit, doc=spec.doc,
                                 exclusive_minimum=0.0 if positive else None)  # fmt: skip
     return fields
@@ -258,7 +258,11 @@ CONTROL = Table(
             "number", default=100.0, minimum=0.0, unit="N m/rad", doc="joint-limit torque stiffness (0: off)"
         ),
         "limit_margin": Field(
-            "number", default=0.1, exclusive_minimum=0.0, unit="rad", doc="distance to a joint limit where its torque starts"
+            "number",
+            default=0.1,
+            exclusive_minimum=0.0,
+            unit="rad",
+            doc="distance to a joint limit where its torque starts",
         ),
         "task_singular": Field(
             "number", default=1e-6, minimum=0.0, doc="damped task-space inertia below this relative eigenvalue"
@@ -287,12 +291,16 @@ SCHEMA = Table(
                     "str", default=None, doc="pose, or position axes from 'xyz' (default xy; xyz for a model)"
                 ),
                 "q0": Field(
-                    "vector_or_str", default=None, unit="rad",
+                    "vector_or_str",
+                    default=None,
+                    unit="rad",
                     doc="initial joint positions, one per joint, or an SRDF configuration's name",
                 ),
                 "locked_joints": Field("str_list", default=None, doc="joints held at their q0 value (model: grippers)"),
                 "collision": Field("str", default="convex", choices=COLLISION_MODELS, doc="collision meshes as"),
-                "self_collision": Field("bool", default=False, doc="robot–robot pairs (except SRDF-disabled, adjacent)"),
+                "self_collision": Field(
+                    "bool", default=False, doc="robot–robot pairs (except SRDF-disabled, adjacent)"
+                ),
                 "saturate": Field("bool", default=None, doc="saturate torques at the effort limits (model: true)"),
                 "gravity": Field("vector", default=[0.0, 0.0, -9.81], length=3, unit="m/s^2", doc="gravity"),
                 "friction": Field(
@@ -305,7 +313,10 @@ SCHEMA = Table(
             {
                 "waypoints": Field("matrix", unit="m", doc="points after the start, one row per point"),
                 "orientations": Field(
-                    "matrix", default=None, length=3, unit="rad",
+                    "matrix",
+                    default=None,
+                    length=3,
+                    unit="rad",
                     doc="pose task: roll, pitch, yaw (world frame) per waypoint; default: held at q0",
                 ),
                 "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="time to the last point"),

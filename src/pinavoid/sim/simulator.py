@@ -77,8 +77,8 @@ class Simulation:
         arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
         for term in self.controller.null_terms:
             arrays[f"phi_dot_{term.name}"] = np.full((n, nv), np.nan)
-        for term in self.controller.torque_terms:
-            arrays[f"tau_o_{term.name}"] = np.full((n, nv), np.nan)
+        for torque_term in self.controller.torque_terms:
+            arrays[f"tau_o_{torque_term.name}"] = np.full((n, nv), np.nan)
         return arrays
 
     def run(

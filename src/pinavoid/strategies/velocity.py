@@ -22,10 +22,10 @@ with the critical points, is not fed forward, so the gain K_n alone makes the ar
 
 from __future__ import annotations
 
-import numpy as np
-
 from collections.abc import Mapping, Sequence
 from typing import Any
+
+import numpy as np
 
 from ..distance import OBSTACLE, SELF, Proximity
 from ..errors import ConfigError

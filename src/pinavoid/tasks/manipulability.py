@@ -56,7 +56,9 @@ class Manipulability(NullSpaceTerm):
         p, grad, rate = self.gradient_and_rate(ctx.task.J6, ctx.task.dJ6, ctx.state.dq)
         return TermOutput(grad, rate, diagnostics={"manipulability": p / self.Km if self.Km > 0.0 else 0.0})
 
-    def gradient_and_rate(self, J6: np.ndarray, dJ6: np.ndarray, dq: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    def gradient_and_rate(
+        self, J6: np.ndarray, dJ6: np.ndarray, dq: np.ndarray
+    ) -> tuple[float, np.ndarray, np.ndarray]:
         """p [-], ∇p and d∇p/dt (shape (nv,) each) from the task frame's J6, J̇6 and q̇, in closed form."""
         return manipulability_terms(J6, dJ6, self.rows, self._before, dq, self.Km)
 
