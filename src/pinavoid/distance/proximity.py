@@ -133,7 +133,8 @@ class Distances:
     """The collision pairs of a robot in a static scene, evaluated with one batched coal call per update.
 
     The obstacles are added to a copy of the robot's collision model as geometries fixed to the world. Pairs:
-    every (link geometry, obstacle), then the given robot–robot ``self_pairs``.
+    every (link geometry, obstacle) but those of geometries fixed to the world (the base, which no joint moves,
+    may stand on a table), then the given robot–robot ``self_pairs``.
 
     Args:
         robot: the robot.
@@ -158,6 +159,8 @@ class Distances:
         pairs, bodies = [], []
         names = [g.name for g in gm.geometryObjects]
         for li in link_ids:
+            if gm.geometryObjects[li].parentJoint == 0:
+                continue  # a link no joint moves (the base) can avoid nothing: it may stand on a table
             for oi, obstacle in zip(obstacle_ids, self.obstacles, strict=True):
                 gm.addCollisionPair(pin.CollisionPair(li, oi))
                 pairs.append((names[li], obstacle.name))

@@ -1,14 +1,26 @@
-"""The scene in meshcat: the robot's own URDF geometry (through Pinocchio's MeshcatVisualizer), the obstacles, the
-desired path, the task target, the critical points with their normals and the artificial forces as arrows.
+"""The scene in meshcat: the robot's own visual meshes (through Pinocchio's MeshcatVisualizer), the obstacles, the
+desired path, the task target (with a triad of the desired orientation for pose tasks), the critical points of the
+robot–obstacle and robot–robot pairs with their normals, and the artificial forces as arrows.
 
-:class:`SceneViewer` shows one instant (:meth:`show`) — live during a run — and records a whole
-:class:`~pinavoid.sim.Result` as a meshcat animation (:meth:`record`), which :func:`write_replay` saves as a
-standalone ``replay.html``. Replays subsample the trajectory to ``fps`` frames per simulated second (20 by
+:class:`SceneViewer` shows one instant (:meth:`~SceneViewer.show`) — live during a run — and records a whole
+:class:`~pinavoid.sim.Result` as a meshcat animation (:meth:`~SceneViewer.record`), which :func:`write_replay` saves
+as a standalone ``replay.html``. Replays subsample the trajectory to ``fps`` frames per simulated second (20 by
 default) and keyframe each node only where it changes.
+
+Framing: meshcat 0.3.2's orbit controls always look at, and orbit, the three.js origin. The viewer therefore shifts
+the whole scene (``/meshcat``, the grid and the axes) so that the centre of the workspace — the bounding box of the
+robot's joints at q0, the path and the bounded obstacles — sits at that origin, and moves the camera to the distance
+at which the workspace fills the view: from above for a planar scene, obliquely for a 3-D one. Marker sizes, arrow
+scales and the grid's cells follow the workspace's size, so a 10 m planar arm and a 1 m Panda both read well.
 """
 
 from __future__ import annotations
 
+import base64
+import gzip
+import json
+import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -19,40 +31,42 @@ import numpy as np
 import pinocchio as pin
 from pinocchio.visualize import MeshcatVisualizer
 
-from ..distance import DistanceQuery, Obstacle
+from ..distance import SELF, Obstacle, Proximity
 from ..sim import Result, Simulation
+from ..state import RobotState
+from ..tasks import Target
 
 OBSTACLE_COLOR = 0xC0392B
 PATH_COLOR = 0x222222
 TARGET_COLOR = 0x27AE60
+#: robot–obstacle critical points and their normals
 POINT_COLOR = 0xF1C40F
 NORMAL_COLOR = 0x2980B9
+#: robot–robot critical points (both links' nearest points) and their normals
+SELF_POINT_COLOR = 0x17A589
+SELF_NORMAL_COLOR = 0x0B5345
 FORCE_COLOR = 0x8E44AD
+#: the desired orientation's x, y, z axes
+TRIAD_COLORS = (0xE74C3C, 0x2ECC71, 0x3498DB)
 
+#: vertical field of view of meshcat's default camera [deg]
+CAMERA_FOV_DEG = 75.0
+#: the narrowest window aspect ratio (width / height) the framing fills without cropping [-]
+CAMERA_MIN_ASPECT = 4.0 / 3.0
+#: fraction of the field of view the workspace fills [-]
+CAMERA_FILL = 0.9
+#: elevation of the oblique camera of 3-D scenes [rad], and its azimuth from the direction the robot reaches to
+CAMERA_ELEVATION = math.radians(28.0)
+CAMERA_AZIMUTH = math.radians(-45.0)
 
-def _obstacle_geometry(obstacle: Obstacle) -> tuple[Any, np.ndarray]:
-    """meshcat geometry of an obstacle and its local transform (meshcat cylinders run along y, coal's along z)."""
-    along_z = tf.rotation_matrix(np.pi / 2, [1.0, 0.0, 0.0])
-    radius, length = float(obstacle.radius or 0.0), float(obstacle.length or 0.0)
-    if obstacle.shape == "sphere":
-        return g.Sphere(radius), np.eye(4)
-    if obstacle.shape == "box":
-        return g.Box(list(map(float, obstacle.size or (0, 0, 0)))), np.eye(4)
-    return g.Cylinder(length, radius), along_z  # a capsule's caps are added by the caller
-
-
-def _to_3d(x: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Task coordinates (m rows of x, y, z) as world points (missing axes at 0), shape (..., 3)."""
-    out = np.zeros((*np.shape(x)[:-1], 3))
-    out[..., rows] = x
-    return out
+_HIDDEN = tf.scale_matrix(1e-6)
 
 
 def _arrow(start: np.ndarray, vector: np.ndarray) -> np.ndarray:
     """Transform of a unit y-cylinder into a shaft from ``start`` along ``vector`` (hidden when the vector is 0)."""
     length = float(np.linalg.norm(vector))
     if length < 1e-9:
-        return tf.scale_matrix(1e-6)
+        return _HIDDEN
     axis = vector / length
     y = np.array([0.0, 1.0, 0.0])
     cross = np.cross(y, axis)
@@ -64,122 +78,299 @@ def _arrow(start: np.ndarray, vector: np.ndarray) -> np.ndarray:
     return tf.translation_matrix(start + vector / 2) @ rotation @ np.diag([1.0, length, 1.0, 1.0])
 
 
+def bounded_points(obstacle: Obstacle) -> np.ndarray | None:
+    """World points whose convex hull is the obstacle [m], shape (N, 3); ``None`` for an unbounded shape (a
+    half-space has no finite point set: it never counts in the framing)."""
+    try:
+        local = obstacle.local_points()
+    except NotImplementedError:
+        return None
+    placement = obstacle.placement()
+    return np.asarray(local, dtype=float) @ placement.rotation.T + placement.translation
+
+
+def grid_cell(radius: float) -> float:
+    """Cell of the viewer's grid for a workspace of ``radius`` [m]: the largest of 1, 2, 5 × 10^k m not above
+    radius / 4.5 (0.5 m for a 10 m planar arm, 0.1 m for a Panda)."""
+    target = max(float(radius), 1e-3) / 4.5
+    power = 10.0 ** math.floor(math.log10(target))
+    return max(c * power for c in (1.0, 2.0, 5.0) if c * power <= target * (1 + 1e-9))
+
+
+def _scaled(transform: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``transform`` with its rotation columns scaled by ``scale`` (a mesh's ``meshScale``), as Pinocchio does."""
+    if np.all(scale == 1.0):
+        return transform
+    out = transform.copy()
+    out[:3, :3] = out[:3, :3] * scale
+    return out
+
+
+def _decompose(transform: np.ndarray) -> tuple[list[float], list[float], list[float]]:
+    """(position, quaternion x y z w, scale) of a transform made of a translation, a rotation and a diagonal scale
+    (three.js order; meshcat's own animation frames drop the scale)."""
+    scale = np.linalg.norm(transform[:3, :3], axis=0)
+    rotation = transform[:3, :3] / np.where(scale > 0.0, scale, 1.0)
+    quaternion = pin.Quaternion(rotation).normalized().coeffs()
+    return transform[:3, 3].tolist(), quaternion.tolist(), scale.tolist()
+
+
 class SceneViewer:
     """Draws a :class:`~pinavoid.sim.Simulation`'s scene in a meshcat viewer.
 
     Args:
-        sim: the simulation (robot, obstacles, path, strategy).
+        sim: the simulation (robot, obstacles, path, controller).
         viewer: a connected ``meshcat.Visualizer`` (e.g. from :class:`~pinavoid.viz.MeshcatServer`); ``None`` makes
             an offline one, enough to record a replay.
-        force_scale: arrow length per newton of artificial force [m/N].
-        normal_length: length of the drawn normals [m].
+        force_scale: arrow length per newton of artificial force [m/N]; default 0.001 × :attr:`radius` per newton.
+        normal_length: length of the drawn normals [m]; default 8 × :attr:`marker`.
+
+    Attributes:
+        centre: centre of the workspace's bounding box, world frame [m], shape (3,); the scene is shifted so that
+            it is the point the camera orbits.
+        radius: radius of the workspace about :attr:`centre` [m] (robot joints at q0, path, bounded obstacles).
+        planar: the robot and its task stay in the world x-y plane (camera from above).
+        marker: radius of the critical-point spheres [m] (0.015 √(radius / 1 m) m); other markers scale with it.
+        camera_position: the camera's position relative to :attr:`centre`, world axes [m], shape (3,).
+        grid_cell: the grid's cell size [m].
     """
 
     def __init__(
-        self, sim: Simulation, viewer: meshcat.Visualizer | None = None, force_scale: float = 0.004,
-        normal_length: float = 0.25,
+        self, sim: Simulation, viewer: meshcat.Visualizer | None = None, force_scale: float | None = None,
+        normal_length: float | None = None,
     ) -> None:  # fmt: skip
         self.sim = sim
         self.viewer = viewer if viewer is not None else meshcat.Visualizer(window=_OfflineWindow())
         robot = sim.state.robot
         self.robot = robot
-        self.force_scale = float(force_scale)
-        self.normal_length = float(normal_length)
-        self._data = robot.model.createData()
+        self.task = sim.task
+        self.pairs = sim.distances.pairs
+        self.kinds = np.asarray(sim.distances.kinds)
+        self._state = RobotState(robot)
+        self._zero = np.zeros(robot.nv)
         self._visual_data = pin.GeometryData(robot.visual_model)
-        self._state = type(sim.state)(robot, sim.state.task_frame, "".join("xyz"[r] for r in sim.state.rows))
+        self._collision_data = pin.GeometryData(robot.collision_model)
+        model = robot.model
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, sim.q0)
+        self._tip0 = data.oMf[self.task.frame_id].translation.copy()
+        path = sim.path
+        self._path_points = self._to_world(path.sample(np.linspace(0.0, path.duration, 100)), self._tip0)
+        joints = np.array([data.oMi[j].translation for j in range(model.njoints)])
+        chain = np.vstack([joints, self._path_points])
+        self.planar = 2 not in self.task.position_rows and float(np.ptp(chain[:, 2])) < 1e-6
+        self.centre, self.radius = self._workspace(sim.q0)
+        self.marker = 0.015 * math.sqrt(self.radius)
+        self.force_scale = 0.001 * self.radius if force_scale is None else float(force_scale)
+        self.normal_length = 8.0 * self.marker if normal_length is None else float(normal_length)
+        self.camera_position = np.zeros(3)
+        self.grid_cell = 0.5
         self.viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
         self.viz.initViewer(viewer=self.viewer)
-        self.viz.loadViewerModel(rootNodeName="robot")
-        self.pairs = sim.distances.pairs
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            self.viz.loadViewerModel(rootNodeName="robot")
+        for warning in caught:  # Pinocchio's are several lines long: one line per geometry that could not be drawn
+            text = " ".join(str(warning.message).split())
+            warnings.warn(f"pinavoid viewer: {text}", UserWarning, stacklevel=2)
+        #: (node, mesh scale, geometry data, index) of every robot geometry, visual then collision (hidden)
+        self._robot_nodes = [
+            (self.viz.getViewerNodeName(obj, kind), np.asarray(obj.meshScale, dtype=float), data, index)
+            for kind, model, data in ((pin.GeometryType.VISUAL, robot.visual_model, self._visual_data),
+                                      (pin.GeometryType.COLLISION, robot.collision_model, self._collision_data))
+            for index, obj in enumerate(model.geometryObjects)
+        ]  # fmt: skip
         self._shown: dict[str, np.ndarray] = {}
         self._draw_static()
         self.frame_camera()
 
-    def frame_camera(self) -> None:
-        """Place the camera so the whole scene is in view: from above for a planar scene (everything at z = 0),
-        obliquely otherwise. meshcat 0.3.2's orbit controls always look at the world origin, so the camera is
-        moved, not aimed."""
-        path = self.sim.path
-        points = [_to_3d(path.sample(np.linspace(0.0, path.duration, 50)), self.sim.state.rows)]
-        points += [np.asarray(o.position, dtype=float)[None] for o in self.sim.distances.obstacles]
-        data = self._data
-        pin.forwardKinematics(self.robot.model, data, self.sim.q0)
-        points.append(np.array([data.oMi[j].translation for j in range(self.robot.model.njoints)]))
-        cloud = np.vstack(points)
-        reach = float(max(np.max(np.linalg.norm(cloud, axis=1)), 0.5))  # radius about the origin to keep in view
-        planar = float(np.ptp(cloud[:, 2])) < 1e-6
+    # -- workspace and camera ------------------------------------------------------------------------------------
+
+    def _to_world(self, x: np.ndarray, fill: np.ndarray) -> np.ndarray:
+        """Positions of the task's position rows (..., p) as world points (..., 3), the other axes from ``fill``."""
+        out = np.broadcast_to(np.asarray(fill, dtype=float), (*np.shape(x)[:-1], 3)).copy()
+        out[..., self.task.position_rows] = x
+        return out
+
+    def _robot_points(self, configurations: np.ndarray) -> np.ndarray:
+        """World points bounding the robot at each configuration [m], shape (N, 3): its joints, its task frame and
+        the corners of its visual geometries' bounding boxes."""
+        model, robot = self.robot.model, self.robot
+        data, geometry_data = model.createData(), pin.GeometryData(robot.visual_model)
+        boxes = []
+        for obj in robot.visual_model.geometryObjects:
+            obj.geometry.computeLocalAABB()
+            box = obj.geometry.aabb_local
+            lo, hi = np.asarray(box.min_, dtype=float), np.asarray(box.max_, dtype=float)
+            corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1)
+                                for k in (0, 1)]) * np.asarray(obj.meshScale, dtype=float)  # fmt: skip
+            boxes.append(corners if np.all(np.isfinite(corners)) else np.zeros((0, 3)))
+        points = []
+        for q in np.atleast_2d(configurations):
+            pin.framesForwardKinematics(model, data, q)
+            pin.updateGeometryPlacements(model, data, robot.visual_model, geometry_data)
+            points.append(np.array([data.oMi[j].translation for j in range(model.njoints)]))
+            points.append(data.oMf[self.task.frame_id].translation[None])
+            for corners, placement in zip(boxes, geometry_data.oMg, strict=True):
+                points.append(corners @ placement.rotation.T + placement.translation)
+        return np.vstack(points)
+
+    def _workspace(self, configurations: np.ndarray) -> tuple[np.ndarray, float]:
+        """Centre [m] and radius [m] of the workspace: the robot at ``configurations`` (nq,) or (n, nq), the path
+        and the bounded obstacles."""
+        clouds = [self._robot_points(configurations), self._path_points]
+        for obstacle in self.sim.distances.obstacles:
+            points = bounded_points(obstacle)
+            if points is not None:
+                clouds.append(points)
+        cloud = np.vstack(clouds)
+        self._cloud = cloud
+        lo, hi = cloud.min(axis=0), cloud.max(axis=0)
+        centre = (lo + hi) / 2.0
+        radius = max(float(np.max(np.linalg.norm(cloud - centre, axis=1))), 0.05)
+        return centre, radius
+
+    def _view_axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(d, right, up): unit vectors of the view, world frame; the camera sits at centre + D d, looking along −d."""
+        if self.planar:  # from above, world y up on the screen (a hair towards −y keeps the orbit controls upright)
+            d = np.array([0.0, -1e-3, 1.0])
+            d /= np.linalg.norm(d)
+            right = np.array([1.0, 0.0, 0.0])
+            return d, right, np.cross(d, right)
+        reach = self.centre[:2] - self.robot.model.jointPlacements[1].translation[:2]
+        azimuth = math.atan2(reach[1], reach[0]) if np.linalg.norm(reach) > 0.1 * self.radius else 0.0
+        azimuth += CAMERA_AZIMUTH
+        c = math.cos(CAMERA_ELEVATION)
+        d = np.array([c * math.cos(azimuth), c * math.sin(azimuth), math.sin(CAMERA_ELEVATION)])
+        right = np.cross(-d, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        return d, right, np.cross(right, -d)
+
+    def frame_camera(self, configurations: np.ndarray | None = None) -> None:
+        """Shift the scene so the workspace's centre is at the orbit centre and place the camera so the workspace
+        (the robot at ``configurations`` [rad], (nq,) or (n, nq), default q0; the path; the bounded obstacles)
+        fills the view (:data:`CAMERA_FILL` of the field of view for windows at least :data:`CAMERA_MIN_ASPECT`
+        wide): from above for a planar scene, obliquely (:data:`CAMERA_ELEVATION`, :data:`CAMERA_AZIMUTH` from
+        the direction the robot reaches to) otherwise. The grid (40 cells wide) and the world axes are scaled to
+        cells of :attr:`grid_cell` [m] (:func:`grid_cell`)."""
+        if configurations is not None:
+            self.centre, self.radius = self._workspace(configurations)
+        d, right, up = self._view_axes()
+        rel = self._cloud - self.centre
+        tan_v = math.tan(math.radians(CAMERA_FOV_DEG) / 2.0) * CAMERA_FILL
+        tan_h = tan_v * CAMERA_MIN_ASPECT
+        depth = rel @ d
+        needed = depth + np.maximum(np.abs(rel @ right) / tan_h, np.abs(rel @ up) / tan_v)
+        distance = max(float(needed.max()), float(depth.max()) + 0.05 * self.radius)
+        self.camera_position = distance * d
+        shift = tf.translation_matrix(-self.centre)
+        self.grid_cell = grid_cell(self.radius)
+        scale = tf.scale_matrix(self.grid_cell / 0.5)  # meshcat's grid: 20 m wide, 0.5 m cells
+        self.viewer.set_transform(shift)
+        self.viewer["/Grid"].set_transform(shift @ scale)
+        self.viewer["/Axes"].set_transform(shift @ scale)
+        x, y, z = self.camera_position.tolist()
         # the camera's frame is meshcat's y-up one: its [x, y, z] is world [x, -z, y]
-        position = [0.0, 1.45 * reach, 0.01] if planar else [1.2 * reach, 0.9 * reach, 1.2 * reach]
-        self.viewer["/Cameras/default/rotated/<object>"].set_property("position", position)
+        self.viewer["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
+
+    # -- drawing -------------------------------------------------------------------------------------------------
 
     def _draw_static(self) -> None:
-        vis = self.viewer
+        vis, u = self.viewer, self.marker
         vis["obstacles"].delete()
         for obstacle in self.sim.distances.obstacles:
-            geometry, local = _obstacle_geometry(obstacle)
-            material = g.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=0.75, transparent=True)
+            bounded = bounded_points(obstacle) is not None
+            material = g.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=0.75 if bounded else 0.3, transparent=True)
             node = vis["obstacles"][obstacle.name]
-            node["body"].set_object(geometry, material)
-            node["body"].set_transform(local)
-            if obstacle.shape == "capsule":
-                half = float(obstacle.length or 0.0) / 2
-                for end, z in (("cap_a", half), ("cap_b", -half)):
-                    node[end].set_object(g.Sphere(float(obstacle.radius or 0.0)), material)
-                    node[end].set_transform(tf.translation_matrix([0.0, 0.0, z]))
+            for i, (geometry, local) in enumerate(obstacle.viewer_parts()):
+                node[f"part{i}"].set_object(geometry, material)
+                node[f"part{i}"].set_transform(np.asarray(local, dtype=float))
             node.set_transform(obstacle.placement().homogeneous)
         path = self.sim.path
-        points = _to_3d(path.sample(np.linspace(0.0, path.duration, 200)), self.sim.state.rows)
+        points = self._to_world(path.sample(np.linspace(0.0, path.duration, 200)), self._tip0)
         vis["path"].set_object(g.Line(g.PointsGeometry(points.T.astype(np.float32)),
                                       g.LineBasicMaterial(color=PATH_COLOR, linewidth=2)))  # fmt: skip
-        vis["target"].set_object(g.Sphere(0.04), g.MeshLambertMaterial(color=TARGET_COLOR))
-        shaft = g.Cylinder(1.0, 0.012)
-        for index, (link, other) in enumerate(self.pairs):
-            node = vis["critical"][f"{index:03d}_{link}_{other}"]
-            node["point"].set_object(g.Sphere(0.03), g.MeshLambertMaterial(color=POINT_COLOR))
-            node["normal"].set_object(shaft, g.MeshLambertMaterial(color=NORMAL_COLOR))
-            node["force"].set_object(g.Cylinder(1.0, 0.02), g.MeshLambertMaterial(color=FORCE_COLOR))
-            for part in ("point", "normal", "force"):
-                node[part].set_transform(tf.scale_matrix(1e-6))
+        vis["target"].delete()
+        vis["target"]["ball"].set_object(g.Sphere(1.3 * u), g.MeshLambertMaterial(color=TARGET_COLOR))
+        if self.sim.path(0.0).R is not None:  # a pose task: the desired orientation's axes
+            for axis, color in enumerate(TRIAD_COLORS):
+                node = vis["target"]["triad"]["xyz"[axis]]
+                node.set_object(g.Cylinder(1.0, 0.25 * u), g.MeshLambertMaterial(color=color))
+                node.set_transform(_arrow(np.zeros(3), 6.0 * u * np.eye(3)[axis]))
+        vis["critical"].delete()
+        materials = {
+            part: {kind: g.MeshLambertMaterial(color=color) for kind, color in colors.items()}
+            for part, colors in (("point", {0: POINT_COLOR, 1: SELF_POINT_COLOR}),
+                                 ("normal", {0: NORMAL_COLOR, 1: SELF_NORMAL_COLOR}),
+                                 ("force", {0: FORCE_COLOR, 1: FORCE_COLOR}))
+        }  # fmt: skip
+        sphere, shaft, force = g.Sphere(u), g.Cylinder(1.0, 0.4 * u), g.Cylinder(1.0, 0.65 * u)
+        for index in range(len(self.pairs)):
+            kind = int(self.kinds[index])
+            for part in self._parts(index):
+                geometry = sphere if part in ("point", "other") else force if part in ("force", "reaction") else shaft
+                material = materials["point" if part == "other" else "force" if part == "reaction" else part][kind]
+                node = vis[self._node(index, part)]
+                node.set_object(geometry, material)
+                node.set_transform(_HIDDEN)
 
-    def _frame(self, q: np.ndarray, target: np.ndarray, query: DistanceQuery, forces: np.ndarray
-               ) -> dict[str, np.ndarray]:  # fmt: skip
-        """Node path -> 4x4 transform for one instant."""
-        robot, data = self.robot, self._data
-        pin.forwardKinematics(robot.model, data, q)
+    def _parts(self, index: int) -> tuple[str, ...]:
+        """Nodes of a pair's critical point: the point on the link, its normal and force; for a robot–robot pair
+        also the nearest point on the second link and the reaction force on it."""
+        if self.kinds[index] == SELF:
+            return ("point", "normal", "force", "other", "reaction")
+        return ("point", "normal", "force")
+
+    def _node(self, index: int, part: str) -> str:
+        first, second = self.pairs[index]
+        return f"critical/{index:03d}_{first}_{second}/{part}"
+
+    def _instant(self, q: np.ndarray, t: float, dq: np.ndarray | None = None) -> tuple[Target, Proximity, np.ndarray]:
+        """Reference, distances and artificial forces [N] (k, 3) at (q, q̇ = ``dq`` or 0, t); the robot state is
+        updated for the drawing."""
+        state = self._state.update(np.asarray(q, dtype=float), self._zero if dq is None else np.asarray(dq, float))
+        proximity = self.sim.distances.compute(state.data)
+        target = self.sim.path(t)
+        try:
+            forces = self.sim.controller.compute(t, state, proximity, target).forces
+        except np.linalg.LinAlgError:  # a task frame no joint moves: no forces to show
+            forces = np.zeros((proximity.n_points, 3))
+        return target, proximity, forces
+
+    def _frame(self, target: Target, proximity: Proximity, forces: np.ndarray) -> dict[str, np.ndarray]:
+        """Node path -> 4x4 transform at the instant :meth:`_instant` was last called for."""
+        model, data = self.robot.model, self._state.data
+        robot = self.robot
+        pin.updateGeometryPlacements(model, data, robot.visual_model, self._visual_data)
+        pin.updateGeometryPlacements(model, data, robot.collision_model, self._collision_data)
         transforms: dict[str, np.ndarray] = {}
-        model, geometry_data = robot.visual_model, self._visual_data
-        pin.updateGeometryPlacements(robot.model, data, model, geometry_data)
-        for obj, placement in zip(model.geometryObjects, geometry_data.oMg, strict=True):
-            transforms[self.viz.getViewerNodeName(obj, pin.GeometryType.VISUAL)] = placement.homogeneous
-        transforms["target"] = tf.translation_matrix(_to_3d(target, self.sim.state.rows))
-        hidden = tf.scale_matrix(1e-6)
-        for index, (link, obstacle) in enumerate(self.pairs):
-            base = f"critical/{index:03d}_{link}_{obstacle}"
-            for part in ("point", "normal", "force"):
-                transforms[f"{base}/{part}"] = hidden
-        for k, pair in enumerate(query.pair_index.tolist()):
-            link, obstacle = self.pairs[pair]
-            base = f"critical/{pair:03d}_{link}_{obstacle}"
-            p = query.p_robot[k]
-            transforms[f"{base}/point"] = tf.translation_matrix(p)
-            transforms[f"{base}/normal"] = _arrow(p, self.normal_length * query.normals[k])
-            if len(forces) > k:
-                transforms[f"{base}/force"] = _arrow(p, self.force_scale * forces[k])
+        for name, scale, geometry_data, index in self._robot_nodes:
+            transforms[name] = _scaled(geometry_data.oMg[index].homogeneous, scale)
+        tip = pin.updateFramePlacement(model, data, self.task.frame_id).translation
+        pose = np.eye(4)
+        pose[:3, 3] = self._to_world(np.asarray(target.x, dtype=float), tip)
+        if target.R is not None:
+            pose[:3, :3] = target.R
+        transforms["target"] = pose
+        for index in range(len(self.pairs)):
+            for part in self._parts(index):
+                transforms[self._node(index, part)] = _HIDDEN
+        for k, index in enumerate(proximity.pair_index.tolist()):
+            p, n, f = proximity.p_robot[k], proximity.normals[k], forces[k] if k < len(forces) else np.zeros(3)
+            transforms[self._node(index, "point")] = tf.translation_matrix(p)
+            transforms[self._node(index, "normal")] = _arrow(p, self.normal_length * n)
+            transforms[self._node(index, "force")] = _arrow(p, self.force_scale * f)
+            if self.kinds[index] == SELF:  # the second link: its point and the equal and opposite force
+                other = proximity.p_other[k]
+                transforms[self._node(index, "other")] = tf.translation_matrix(other)
+                transforms[self._node(index, "reaction")] = _arrow(other, -self.force_scale * f)
         return transforms
 
-    def _instant(self, q: np.ndarray, t: float) -> tuple[np.ndarray, DistanceQuery, np.ndarray]:
-        state = self._state.update(q, np.zeros(self.robot.nv))
-        query = self.sim.distances.compute(state.data)
-        target = self.sim.path(t)
-        forces = self.sim.controller.strategy.compute(state, query, target).forces
-        return target[0], query, forces
-
-    def show(self, q: np.ndarray, t: float = 0.0) -> None:
-        """Draw the scene at configuration ``q`` and time ``t`` [s] (critical points and forces recomputed); only
-        the transforms that changed since the last call are sent."""
-        target, query, forces = self._instant(q, t)
-        for path, transform in self._frame(q, target, query, forces).items():
+    def show(self, q: np.ndarray, t: float = 0.0, dq: np.ndarray | None = None) -> None:
+        """Draw the scene at configuration ``q`` [rad] and time ``t`` [s] (critical points and forces recomputed, at
+        joint velocities ``dq`` [rad/s] or at rest); only the transforms that changed since the last call are
+        sent."""
+        for path, transform in self._frame(*self._instant(q, t, dq)).items():
             last = self._shown.get(path)
             if last is None or not np.array_equal(last, transform):
                 self.viewer[path].set_transform(transform)
@@ -189,9 +380,10 @@ class SceneViewer:
         """The run as a meshcat animation.
 
         One frame every 1/``fps`` simulated seconds (plus the last step): 181 frames for the 9 s of ``paper-fig2``
-        at the default 20 fps. A node gets a keyframe only where its transform changes (and the frame before,
-        so nothing is interpolated across a switch), which keeps hidden critical points and forces from costing a
-        keyframe per frame.
+        at the default 20 fps. Forces are recomputed at the recorded (q, q̇). A node gets a keyframe only where its
+        transform changes (and the frame before, so nothing is interpolated across a switch), which keeps hidden
+        critical points and forces from costing a keyframe per frame. Nodes whose scale changes (critical points
+        appearing, arrows) get a scale track: meshcat's own animation frames record only position and rotation.
         """
         from meshcat.animation import Animation
 
@@ -203,22 +395,35 @@ class SceneViewer:
         steps = list(range(0, t.size, every))
         if steps[-1] != t.size - 1:
             steps.append(t.size - 1)
-        frames = [self._frame(result.q[k], *self._instant(result.q[k], float(t[k]))) for k in steps]
+        dq = result.arrays.get("dq")
+        frames = [self._frame(*self._instant(result.q[k], float(t[k]), None if dq is None else dq[k])) for k in steps]
         last = len(frames) - 1
         for path in frames[0]:
             track = [f[path] for f in frames]
+            decomposed = [_decompose(m) for m in track]
+            scaled = any(np.any(np.abs(np.asarray(s) - 1.0) > 1e-9) for _, _, s in decomposed)
             for i, transform in enumerate(track):
                 keep = i in (0, last) or not np.array_equal(transform, track[i - 1]) or not np.array_equal(
                     transform, track[i + 1])  # fmt: skip
                 if keep:
-                    with animation.at_frame(self.viewer, i) as frame:
-                        frame[path].set_transform(transform)
+                    position, quaternion, scale = decomposed[i]
+                    frame = animation.at_frame(self.viewer, i)[path]
+                    frame.set_property("position", "vector3", position)
+                    frame.set_property("quaternion", "quaternion", quaternion)
+                    if scaled:
+                        frame.set_property("scale", "vector3", scale)
         return animation
 
 
 def replay_html(sim: Simulation, result: Result, fps: float = 20.0) -> str:
-    """A standalone meshcat page (no server, no network) animating ``result``, as HTML text."""
+    """A standalone meshcat page (no server, no network) animating ``result``, as HTML text.
+
+    The robot's visual meshes (DAE, STL, OBJ) are embedded; every scene command is gzip-compressed (decompressed by
+    the browser's ``DecompressionStream``), which shrinks text meshes such as the Panda's DAE files about four times.
+    """
     viewer = SceneViewer(sim)
+    if result.steps:  # frame every recorded configuration, not only q0
+        viewer.frame_camera(result.q[:: max(1, result.steps // 50)])
     animation = viewer.record(result, fps)
     viewer.viewer.set_animation(animation, play=True, repetitions=0)
     return viewer.viewer.static_html()
@@ -232,9 +437,9 @@ def write_replay(sim: Simulation, result: Result, path: str | Path, fps: float =
 
 
 def embed_replay(sim: Simulation, result: Result, height: int = 420, fps: float = 10.0) -> Any:
-    """The replay inside a Jupyter cell (an ``<iframe srcdoc>``; ~1.5 MB in the notebook if its output is saved)."""
+    """The replay inside a Jupyter cell (an ``<iframe srcdoc>``; ~1 MB in the notebook for a planar arm, ~5 MB for a
+    Panda, if its output is saved)."""
     import html
-    import warnings
 
     from IPython.display import HTML
 
@@ -245,8 +450,8 @@ def embed_replay(sim: Simulation, result: Result, height: int = 420, fps: float 
 
 
 class _OfflineWindow:
-    """A meshcat window without a server: it keeps the scene tree the way meshcat's server does and renders the
-    same standalone HTML (meshcat's JavaScript inlined, every command embedded), so replays need no process."""
+    """A meshcat window without a server: it keeps the scene tree the way meshcat's server does and renders a
+    standalone HTML page (meshcat's JavaScript inlined, every command embedded), so replays need no process."""
 
     def __init__(self) -> None:
         from meshcat.servers.tree import SceneTree
@@ -278,18 +483,26 @@ class _OfflineWindow:
             else:
                 self.tree = SceneTree()
 
-    def get_scene(self) -> str:
+    def commands(self) -> list[bytes]:
+        """The scene as meshcat commands (msgpack), in the order the server would send them to a browser."""
         from meshcat.servers.tree import walk
-        from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 
         commands = []
         for node in walk(self.tree):
             blobs = [node.object, *node.properties, node.transform, node.animation]
-            commands += [create_command(blob) for blob in blobs if blob is not None]
+            commands += [blob for blob in blobs if blob is not None]
+        return commands
+
+    def get_scene(self) -> str:
+        from meshcat.servers.zmqserver import VIEWER_ROOT
+
+        encoded = [base64.b64encode(gzip.compress(blob, compresslevel=6, mtime=0)).decode() for blob in self.commands()]
         script = (Path(VIEWER_ROOT) / "main.min.js").read_text()
-        return _PAGE.format(script=script, commands="".join(commands))
+        return _PAGE.format(script=script, commands=json.dumps(encoded))
 
 
+# The commands are decompressed in parallel, then run in one go in the server's order (a node's object before its
+# properties): one render for the whole scene instead of one per command.
 _PAGE = """<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>pinavoid replay</title>
@@ -299,7 +512,15 @@ _PAGE = """<!DOCTYPE html>
 <script>{script}</script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-{commands}
+var pinavoid_commands = {commands};
+async function pinavoid_unpack(blob) {{
+  const packed = await fetch("data:application/gzip;base64," + blob);
+  return new Response(packed.body.pipeThrough(new DecompressionStream("gzip"))).arrayBuffer();
+}}
+var pinavoid_loaded = Promise.all(pinavoid_commands.map(pinavoid_unpack)).then(buffers => {{
+  for (const buffer of buffers) viewer.handle_command_bytearray(new Uint8Array(buffer));
+  return buffers.length;
+}});
 </script>
 </body>
 </html>

@@ -14,6 +14,21 @@ from ..sim import Simulation
 from .scene import SceneViewer
 from .server import MeshcatServer, ViewerError
 
+#: JavaScript predicate, true once a meshcat page shows the scene: every visual geometry of the robot holds its mesh
+#: (DAE meshes are parsed in the browser, seconds for a Panda in software WebGL) and the obstacles are drawn
+SCENE_READY = """() => {
+  if (typeof viewer === 'undefined') return false;
+  const root = viewer.scene_tree.find(['meshcat']);
+  if (!('robot' in root.children) || !('obstacles' in root.children)) return false;
+  const visuals = root.children['robot'].children['visuals'];
+  if (visuals === undefined) return false;
+  const names = Object.keys(visuals.children);
+  return names.length > 0 && names.every(name => {
+    const node = visuals.children[name].children['<object>'];
+    return node !== undefined && node.object !== undefined && node.object.isMesh === true;
+  });
+}"""
+
 #: Chromium flags for headless WebGL on machines without a GPU
 CHROMIUM_FLAGS = (
     "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
@@ -45,8 +60,7 @@ def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: t
         try:
             page = context.new_page()
             page.goto(server.web_url)
-            page.wait_for_function("() => typeof viewer !== 'undefined' && 'robot' in "
-                                   "viewer.scene_tree.find(['meshcat']).children", timeout=30000)  # fmt: skip
+            page.wait_for_function(SCENE_READY, timeout=60000)
             time.sleep(0.5)  # let the WebGL frame settle
             page.screenshot(path=str(path))
         finally:
