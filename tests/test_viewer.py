@@ -1,6 +1,10 @@
 """The browser viewer, as a person uses it: a loopback meshcat server, the scene drawn in headless Chromium, the
-offline replay opened from file://, and no server left behind."""
+offline replay opened from file://, and no server left behind; for a planar arm and for a Panda with its meshes."""
 
+import base64
+import gzip
+import json
+import math
 import os
 import re
 import shutil
@@ -11,12 +15,65 @@ import time
 
 import meshcat
 import numpy as np
+import pinocchio as pin
 import psutil
 import pytest
+import umsgpack
 
-from pinavoid import build_simulation, load_scenario
-from pinavoid.viz import CHROMIUM_FLAGS, MeshcatServer, SceneViewer, write_replay
+from pinavoid import build_simulation, load_scenario, scenario_from_dict
+from pinavoid.viz import CHROMIUM_FLAGS, SCENE_READY, MeshcatServer, SceneViewer, write_replay
+from pinavoid.viz.scene import CAMERA_FOV_DEG, bounded_points
 from test_cli import short, write_scene
+
+#: a Panda pose task past a pole, self-collision on (K_prox,self widened so robot–robot critical points appear)
+PANDA = {
+    "name": "panda-view",
+    "robot": {"model": "panda", "task": "pose", "self_collision": True},
+    "path": {"waypoints": [[0.45, 0.25, 0.45], [0.45, -0.25, 0.45]], "duration": 4.0},
+    "obstacles": [{"name": "pole", "shape": "cylinder", "position": [0.45, 0.0, 0.3], "radius": 0.04,
+                   "length": 0.6}],
+    "control": {"Kp": 400.0, "Kv": 40.0, "Kn": 10.0, "K_posture": 1.0, "Kprox_self": 0.15},
+    "sim": {"duration": 1.0},
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def panda():
+    """The Panda scene and a 1 s run of it."""
+    sim = build_simulation(scenario_from_dict(PANDA))
+    return sim, sim.run()
+
+
+def scene_commands(viewer: SceneViewer) -> dict[str, list[dict]]:
+    """An offline viewer's scene as meshcat commands by node path."""
+    out: dict[str, list[dict]] = {}
+    for blob in viewer.viewer.window.commands():
+        command = umsgpack.unpackb(blob)
+        out.setdefault(command.get("path", ""), []).append(command)
+    return out
+
+
+def replay_commands(text: str) -> list[dict]:
+    """The meshcat commands a replay page embeds (gzip + base64 each), decoded."""
+    blobs = json.loads(re.search(r"var pinavoid_commands = (\[.*?\]);", text, re.S).group(1))
+    return [umsgpack.unpackb(gzip.decompress(base64.b64decode(b))) for b in blobs]
+
+
+def transform(commands: list[dict]) -> np.ndarray:
+    """The last transform set on a node (meshcat sends column-major matrices)."""
+    matrix = [c for c in commands if c["type"] == "set_transform"][-1]["matrix"]
+    return np.array(matrix, dtype=float).reshape(4, 4).T
+
+
+def near_white(png: bytes) -> float:
+    """Fraction of the pixels that are the Panda's white shell (the sky and the grid are bluer)."""
+    import io
+
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    white = (rgb.min(axis=2) > 190) & (rgb.max(axis=2) - rgb.min(axis=2) < 30)
+    return float(white.mean())
 
 
 @pytest.fixture(scope="module")
@@ -241,3 +298,175 @@ def test_server_exits_when_its_parent_is_killed(tmp_path):
             break
         time.sleep(0.2)
     assert not psutil.pid_exists(server_pid) or psutil.Process(server_pid).status() == psutil.STATUS_ZOMBIE
+
+
+def test_panda_scene_tree_holds_the_visual_meshes(panda):
+    sim, _ = panda
+    viewer = SceneViewer(sim)
+    commands = scene_commands(viewer)
+    visuals = sim.state.robot.visual_model.geometryObjects
+    assert len(visuals) == 11
+    for obj in visuals:
+        (loaded,) = [c for c in commands[f"/meshcat/robot/visuals/{obj.name}"] if c["type"] == "set_object"]
+        mesh = loaded["object"]["object"]
+        assert mesh["type"] == "_meshfile_object" and mesh["format"] == "dae"
+        with open(obj.meshPath) as f:
+            assert mesh["data"] == f.read()  # the DAE file itself, so its materials show
+
+
+def test_panda_live_view_shows_meshes_and_fills_the_view(browser, panda):
+    sim, _ = panda
+    with MeshcatServer() as server:
+        vis = server.visualizer()
+        viewer = SceneViewer(sim, vis)
+        viewer.show(sim.q0, 0.0)
+        page = browser.new_page()
+        page.goto(server.web_url)
+        page.wait_for_function(SCENE_READY, timeout=60000)
+        vertices = page.evaluate(
+            "() => { const v = viewer.scene_tree.find(['meshcat', 'robot', 'visuals']).children; return Object.fromEntries("
+            "Object.keys(v).map(k => [k, v[k].children['<object>'].object.geometry.attributes.position.count])); }"
+        )
+        assert sorted(vertices) == sorted(obj.name for obj in sim.state.robot.visual_model.geometryObjects)
+        assert min(vertices.values()) > 300  # the meshes, not placeholders
+        time.sleep(0.5)
+        with_robot = near_white(page.screenshot())
+        vis["robot"].delete()
+        time.sleep(0.5)
+        without_robot = near_white(page.screenshot())
+        page.close()
+    assert with_robot > 0.08 and without_robot < 0.01  # the arm is drawn, and big
+
+
+def test_panda_replay_embeds_the_meshes_and_animates_the_arm(browser, panda, tmp_path):
+    sim, result = panda
+    path = write_replay(sim, result, tmp_path / "replay.html")
+    text = path.read_text()
+    assert path.stat().st_size < 9e6  # 11 DAE files of 10.5 MB in all, compressed
+    commands = replay_commands(text)
+    objects = {c["path"]: c for c in commands if c["type"] == "set_object"}
+    for obj in sim.state.robot.visual_model.geometryObjects:
+        assert objects[f"/meshcat/robot/visuals/{obj.name}"]["object"]["object"]["format"] == "dae"
+    (animation,) = [c for c in commands if c["type"] == "set_animation"]
+    clips = {a["path"]: a["clip"] for a in animation["animations"]}
+    hand = clips["/meshcat/robot/visuals/panda_hand_0"]
+    positions = {t["name"]: t for t in hand["tracks"]}[".position"]["keys"]
+    assert len(positions) == 21  # 1 s at 20 fps, every frame: the hand moves all the time
+    # critical points appear in the replay: their scale (meshcat's frames drop it) is animated
+    scales = [t for clip in clips.values() for t in clip["tracks"] if t["name"] == ".scale"]
+    assert any(max(k["value"][0] for k in t["keys"]) > 0.5 for t in scales)
+
+    centre = -transform([c for c in commands if c["path"] == "/meshcat"])[:3, 3]
+    page = browser.new_page()
+    requests = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(path.as_uri())
+    assert page.evaluate("() => pinavoid_loaded") == len(commands)
+    page.wait_for_function(SCENE_READY, timeout=60000)
+    model, data = sim.state.model, sim.state.model.createData()
+    visual_data = pin.GeometryData(sim.state.robot.visual_model)
+    hand_id = sim.state.robot.visual_model.getGeometryId("panda_hand_0")
+    shots = []
+    for t in (0.0, 0.9):
+        drawn = page.evaluate(
+            f"() => {{ viewer.animator.pause(); viewer.animator.seek({t}); viewer.set_dirty(); const p = "
+            "viewer.scene_tree.find(['meshcat', 'robot', 'visuals', 'panda_hand_0']).object.position; "
+            "return [p.x, p.y, p.z]; }"
+        )
+        pin.forwardKinematics(model, data, result.q[round(t / sim.dt)])
+        pin.updateGeometryPlacements(model, data, sim.state.robot.visual_model, visual_data)
+        np.testing.assert_allclose(drawn, visual_data.oMg[hand_id].translation, atol=1e-5)  # world frame
+        time.sleep(0.5)
+        shots.append(page.screenshot())
+    assert shots[0] != shots[1]
+    assert near_white(shots[0]) > 0.05
+    assert all(u.startswith(("file:", "data:")) for u in requests), requests
+    page.close()
+    np.testing.assert_allclose(centre, SceneViewer(sim).centre, atol=0.2)
+
+
+def project(viewer: SceneViewer, points: np.ndarray, aspect: float = 900 / 650) -> np.ndarray:
+    """Normalised device coordinates (−1..1 inside the view) of world points in the viewer's camera, (N, 2)."""
+    eye = viewer.camera_position
+    forward = -eye / np.linalg.norm(eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rel = points - viewer.centre - eye
+    depth = rel @ forward
+    assert np.all(depth > 0)  # everything in front of the camera
+    tan_v = math.tan(math.radians(CAMERA_FOV_DEG) / 2)
+    return np.stack([(rel @ right) / (depth * tan_v * aspect), (rel @ up) / (depth * tan_v)], axis=1)
+
+
+def workspace_points(sim) -> np.ndarray:
+    model = sim.state.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, sim.q0)
+    points = [data.oMi[j].translation for j in range(model.njoints)]
+    points += list(sim.path.sample(np.linspace(0, sim.path.duration, 50)) @ np.eye(3)[sim.task.position_rows])
+    points += [p for o in sim.distances.obstacles if (b := bounded_points(o)) is not None for p in b]
+    return np.array(points)
+
+
+def test_camera_frames_the_workspace(panda):
+    planar_sim = build_simulation(load_scenario())
+    views = {"planar": SceneViewer(planar_sim), "panda": SceneViewer(panda[0])}
+    for name, sim in (("planar", planar_sim), ("panda", panda[0])):
+        viewer = views[name]
+        ndc = project(viewer, workspace_points(sim))
+        assert np.abs(ndc).max() <= 1.0, name  # all in view
+        assert np.abs(ndc).max() > 0.7, name  # and filling it
+        commands = scene_commands(viewer)
+        (camera,) = commands["/Cameras/default/rotated/<object>"]
+        x, y, z = viewer.camera_position
+        assert camera["property"] == "position" and camera["value"] == pytest.approx([x, z, -y])
+        np.testing.assert_allclose(transform(commands["/meshcat"])[:3, 3], -viewer.centre)  # orbit the workspace
+    planar, arm = views["planar"], views["panda"]
+    assert planar.planar and not arm.planar
+    assert planar.camera_position[2] / np.linalg.norm(planar.camera_position) > 0.999  # from above
+    elevation = math.degrees(math.asin(arm.camera_position[2] / np.linalg.norm(arm.camera_position)))
+    assert 15 < elevation < 45  # obliquely
+    distance = {k: float(np.linalg.norm(v.camera_position)) for k, v in views.items()}
+    assert 3.0 < distance["planar"] / distance["panda"] < 10.0
+    assert distance["planar"] / distance["panda"] == pytest.approx(planar.radius / arm.radius, rel=0.5)
+    assert planar.grid_cell == 0.5 and arm.grid_cell == 0.1
+    halfspace = dict(PANDA, obstacles=[*PANDA["obstacles"], {"name": "floor", "shape": "halfspace",
+                                                             "normal": [0, 0, 1], "offset": -0.05}])  # fmt: skip
+    floored = SceneViewer(build_simulation(scenario_from_dict(halfspace)))
+    assert floored.radius == pytest.approx(arm.radius)  # a 4 m slab does not dominate the framing
+    assert "/meshcat/obstacles/floor/part0" in scene_commands(floored)
+
+
+def test_panda_critical_points_target_and_triad(panda):
+    sim, result = panda
+    viewer = SceneViewer(sim)
+    k = result.steps - 1
+    q, t = result.q[k], float(result.t[k])
+    viewer.show(q, t, result.dq[k])
+    commands = scene_commands(viewer)
+    target = sim.path(t)
+    pose = transform(commands["/meshcat/target"])
+    np.testing.assert_allclose(pose[:3, :3], target.R, atol=1e-12)
+    np.testing.assert_allclose(pose[:3, 3], target.x, atol=1e-12)
+    for axis in "xyz":
+        assert any(c["type"] == "set_object" for c in commands[f"/meshcat/target/triad/{axis}"])
+    state = sim.state.update(q, result.dq[k])
+    proximity = sim.distances.compute(state.data)
+    kinds = sim.distances.kinds[proximity.pair_index]
+    assert {0, 1} <= set(kinds.tolist())  # both kinds of critical points at this instant
+    colors = set()
+    for i, pair in enumerate(proximity.pair_index.tolist()):
+        first, second = sim.distances.pairs[pair]
+        base = f"/meshcat/critical/{pair:03d}_{first}_{second}"
+        np.testing.assert_allclose(transform(commands[f"{base}/point"])[:3, 3], proximity.p_robot[i], atol=1e-9)
+        normal = transform(commands[f"{base}/normal"])
+        np.testing.assert_allclose(normal[:3, 1] / np.linalg.norm(normal[:3, 1]), proximity.normals[i], atol=1e-9)
+        (point,) = [c for c in commands[f"{base}/point"] if c["type"] == "set_object"]
+        colors.add((int(kinds[i]), point["object"]["materials"][0]["color"]))
+        if kinds[i] == 1:  # robot–robot: the second link's point too
+            np.testing.assert_allclose(transform(commands[f"{base}/other"])[:3, 3], proximity.p_other[i], atol=1e-9)
+    assert len(colors) == 2  # one colour per kind
+    hidden = [p for p in range(len(sim.distances.pairs)) if p not in set(proximity.pair_index.tolist())]
+    first, second = sim.distances.pairs[hidden[0]]
+    assert np.abs(transform(commands[f"/meshcat/critical/{hidden[0]:03d}_{first}_{second}/point"])).max() < 1e-5

@@ -79,6 +79,7 @@ def _parser() -> argparse.ArgumentParser:
     still.add_argument("-o", "--output", type=Path, default=Path("viewer.png"), help="PNG to write")
 
     sub.add_parser("scenarios", help="list the built-in scenarios")
+    sub.add_parser("robots", help="list the example-robot-data arms usable as robot.model")
 
     urdf = sub.add_parser("planar-urdf", help="write the URDF of an n-R planar arm (the paper's link parameters)")
     urdf.add_argument("n", type=int, help="number of revolute joints")
@@ -289,6 +290,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "scenarios":
             for name in builtin_scenarios():
                 print(f"{name}: {load_scenario(name).config['description']}")
+            return 0
+        if args.command == "robots":
+            from ..model import EXAMPLE_ROBOTS, example_robot_names, load_example_robot
+
+            for name in example_robot_names():
+                entry = EXAMPLE_ROBOTS[name]
+                robot = load_example_robot(name)
+                locked = f", locked {', '.join(entry.locked_joints)}" if entry.locked_joints else ""
+                print(f"{name}: {robot.nv} joints{locked}; task frame {entry.task_frame}; q0 "
+                      f"{entry.reference or 'custom'}; {entry.description}")  # fmt: skip
             return 0
         if args.command == "planar-urdf":
             path = args.output or Path(f"planar{args.n}.urdf")

@@ -1,9 +1,11 @@
-"""Plots of a run: the configurations at successive instants (the paper's Fig. 2 view), tracking error,
-clearance, manipulability and joint torques. Matplotlib figures written to files without pyplot, so importing this
-module never changes the backend a notebook or script uses."""
+"""Plots of a run: the configurations at successive instants (the paper's Fig. 2 view for a planar scene, three
+projections for a 3-D one), tracking and orientation errors, clearance and self-clearance, manipulability, joint
+torques and the joints' distance to their limits. Matplotlib figures written to files without pyplot, so importing
+this module never changes the backend a notebook or script uses."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,102 +17,199 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
-from ..distance import Obstacle
+from ..distance.shapes import convex_outline
 from ..sim import Result
 
-
-def _obstacle_patch(obstacle: Obstacle, **style: Any) -> patches.Patch:
-    """Outline of an obstacle projected on the world x-y plane."""
-    x, y = obstacle.position[0], obstacle.position[1]
-    if obstacle.shape == "sphere":
-        return patches.Circle((x, y), float(obstacle.radius or 0.0), **style)
-    R = pin.rpy.rpyToMatrix(*obstacle.rpy)
-    if obstacle.shape == "box":
-        half = np.asarray(obstacle.size) / 2.0
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-    else:  # cylinder / capsule: sample the outline of the solid
-        r, h = float(obstacle.radius or 0.0), float(obstacle.length or 0.0) / 2.0
-        a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-        ring = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)], axis=1)
-        corners = np.vstack([ring + np.array([0.0, 0.0, h]), ring - np.array([0.0, 0.0, h])])
-        if obstacle.shape == "capsule":
-            corners = np.vstack([corners, [[0, 0, h + r]], [[0, 0, -h - r]]])
-    pts = (corners @ R.T)[:, :2] + [x, y]
-    hull = _convex_hull(pts)
-    return patches.Polygon(hull, closed=True, **style)
+#: the projections of a 3-D configuration plot: world axes (horizontal, vertical) of x–y, x–z and y–z
+PLANES: tuple[tuple[int, int], ...] = ((0, 1), (0, 2), (1, 2))
+_AXIS = "xyz"
+OBSTACLE_FACE, OBSTACLE_EDGE = "#c0392b", "#7b241c"
 
 
-def _turn(o: tuple, a: tuple, b: tuple) -> float:
-    """z of (a − o) × (b − o): > 0 for a left turn."""
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-
-def _convex_hull(points: np.ndarray) -> np.ndarray:
-    pts = sorted(map(tuple, np.round(points, 12)))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def half(seq: list) -> list:
-        out: list = []
-        for p in seq:
-            while len(out) >= 2 and _turn(out[-2], out[-1], p) <= 0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def _joint_positions(model: pin.Model, q: np.ndarray, tip_frame: int) -> np.ndarray:
-    data = model.createData()
+def joint_chain(model: pin.Model, data: pin.Data, q: np.ndarray, frame_id: int) -> np.ndarray:
+    """World positions [m] of the kinematic chain that carries frame ``frame_id`` at ``q``, shape (k, 3): the
+    root (world origin of the universe joint), every joint from the root to the frame's parent joint, then the
+    frame itself (``data`` is overwritten)."""
     pin.framesForwardKinematics(model, data, q)
-    pts = [data.oMi[j].translation for j in range(1, model.njoints)]
-    pts.append(data.oMf[tip_frame].translation)
-    return np.array(pts)
+    joints = list(model.supports[model.frames[frame_id].parentJoint])
+    return np.array([*(data.oMi[j].translation for j in joints), data.oMf[frame_id].translation])
 
 
-def draw_configurations(ax: Any, result: Result, scene: Any, instants: int = 12, colorbar: bool = True) -> None:
-    """Draw the arm at ``instants`` evenly spaced times with the obstacles and the path (Fig. 2 view) on ``ax``."""
-    state = scene.state
-    model = state.model
+def _chains(result: Result, scene: Any, steps: np.ndarray) -> np.ndarray:
+    """Joint chains at the rows ``steps`` of ``result``, shape (len(steps), k, 3) [m]."""
+    model = scene.state.model
+    data = model.createData()
+    frame = scene.task.frame_id
+    return np.array([joint_chain(model, data, result.q[k], frame) for k in steps])
+
+
+def _frame_trajectory(result: Result, scene: Any, samples: int = 400) -> np.ndarray:
+    """World positions of the task frame over the run [m], at most ``samples`` rows, shape (n, 3)."""
+    model = scene.state.model
+    data = model.createData()
+    frame = scene.task.frame_id
+    steps = np.unique(np.linspace(0, result.steps - 1, min(samples, result.steps)).astype(int))
+    out = np.empty((steps.size, 3))
+    for i, k in enumerate(steps):
+        pin.framesForwardKinematics(model, data, result.q[k])
+        out[i] = data.oMf[frame].translation
+    return out
+
+
+def _instants(result: Result, instants: int) -> np.ndarray:
+    return np.unique(np.linspace(0, result.steps - 1, instants).astype(int)) if result.steps else np.zeros(0, int)
+
+
+def is_planar(result: Result, scene: Any) -> bool:
+    """Whether the run stays in the world x-y plane: the task has no z row and the robot's joint chain is at z = 0
+    at q0 and at every recorded step sampled (the paper's planar arms)."""
+    if 2 in scene.task.position_rows:
+        return False
+    model = scene.state.model
+    data = model.createData()
+    steps = _instants(result, 25)
+    chains = [joint_chain(model, data, scene.q0, scene.task.frame_id)]
+    if steps.size:
+        chains += list(_chains(result, scene, steps))
+    return bool(np.max(np.abs(np.vstack(chains)[:, 2])) < 1e-6)
+
+
+def configuration_planes(result: Result, scene: Any) -> tuple[tuple[int, int], ...]:
+    """The projections a configuration plot of ``result`` shows: x–y for a planar run (:func:`is_planar`), else
+    x–y, x–z and y–z (:data:`PLANES`)."""
+    return (PLANES[0],) if is_planar(result, scene) else PLANES
+
+
+def _bounded_outlines(scene: Any, plane: tuple[int, int]) -> list[np.ndarray]:
+    """Outlines of the obstacles that are bounded (whose outline needs no bounds) [m]."""
+    outlines = []
+    for obstacle in scene.distances.obstacles:
+        outline = obstacle.outline(plane, None)
+        if outline is not None:
+            outlines.append(np.asarray(outline, dtype=float))
+    return outlines
+
+
+def plot_bounds(result: Result, scene: Any, plane: tuple[int, int] = (0, 1), margin: float = 0.08) -> np.ndarray:
+    """The region a configuration plot shows in ``plane`` [m], [[min_a, min_b], [max_a, max_b]]: the joint chains,
+    the task frame's trajectory, the desired path and the bounded obstacles (a half-space is clipped to it), padded
+    by ``margin`` of its size on every side."""
+    a, b = plane
+    points = [_frame_trajectory(result, scene)[:, [a, b]]] if result.steps else []
+    steps = _instants(result, 12)
+    if steps.size:
+        points.append(_chains(result, scene, steps).reshape(-1, 3)[:, [a, b]])
+    model = scene.state.model
+    points.append(joint_chain(model, model.createData(), scene.q0, scene.task.frame_id)[:, [a, b]])
+    path = _path_in(scene, plane)
+    if path is not None:
+        points.append(path)
+    points += _bounded_outlines(scene, plane)
+    cloud = np.vstack(points)
+    lo, hi = cloud.min(axis=0), cloud.max(axis=0)
+    pad = margin * max(float(np.max(hi - lo)), 0.1)
+    return np.array([lo - pad, hi + pad])
+
+
+def _path_in(scene: Any, plane: tuple[int, int], samples: int = 400) -> np.ndarray | None:
+    """The desired path projected on ``plane`` [m], (samples, 2); None unless the task controls both axes."""
+    rows = [int(r) for r in scene.task.position_rows]
+    if plane[0] not in rows or plane[1] not in rows:
+        return None
+    xd = scene.path.sample(np.linspace(0.0, scene.path.duration, samples))
+    return xd[:, [rows.index(plane[0]), rows.index(plane[1])]]
+
+
+def _band(outline: np.ndarray, distance: float) -> np.ndarray:
+    """The outline grown by ``distance`` [m] (its Minkowski sum with a disc: the K_prox band of a convex shape)."""
+    a = np.linspace(0.0, 2.0 * np.pi, 32, endpoint=False)
+    disc = distance * np.stack([np.cos(a), np.sin(a)], axis=1)
+    return convex_outline((outline[:, None, :] + disc[None]).reshape(-1, 2))
+
+
+def draw_configurations(
+    ax: Any, result: Result, scene: Any, instants: int = 12, colorbar: bool = True, plane: tuple[int, int] = (0, 1)
+) -> None:
+    """Draw the robot's joint chain at ``instants`` evenly spaced times (colour = time), the obstacles' outlines with
+    their K_prox bands, the desired path and the task frame's trajectory, projected on ``plane`` (world axes;
+    ``(0, 1)``: x–y, the paper's Fig. 2 view) on ``ax``, with equal aspect.
+
+    Each obstacle's patch has the gid ``obstacle:<name>``, each configuration line ``configuration:<step>``.
+    """
+    a, b = plane
+    bounds = plot_bounds(result, scene, plane)
     kprox = scene.distances.Kprox
     for obstacle in scene.distances.obstacles:
-        ax.add_patch(_obstacle_patch(obstacle, facecolor="#c0392b", alpha=0.6, edgecolor="#7b241c"))
-        if obstacle.shape == "sphere":
-            band = patches.Circle(obstacle.position[:2], float(obstacle.radius or 0.0) + kprox, fill=False,
-                                  edgecolor="#c0392b", linestyle=":", linewidth=0.8)  # fmt: skip
-            ax.add_patch(band)
+        outline = obstacle.outline(plane, bounds)
+        if outline is None:
+            continue
+        outline = np.asarray(outline, dtype=float)
+        patch = patches.Polygon(outline, closed=True, facecolor=OBSTACLE_FACE, alpha=0.6, edgecolor=OBSTACLE_EDGE)
+        patch.set_gid(f"obstacle:{obstacle.name}")
+        ax.add_patch(patch)
+        band = patches.Polygon(_band(outline, kprox), closed=True, fill=False, edgecolor=OBSTACLE_FACE,
+                               linestyle=":", linewidth=0.8)  # fmt: skip
+        band.set_gid(f"kprox:{obstacle.name}")
+        ax.add_patch(band)
     t = result.arrays["t"]
     if t.size:
-        path_t = np.linspace(0.0, scene.path.duration, 400)
-        xd = scene.path.sample(path_t)
-        if xd.shape[1] >= 2:
-            ax.plot(xd[:, 0], xd[:, 1], "k--", linewidth=1.2, label="desired path")
-            ax.plot(result.x[:, 0], result.x[:, 1], color="#2e86c1", linewidth=1.0, label="task frame")
-        index = np.unique(np.linspace(0, t.size - 1, instants).astype(int))
+        path = _path_in(scene, plane)
+        if path is not None:
+            ax.plot(path[:, 0], path[:, 1], "k--", linewidth=1.2, label="desired path")
+        frame = _frame_trajectory(result, scene)
+        ax.plot(frame[:, a], frame[:, b], color="#2e86c1", linewidth=1.0, label="task frame")
+        index = _instants(result, instants)
         cmap = matplotlib.colormaps["viridis"]
-        for n, k in enumerate(index):
-            pts = _joint_positions(model, result.q[k], state.frame_id)
+        for n, (k, chain) in enumerate(zip(index, _chains(result, scene, index), strict=True)):
             color = cmap(n / max(len(index) - 1, 1))
-            ax.plot(pts[:, 0], pts[:, 1], "-o", color=color, markersize=2.5, linewidth=1.4, alpha=0.85)
+            (line,) = ax.plot(chain[:, a], chain[:, b], "-o", color=color, markersize=2.5, linewidth=1.4, alpha=0.85)
+            line.set_gid(f"configuration:{int(k)}")
         if colorbar:
             sm = ScalarMappable(cmap=cmap, norm=Normalize(t[index[0]], t[index[-1]]))
             ax.figure.colorbar(sm, ax=ax, label="time [s]")
+    ax.set_xlim(bounds[0][0], bounds[1][0])
+    ax.set_ylim(bounds[0][1], bounds[1][1])
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    ax.set_xlabel(f"{_AXIS[a]} [m]")
+    ax.set_ylabel(f"{_AXIS[b]} [m]")
     ax.grid(True, alpha=0.3)
 
 
+def draw_projections(
+    axes: Sequence[Any], result: Result, scene: Any, instants: int = 12, colorbar: bool = True,
+    planes: Sequence[tuple[int, int]] = PLANES,
+) -> None:  # fmt: skip
+    """:func:`draw_configurations` in each of ``planes`` (default x–y, x–z, y–z), one per axes of ``axes``, with
+    one colour bar (time [s]) for all of them."""
+    for ax, plane in zip(axes, planes, strict=True):
+        draw_configurations(ax, result, scene, instants, colorbar=False, plane=plane)
+    t = result.arrays["t"]
+    if colorbar and t.size:
+        index = _instants(result, instants)
+        sm = ScalarMappable(cmap=matplotlib.colormaps["viridis"], norm=Normalize(t[index[0]], t[index[-1]]))
+        axes[0].figure.colorbar(sm, ax=list(axes), label="time [s]", shrink=0.8)
+
+
 def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 12) -> None:
-    """The Fig. 2 view of one run, written to ``path``."""
-    fig = Figure(figsize=(7, 6))
-    ax = fig.subplots()
-    draw_configurations(ax, result, scene, instants)
-    ax.set_title(f"{result.meta.get('scenario')} — strategy {result.meta.get('strategy')}")
-    ax.legend(loc="lower left", fontsize=8)
-    fig.tight_layout()
+    """The configurations of one run, written to ``path``: the Fig. 2 view (x–y) for a planar run, the x–y, x–z
+    and y–z projections side by side otherwise."""
+    title = f"{result.meta.get('scenario')} — strategy {result.meta.get('strategy')}"
+    planes = configuration_planes(result, scene)
+    if len(planes) == 1:
+        fig = Figure(figsize=(7, 6))
+        ax = fig.subplots()
+        draw_configurations(ax, result, scene, instants, plane=planes[0])
+        ax.set_title(title)
+        ax.legend(loc="lower left", fontsize=8)
+        fig.tight_layout()
+    else:
+        fig = Figure(figsize=(16, 5.6), layout="constrained")
+        axes = fig.subplots(1, len(planes))
+        draw_projections(axes, result, scene, instants, planes=planes)
+        for ax, (a, b) in zip(axes, planes, strict=True):
+            ax.set_title(f"{_AXIS[a]}–{_AXIS[b]}")
+        axes[0].legend(loc="lower left", fontsize=8)
+        fig.suptitle(title)
     fig.savefig(path, dpi=110)
 
 
@@ -119,38 +218,140 @@ def plot_series(path: Path, curves: list[tuple[np.ndarray, np.ndarray, str]], yl
     """Curves ``(t [s], y, label)`` against time with optional horizontal reference lines, written to ``path``."""
     fig = Figure(figsize=(7.5, 3.8))
     ax = fig.subplots()
-    for t, y, label in curves:
-        ax.plot(t, y, linewidth=1.0, label=label)
-    for value, label in hlines:
-        ax.axhline(value, color="k", linestyle="--", linewidth=0.8, label=label)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(ylabel)
+    _draw_series(ax, curves, ylabel, hlines)
     ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    if len(curves) + len(hlines) > 1:
-        ax.legend(fontsize=7, ncol=min(5, len(curves) + len(hlines)))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
 
+def _draw_series(ax: Any, curves: list[tuple[np.ndarray, np.ndarray, str]], ylabel: str,
+                 hlines: tuple[tuple[float, str], ...] = (), linewidth: float = 1.0) -> None:  # fmt: skip
+    for t, y, label in curves:
+        ax.plot(t, y, linewidth=linewidth, label=label)
+    for (value, label), style in zip(hlines, ("--", ":", "-."), strict=False):
+        ax.axhline(value, color="k", linestyle=style, linewidth=0.8, label=label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    if len(curves) + len(hlines) > 1:
+        ax.legend(fontsize=7, ncol=min(5, len(curves) + len(hlines)))
+
+
+def plot_orientation_error(result: Result, path: Path) -> None:
+    """The orientation error e_o = log₃(R_d Rᵀ) of a pose task [deg]: its norm and its world x, y, z components."""
+    t, e = result.arrays["t"], np.degrees(result.arrays["orientation_error"])
+    curves = [(t, np.linalg.norm(e, axis=1), "‖e_o‖")]
+    curves += [(t, e[:, i], f"e_o,{_AXIS[i]}") for i in range(e.shape[1])]
+    plot_series(path, curves, "orientation error [deg]", f"Orientation error — {_name(result)}")
+
+
+def plot_self_clearance(result: Result, path: Path, kprox_self: float | None = None, pairs: int = 6) -> None:
+    """The smallest robot–robot distance [m] over time, and the ``pairs`` robot–robot pairs that come closest
+    (those within ``kprox_self`` [m] when given), with K_prox,self and contact as reference lines."""
+    a, meta = result.arrays, result.meta
+    t = a["t"]
+    kinds = list(meta.get("pair_kinds", ()))
+    names = list(meta.get("pairs", ()))
+    self_index = [i for i, kind in enumerate(kinds) if kind == "self"]
+    curves = [(t, a["self_clearance"], "min link–link distance")]
+    if self_index and t.size:
+        d = a["distances"][:, self_index]
+        closest = np.argsort(np.min(d, axis=0))[:pairs]
+        for c in closest:
+            if kprox_self is None or np.min(d[:, c]) < kprox_self:
+                first, second = names[self_index[c]]
+                curves.append((t, d[:, c], f"{first} – {second}"))
+    references = ((kprox_self, "K_prox,self"), (0.0, "contact")) if kprox_self else ((0.0, "contact"),)
+    fig = Figure(figsize=(7.5, 3.8))
+    ax = fig.subplots()
+    _draw_series(ax, curves[:1], "self-clearance [m]", references, linewidth=1.6)
+    for t_, y, label in curves[1:]:
+        ax.plot(t_, y, linewidth=0.7, alpha=0.8, label=label)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(f"Self-clearance — {_name(result)}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def joint_limit_ratios(result: Result) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(margin, effort) per step and joint, each (n, nv) or None when the limits are unknown: the margin to the
+    nearest position limit over the joint's range, min(q − q_min, q_max − q) / (q_max − q_min) [-] (0.5 at the
+    middle, 0 at a limit, negative beyond; NaN for a joint without a finite range), and |τ| / τ_max [-] (NaN for a
+    joint without an effort limit)."""
+    a, meta = result.arrays, result.meta
+    margin = effort = None
+    if meta.get("lower") is not None and meta.get("upper") is not None:
+        lower, upper = np.asarray(meta["lower"], dtype=float), np.asarray(meta["upper"], dtype=float)
+        span = upper - lower
+        ok = np.isfinite(span) & (span > 0)
+        with np.errstate(invalid="ignore"):
+            margin = np.minimum(a["q"] - lower, upper - a["q"]) / np.where(ok, span, np.nan)
+    if meta.get("effort_limit") is not None:
+        tmax = np.asarray(meta["effort_limit"], dtype=float)
+        ok = np.isfinite(tmax) & (tmax > 0)
+        effort = np.abs(a["tau"]) / np.where(ok, tmax, np.nan)
+    return margin, effort
+
+
+def plot_joint_limits(result: Result, path: Path) -> None:
+    """Each joint's margin to its nearest position limit over its range and its effort ratio |τ|/τ_max, against
+    time (:func:`joint_limit_ratios`), in two panels."""
+    t = result.arrays["t"]
+    margin, effort = joint_limit_ratios(result)
+    names = list(result.meta.get("joint_names") or [f"q{i + 1}" for i in range(result.arrays["q"].shape[1])])
+    fig = Figure(figsize=(7.5, 6.4))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for ax, values, label, hlines in ((top, margin, "margin to limit / range [-]", ((0.0, "limit"),)),
+                                      (bottom, effort, "|τ| / τ_max [-]", ((1.0, "effort limit"),))):  # fmt: skip
+        if values is None:
+            ax.text(0.5, 0.5, "limits unknown", transform=ax.transAxes, ha="center")
+            continue
+        _draw_series(ax, [(t, values[:, i], names[i]) for i in range(values.shape[1])], label, hlines)
+    top.set_xlabel("")
+    top.set_title(f"Joint limits — {_name(result)}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def _name(result: Result) -> str:
+    return f"{result.meta.get('scenario')} / {result.meta.get('strategy')}"
+
+
 def save_plots(result: Result, folder: str | Path, scene: Any = None) -> list[Path]:
-    """Write the PNG plots of ``result`` into ``folder``; the configuration plot needs ``scene``."""
+    """Write the PNG plots of ``result`` into ``folder`` and return their paths.
+
+    Always: ``tracking_error.png``, ``clearance.png``, ``manipulability.png``, ``torques.png``; with ``scene`` (the
+    :class:`~pinavoid.sim.Simulation`): ``configurations.png``; for a pose task: ``orientation_error.png``; with
+    robot–robot pairs: ``self_clearance.png``; with known joint limits: ``joint_limits.png``.
+    """
     folder = Path(folder)
-    a, t = result.arrays, result.arrays["t"]
+    a, t, meta = result.arrays, result.arrays["t"], result.meta
     written = []
+
+    def out(name: str) -> Path:
+        written.append(folder / name)
+        return folder / name
+
     if scene is not None:
-        plot_configurations(result, scene, folder / "configurations.png")
-        written.append(folder / "configurations.png")
-    name = f"{result.meta.get('scenario')} / {result.meta.get('strategy')}"
-    plot_series(folder / "tracking_error.png", [(t, result.tracking_error * 1e3, "‖x_d − x‖")],
+        plot_configurations(result, scene, out("configurations.png"))
+    name = _name(result)
+    plot_series(out("tracking_error.png"), [(t, result.tracking_error * 1e3, "‖x_d − x‖")],
                 "tracking error [mm]", f"Tracking error — {name}")  # fmt: skip
-    kprox = result.meta.get("Kprox_m")
+    kprox = meta.get("Kprox_m")
     references = ((kprox, "K_prox"), (0.0, "contact")) if kprox else ((0.0, "contact"),)
-    plot_series(folder / "clearance.png", [(t, a["clearance"], "min link–obstacle distance")], "clearance [m]",
+    plot_series(out("clearance.png"), [(t, a["clearance"], "min link–obstacle distance")], "clearance [m]",
                 f"Clearance — {name}", references)  # fmt: skip
-    plot_series(folder / "manipulability.png", [(t, a["manipulability"], "√det(J Jᵀ)")], "manipulability [-]",
+    plot_series(out("manipulability.png"), [(t, a["manipulability"], "√det(J Jᵀ)")], "manipulability [-]",
                 f"Manipulability — {name}")  # fmt: skip
-    plot_series(folder / "torques.png", [(t, a["tau"][:, i], f"τ{i + 1}") for i in range(a["tau"].shape[1])],
+    plot_series(out("torques.png"), [(t, a["tau"][:, i], f"τ{i + 1}") for i in range(a["tau"].shape[1])],
                 "joint torque [N m]", f"Joint torques — {name}")  # fmt: skip
-    written += [folder / f for f in ("tracking_error.png", "clearance.png", "manipulability.png", "torques.png")]
+    if a["orientation_error"].ndim == 2 and a["orientation_error"].shape[1] == 3:
+        plot_orientation_error(result, out("orientation_error.png"))
+    if "self" in meta.get("pair_kinds", ()):
+        kprox_self = meta.get("Kprox_self_m")
+        if kprox_self is None and scene is not None:
+            kprox_self = scene.distances.Kprox_self
+        plot_self_clearance(result, out("self_clearance.png"), kprox_self)
+    if meta.get("lower") is not None or meta.get("effort_limit") is not None:
+        plot_joint_limits(result, out("joint_limits.png"))
     return written

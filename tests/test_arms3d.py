@@ -1,0 +1,260 @@
+"""Real 3-D arms end to end: the built-in 3-D scenes in closed loop, the pose task and its orientation path, the
+robot–robot pairs' relative Jacobian, the joint-space terms, and bad 3-D input (exit 2, one line)."""
+
+import copy
+import tomllib
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pinavoid import SimulationDiverged, build_simulation, load_scenario, scenario_from_dict
+from pinavoid.cli import main
+from pinavoid.distance import SELF, Distances
+from pinavoid.limits import JointLimitTorque
+from pinavoid.model import load_example_robot
+from pinavoid.scenarios.loader import BUILTIN_DIR
+from pinavoid.state import RobotState
+from pinavoid.tasks import OrientationPath, PoseTask, Posture, Target
+from pinavoid.terms import StepContext
+
+SCENES_3D = ("panda-pole", "panda-pose-ball", "panda-fold", "xarm7-table-wall")
+EPS = 1e-6
+
+
+@pytest.fixture(scope="module")
+def scene_runs():
+    runs = {}
+    for name in SCENES_3D:
+        scenario = load_scenario(name)
+        for strategy in ("none", "force", "velocity-mk", "velocity-pinv"):
+            try:
+                runs[name, strategy] = build_simulation(scenario, strategy).run()
+            except SimulationDiverged as exc:  # reported by the assertions below
+                runs[name, strategy] = exc.result
+    return runs
+
+
+def worst_clearance(metrics):
+    values = [metrics[k] for k in ("min_clearance_m", "min_self_clearance_m") if metrics[k] is not None]
+    return min(values)
+
+
+@pytest.mark.parametrize("name", SCENES_3D)
+def test_none_penetrates_and_force_keeps_clear_within_limits(scene_runs, name):
+    none, force = scene_runs[name, "none"].metrics(), scene_runs[name, "force"].metrics()
+    assert none["status"] == force["status"] == "ok"
+    assert worst_clearance(none) < -0.01  # without avoidance a link goes into an obstacle or into the robot
+    assert worst_clearance(force) > 0.0
+    assert force["max_joint_limit_violation_rad"] == 0.0 and force["min_joint_limit_margin_rad"] > 0.0
+    assert force["max_effort_ratio"] <= 1.0 and force["saturated_steps"] == 0
+    assert force["max_tracking_error_m"] < 1e-3  # the avoidance stays in the null space
+    if load_scenario(name).task == "pose":
+        assert force["max_orientation_error_deg"] < 0.1
+        assert none["rms_orientation_error_deg"] is not None
+
+
+@pytest.mark.parametrize("name", SCENES_3D)
+def test_velocity_strategies_run_in_3d(scene_runs, name):
+    for strategy in ("velocity-mk", "velocity-pinv"):
+        result = scene_runs[name, strategy]
+        metrics = result.metrics()
+        assert metrics["status"] == "ok" and result.steps == round(load_scenario(name).config["sim"]["duration"] / 1e-3)
+        assert np.all(np.isfinite(result.q)) and metrics["max_avoid_speed_m_s"] > 0.0
+        # the velocity terms act only where a point is critical, and the task is still tracked
+        assert metrics["max_tracking_error_m"] < 5e-3
+
+
+def test_each_term_is_reported(scene_runs):
+    result = scene_runs["panda-fold", "force"]
+    assert set(result.meta["terms"]) == {"manipulability", "posture", "joint_limits", "obstacle_forces",
+                                         "self_collision_forces"}  # fmt: skip
+    forces = result.arrays["tau_o_self_collision_forces"]
+    assert np.abs(forces).max() > 0.0 and np.all(np.isfinite(forces))
+    metrics = result.metrics()
+    assert metrics["max_norm_tau_o_self_collision_forces_Nm"] == pytest.approx(np.linalg.norm(forces, axis=1).max())
+    assert metrics["min_self_clearance_m"] == pytest.approx(np.min(result.self_clearance))
+
+
+def test_self_collision_pairs_follow_the_srdf():
+    sim = build_simulation(load_scenario("panda-fold"))
+    d = sim.distances
+    assert d.n_self_pairs == 44
+    assert ("panda_link0_0", "panda_link1_0") not in d.pairs  # adjacent
+    assert ("panda_link2_0", "panda_hand_0") in d.pairs
+
+
+def test_pose_task_error_jacobian_and_acceleration_bias(rng):
+    panda = load_example_robot("panda")
+    task = PoseTask(panda, "panda_hand_tcp", 100.0, 20.0)
+    q = pin.randomConfiguration(panda.model)
+    dq = rng.uniform(-1, 1, panda.nv)
+    here = task.placement(q)
+    target = Target(here.translation + 0.05, np.zeros(6), np.zeros(6), pin.exp3(np.array([0.3, -0.2, 0.4])) @
+                    here.rotation)  # fmt: skip
+    state = RobotState(panda)
+
+    def error(qq):
+        return task.update(state.update(qq, dq), target).e
+
+    numeric = np.column_stack([(error(q + EPS * e) - error(q - EPS * e)) / (2 * EPS) for e in np.eye(panda.nv)])
+    np.testing.assert_allclose(task.error_jacobian(q, target), numeric, atol=1e-7)
+    # the orientation error is world-frame: exp(e_o) R = R_d
+    terms = task.update(state.update(q, dq), target)
+    np.testing.assert_allclose(pin.exp3(terms.e[3:]) @ task.placement(q).rotation, target.R, atol=1e-12)
+    # J̇q̇ is the classical acceleration (linear and angular) of the task frame at q̈ = 0
+    data = panda.model.createData()
+    pin.forwardKinematics(panda.model, data, q, dq, np.zeros(panda.nv))
+    acc = pin.getFrameClassicalAcceleration(panda.model, data, task.frame_id, pin.LOCAL_WORLD_ALIGNED)
+    np.testing.assert_allclose(terms.dJ @ dq, np.concatenate([acc.linear, acc.angular]), atol=1e-10)
+    # and J̇ is the time derivative of J along q̇
+    Jp = task.update(state.update(q + EPS * dq, dq), target).J
+    Jm = task.update(state.update(q - EPS * dq, dq), target).J
+    np.testing.assert_allclose(terms.dJ, (Jp - Jm) / (2 * EPS), atol=1e-7)
+
+
+def test_orientation_path_rates_are_consistent():
+    start = pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
+    rotations = np.array([pin.rpy.rpyToMatrix(np.pi, 0.2, 0.5), pin.rpy.rpyToMatrix(2.5, -0.3, 1.6)])
+    path = OrientationPath(start, rotations, duration=3.0)
+    R, w, dw = path.evaluate(np.array([0.0, 1.5, 3.0, 4.0]))
+    np.testing.assert_allclose(R[1], rotations[0], atol=1e-12)  # through each waypoint at its knot
+    np.testing.assert_allclose(R[2], rotations[1], atol=1e-12)
+    np.testing.assert_allclose(R[3], rotations[1], atol=1e-12)  # held after the end
+    assert np.abs(w[[0, 2, 3]]).max() < 1e-12  # starts and ends at rest
+    h = 1e-5
+    for t in (0.4, 1.1, 1.7, 2.2):  # between knots (the third derivative jumps at a knot)
+        (Rm, Rp), (wm, wp) = path.evaluate(np.array([t - h, t + h]))[:2]
+        _, w_t, dw_t = path.evaluate(np.array([t]))
+        np.testing.assert_allclose(w_t[0], pin.log3(Rp @ Rm.T) / (2 * h), atol=1e-7)  # world-frame ω
+        np.testing.assert_allclose(dw_t[0], (wp - wm) / (2 * h), atol=1e-6)
+
+
+def test_relative_jacobian_matches_the_signed_distance_rate(rng):
+    panda = load_example_robot("panda", collision="capsules")
+    geoms = panda.collision_model.geometryObjects
+    # capsule–capsule distances are closed-form; GJK's (the finger boxes) carry ~1e-6 m of tolerance noise
+    pairs = [(a, b) for a, b in panda.self_collision_pairs() if all(type(geoms[i].geometry).__name__ == "Capsule"
+                                                                    for i in (a, b))]  # fmt: skip
+    field = Distances(panda, [], Kprox=0.1, self_pairs=pairs, Kprox_self=10.0)  # every pair critical
+    state = RobotState(panda)
+    checked = 0
+    for _ in range(5):
+        q = pin.randomConfiguration(panda.model)
+        dq = rng.uniform(-1, 1, panda.nv)
+        prox = field.compute(state.update(q, dq).data)
+        plus = field.compute(RobotState(panda).update(q + EPS * dq, dq).data).distances
+        minus = field.compute(RobotState(panda).update(q - EPS * dq, dq).data).distances
+        for k, pair in enumerate(prox.pair_index):
+            if prox.point_distances[k] < 0.01:
+                continue  # at and through contact the nearest points are not unique
+            rate = -prox.normals[k] @ prox.jacobians[k] @ dq  # ḋ = −nᵀ J_F q̇, J_F = J(p₁) − J(p₂)
+            assert rate == pytest.approx((plus[pair] - minus[pair]) / (2 * EPS), abs=1e-6)
+            checked += 1
+        assert np.all(prox.kinds == SELF)
+    assert checked > 50
+
+
+def test_joint_limit_torque_and_posture_are_gradients(rng):
+    panda = load_example_robot("panda")
+    lower, upper = panda.lower, panda.upper
+    term = JointLimitTorque(lower, upper, K=50.0, margin=0.3)
+    q = 0.5 * (lower + upper)  # mid-range, then
+    q[3], q[5] = lower[3] + 0.1, upper[5] - 0.2  # two joints inside their margins
+
+    def potential(qq):  # U = ½ K Σ max(ρ − d, 0)²: the torque is −∇U
+        return 0.5 * 50.0 * np.sum(np.maximum(0.3 - (qq - lower), 0) ** 2 + np.maximum(0.3 - (upper - qq), 0) ** 2)
+
+    state = RobotState(panda).update(q, np.zeros(panda.nv))
+    ctx = StepContext(0.0, state, None, None, None)  # type: ignore[arg-type]
+    tau = term.compute(ctx).value
+    numeric = -np.array([(potential(q + EPS * e) - potential(q - EPS * e)) / (2 * EPS) for e in np.eye(panda.nv)])
+    np.testing.assert_allclose(tau, numeric, atol=1e-6)
+    assert tau[3] > 0.0 and tau[5] < 0.0 and np.count_nonzero(tau) == 2
+    # posture: φ̇ = −K ∇(½‖q − q_ref‖²) and φ̈ = dφ̇/dt along q̇
+    q_ref, dq = q + 0.1, rng.uniform(-1, 1, panda.nv)
+    posture = Posture(q_ref, 3.0)
+    out = posture.compute(StepContext(0.0, RobotState(panda).update(q, dq), None, None, None))  # type: ignore[arg-type]
+    grad = np.array([(0.5 * np.sum((q + EPS * e - q_ref) ** 2) - 0.5 * np.sum((q - EPS * e - q_ref) ** 2)) / (2 * EPS)
+                     for e in np.eye(panda.nv)])  # fmt: skip
+    np.testing.assert_allclose(out.value, -3.0 * grad, atol=1e-8)
+    later = posture.compute(StepContext(0.0, RobotState(panda).update(q + EPS * dq, dq), None, None, None))  # type: ignore[arg-type]
+    np.testing.assert_allclose(out.rate, (later.value - out.value) / EPS, atol=1e-6)
+
+
+def scene_text(name="panda-pose-ball"):
+    return (BUILTIN_DIR / f"{name}.toml").read_text().replace("duration = 5.0", "duration = 0.05")
+
+
+BAD_3D = [
+    ("unknown model", lambda t: t.replace('model = "panda"', 'model = "iiwa"'),
+     "robot.model: unknown robot 'iiwa'; allowed: panda, "),
+    ("unknown locked joint", lambda t: t.replace('task = "pose"', 'task = "pose"\nlocked_joints = ["wrist"]'),
+     "robot.locked_joints: "),
+    ("unknown SRDF configuration", lambda t: t.replace('task = "pose"', 'task = "pose"\nq0 = "sleep"'),
+     "robot.q0: unknown SRDF configuration 'sleep'; the robot has: default"),
+    ("q0 outside the limits", lambda t: t.replace('task = "pose"', 'task = "pose"\nq0 = [0, -0.8, 0, 0.5, 0, 1.6, 0.8]'),
+     "robot.q0: "),
+    ("missing mesh", lambda t: t + '\n[[obstacles]]\nname = "part"\nshape = "mesh"\nfile = "part.stl"\nposition = [0.5, 0, 0]\n',
+     "part.stl"),
+    ("orientations length", lambda t: t.replace("orientations = [[3.14159265, 0.0, 0.0], [3.14159265, 0.0, 0.8]]",
+                                                "orientations = [[3.14159265, 0.0, 0.0]]"),
+     "path.orientations: needs one [roll, pitch, yaw] per waypoint: 2 waypoints, 1 orientations"),
+    ("orientations without pose", lambda t: t.replace('task = "pose"', 'task = "xyz"'),
+     "path.orientations: only for task = 'pose'"),
+    ("pose on five joints", lambda t: t.replace('task = "pose"', 'task = "pose"\nlocked_joints = ["panda_joint7", '
+                                                '"panda_joint6", "panda_finger_joint1", "panda_finger_joint2"]'),
+     "robot.task: 'pose' needs at least 6 joints, panda has 5 left"),
+    ("urdf and model", lambda t: t.replace('model = "panda"', 'model = "panda"\nurdf = "planar10"'),
+     "robot: give exactly one of robot.urdf"),
+    ("collision", lambda t: t.replace('task = "pose"', 'task = "pose"\ncollision = "boxes"'),
+     "robot.collision: unknown value 'boxes'; allowed: convex, capsules, mesh"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("label, edit, message", BAD_3D, ids=[b[0] for b in BAD_3D])
+def test_bad_3d_input_exits_2_with_one_line(tmp_path, capsys, label, edit, message):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(edit(scene_text()))
+    out = tmp_path / "out"
+    assert main(["run", str(scene), "--quiet", "--no-plots", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pinavoid: error: "), err
+    assert message in err[0]
+    assert not out.exists()
+
+
+def test_halfspace_and_mesh_obstacles_in_a_scenario(tmp_path):
+    # a 0.2 m cube as an OBJ file, scaled to 0.2 x 0.4 x 0.2, beside the Panda's hand; a floor under the arm
+    corners = [(x, y, z) for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]
+    faces = [(1, 2, 4, 3), (5, 7, 8, 6), (1, 5, 6, 2), (3, 4, 8, 7), (1, 3, 7, 5), (2, 6, 8, 4)]
+    text = "".join(f"v {x} {y} {z}\n" for x, y, z in corners)
+    text += "".join(f"f {a} {b} {c}\nf {a} {c} {d}\n" for a, b, c, d in faces)
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "cube.obj").write_text(text)
+    document = tomllib.loads(scene_text("panda-pole"))
+    document["obstacles"] = [
+        {"name": "floor", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": -0.1},
+        {"name": "cube", "shape": "mesh", "file": "meshes/cube.obj", "scale": [0.2, 0.4, 0.2],
+         "position": [0.6, 0.0, 0.5]},
+    ]  # fmt: skip
+    sim = build_simulation(scenario_from_dict(copy.deepcopy(document), base_dir=tmp_path))
+    state = RobotState(sim.state.robot).update(sim.q0, np.zeros(sim.state.nv))
+    prox = sim.distances.compute(state.data)
+    data = state.data
+    # each pair's distance against a direct coal query of the same shapes
+    import coal
+
+    for (link, other), d in zip(sim.distances.pairs, prox.distances, strict=True):
+        geom = next(g for g in sim.state.robot.collision_model.geometryObjects if g.name == link)
+        placement = data.oMi[geom.parentJoint] * geom.placement
+        obstacle = next(o for o in sim.distances.obstacles if o.name == other)
+        request, result = coal.DistanceRequest(), coal.DistanceResult()
+        expected = coal.distance(geom.geometry, coal.Transform3s(placement.rotation, placement.translation),
+                                 obstacle.geometry(), coal.Transform3s(obstacle.placement().rotation,
+                                 obstacle.placement().translation), request, result)  # fmt: skip
+        assert d == pytest.approx(expected, abs=1e-6)
+    # the hand at 0.307 m in x: the cube's face at 0.5 m, the floor far below the links
+    assert sim.distances.obstacles[1].local_points().max(axis=0) == pytest.approx([0.1, 0.2, 0.1])
+    result = sim.run()
+    assert result.metrics()["status"] == "ok"
