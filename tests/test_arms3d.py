@@ -117,7 +117,7 @@ def test_orientation_path_rates_are_consistent():
     start = pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
     rotations = np.array([pin.rpy.rpyToMatrix(np.pi, 0.2, 0.5), pin.rpy.rpyToMatrix(2.5, -0.3, 1.6)])
     path = OrientationPath(start, rotations, duration=3.0)
-    R, w, dw = path.evaluate(np.array([0.0, 1.5, 3.0, 4.0]))
+    R, w, _ = path.evaluate(np.array([0.0, 1.5, 3.0, 4.0]))
     np.testing.assert_allclose(R[1], rotations[0], atol=1e-12)  # through each waypoint at its knot
     np.testing.assert_allclose(R[2], rotations[1], atol=1e-12)
     np.testing.assert_allclose(R[3], rotations[1], atol=1e-12)  # held after the end
@@ -190,13 +190,15 @@ BAD_3D = [
     ("unknown model", lambda t: t.replace('model = "panda"', 'model = "iiwa"'),
      "robot.model: unknown robot 'iiwa'; allowed: panda, "),
     ("unknown locked joint", lambda t: t.replace('task = "pose"', 'task = "pose"\nlocked_joints = ["wrist"]'),
-     "robot.locked_joints: "),
+     "robot.locked_joints: unknown joint 'wrist'; joints of panda: panda_joint1"),
     ("unknown SRDF configuration", lambda t: t.replace('task = "pose"', 'task = "pose"\nq0 = "sleep"'),
      "robot.q0: unknown SRDF configuration 'sleep'; the robot has: default"),
-    ("q0 outside the limits", lambda t: t.replace('task = "pose"', 'task = "pose"\nq0 = [0, -0.8, 0, 0.5, 0, 1.6, 0.8]'),
-     "robot.q0: "),
-    ("missing mesh", lambda t: t + '\n[[obstacles]]\nname = "part"\nshape = "mesh"\nfile = "part.stl"\nposition = [0.5, 0, 0]\n',
-     "part.stl"),
+    ("q0 outside the limits",
+     lambda t: t.replace('task = "pose"', 'task = "pose"\nq0 = [0, -0.8, 0, 0.5, 0, 1.6, 0.8]'),
+     "robot.q0: joint 'panda_joint4' = 0.5 [rad] is outside its limits [-3.0718, -0.0698]"),
+    ("missing mesh",
+     lambda t: t + '\n[[obstacles]]\nname = "part"\nshape = "mesh"\nfile = "part.stl"\nposition = [0.5, 0, 0]\n',
+     "obstacles[1].file: mesh file"),
     ("orientations length", lambda t: t.replace("orientations = [[3.14159265, 0.0, 0.0], [3.14159265, 0.0, 0.8]]",
                                                 "orientations = [[3.14159265, 0.0, 0.0]]"),
      "path.orientations: needs one [roll, pitch, yaw] per waypoint: 2 waypoints, 1 orientations"),
