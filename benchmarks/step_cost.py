@@ -37,6 +37,7 @@ def split_costs(n_obstacles: int, steps: int) -> dict[str, float]:
     dt = scenario.config["control"]["dt"]
     sim = build_simulation(scene_with(n_obstacles, steps, dt))
     state, distances, controller, plant, path = sim.state, sim.distances, sim.controller, sim.plant, sim.path
+    reference = path.evaluate(np.arange(steps) * dt)
     q, dq = sim.q0.copy(), np.zeros(state.nv)
     totals = dict.fromkeys(("dynamics", "distances", "controller", "integration"), 0.0)
     clock = time.perf_counter
@@ -46,7 +47,8 @@ def split_costs(n_obstacles: int, steps: int) -> dict[str, float]:
         t1 = clock()
         query = distances.compute(state.data)
         t2 = clock()
-        out = controller.compute(state, path(k * dt), query)
+        target = type(reference)(*(None if a is None else a[k] for a in reference))
+        out = controller.compute(k * dt, state, query, target)
         t3 = clock()
         q, dq = plant.step(q, dq, out.tau, dt)
         t4 = clock()

@@ -3,12 +3,13 @@ robot–robot pairs' relative Jacobian, the joint-space terms, and bad 3-D input
 
 import copy
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from pinavoid import SimulationDiverged, build_simulation, load_scenario, scenario_from_dict
+from pinavoid import PinavoidError, SimulationDiverged, build_simulation, load_scenario, scenario_from_dict
 from pinavoid.cli import main
 from pinavoid.distance import SELF, Distances
 from pinavoid.limits import JointLimitTorque
@@ -260,3 +261,66 @@ def test_halfspace_and_mesh_obstacles_in_a_scenario(tmp_path):
     assert sim.distances.obstacles[1].local_points().max(axis=0) == pytest.approx([0.1, 0.2, 0.1])
     result = sim.run()
     assert result.metrics()["status"] == "ok"
+
+
+def test_urdf_by_path_with_package_dirs_and_srdf(tmp_path):
+    """example-robot-data's Panda given as a URDF path: package:// meshes resolve through robot.package_dirs."""
+    from example_robot_data import robots_loader
+
+    robots = robots_loader.getModelPath("panda_description/urdf/panda.urdf")
+    share = str(Path(robots).parent.parent)
+    document = tomllib.loads(scene_text("panda-pole"))
+    document["robot"] = {
+        "urdf": f"{robots}/panda_description/urdf/panda.urdf", "srdf": f"{robots}/panda_description/srdf/panda.srdf",
+        "package_dirs": [share], "task_frame": "panda_hand_tcp", "task": "xyz", "q0": "default",
+        "locked_joints": ["panda_finger_joint1", "panda_finger_joint2"], "self_collision": True,
+    }  # fmt: skip
+    sim = build_simulation(scenario_from_dict(document, base_dir=tmp_path))
+    assert sim.state.nv == 7 and sim.distances.n_self_pairs == 44
+    assert sim.plant.effort_limit is None  # saturation is on by default for robot.model only
+    missing = copy.deepcopy(document)
+    missing["robot"]["package_dirs"] = [str(tmp_path)]
+    with pytest.raises(Exception, match="robot.urdf: cannot parse URDF") as info:
+        build_simulation(scenario_from_dict(missing, base_dir=tmp_path))
+    assert isinstance(info.value, PinavoidError)
+
+
+def test_out_of_reach_task_keeps_running_and_reports_its_error():
+    """The planar arm asked to reach 11 m (its length is 10 m): the damped task-space inertia keeps the run going;
+    the arm stretches toward the target and the error it leaves is in the metrics."""
+    document = tomllib.loads((BUILTIN_DIR / "paper-fig2.toml").read_text())
+    document["path"] = {"waypoints": [[11.0, 0.0]], "duration": 2.0}
+    document["sim"]["duration"] = 3.0
+    document["obstacles"] = []
+    result = build_simulation(scenario_from_dict(document), "none").run()
+    m = result.metrics()
+    assert m["status"] == "ok" and m["task_damped_steps"] > 0
+    assert 0.99 < m["final_tracking_error_m"] < 1.2  # the arm reaches ~10 m of the 11 m asked
+    assert np.all(np.isfinite(result.tau))
+    with pytest.raises(SimulationDiverged, match="kinetic energy"):  # the exact law: the run cannot go on
+        build_simulation(scenario_from_dict(document).with_overrides(control={"task_singular": 0.0}), "none").run()
+    # a Panda pose task whose hand is sent 1.4 m up, out of reach: the same
+    pose = tomllib.loads((BUILTIN_DIR / "panda-pose-ball.toml").read_text())
+    pose["path"]["waypoints"] = [[0.3, 0.0, 1.0], [0.0, 0.0, 1.4]]
+    pose["obstacles"] = []
+    m = build_simulation(scenario_from_dict(pose), "none").run().metrics()
+    assert m["status"] == "ok" and m["task_damped_steps"] > 1000 and m["saturated_steps"] == 0
+    assert 0.1 < m["final_tracking_error_m"] < 0.2 and m["max_joint_speed_rad_s"] < 10.0
+
+
+def test_effort_limits_saturate_the_plant_and_are_counted():
+    sim = build_simulation(load_scenario("panda-pole"))
+    plant = sim.plant
+    tau = plant.effort_limit * np.array([2.0, -3.0, 0.5, 0.0, 1.0, -1.0, 0.9])
+    np.testing.assert_allclose(plant.applied(tau), plant.effort_limit * np.array([1, -1, 0.5, 0, 1, -1, 0.9]))
+    # one step with a torque over the limit moves the arm as the saturated torque does
+    q, dq = sim.q0, np.zeros(7)
+    np.testing.assert_array_equal(plant.step(q, dq, tau, 1e-3)[1], plant.step(q, dq, plant.applied(tau), 1e-3)[1])
+    arrays = {"q": np.tile(q, (3, 1)), "dq": np.zeros((3, 7)), "tau": np.array([tau * 0.1, tau, tau * 0.2])}
+    from pinavoid.sim.result import _limit_metrics
+
+    limits = _limit_metrics(arrays, sim.meta)
+    assert limits["saturated_steps"] == 1 and limits["max_effort_ratio"] == pytest.approx(3.0)
+    assert limits["max_joint_limit_violation_rad"] == 0.0
+    margin = np.minimum(q - np.array(sim.meta["lower"]), np.array(sim.meta["upper"]) - q)
+    assert limits["min_joint_limit_margin_rad"] == pytest.approx(margin.min())

@@ -107,7 +107,7 @@ def test_priority_torques_match_the_numpy_reference(robot, panda, rng, which):
     phi_dot, phi_ddot, tau_o = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n) * 10
     out = np.empty((6, n))
     status = priority_torques(state.H, state.H_inv, terms.J, terms.dJ, state.C, state.nle, state.dq, terms.dx,
-                              terms.a, Kn, friction, phi_dot, phi_ddot, tau_o, out, 0.0)  # fmt: skip
+                              terms.a, Kn, friction, phi_dot, phi_ddot, tau_o, out, 0.0, task.p)  # fmt: skip
     assert status == 1
     expected = reference_control(state, terms, task, Kn, friction, target, phi_dot, phi_ddot, tau_o)
     for got, want in zip((*out, terms.xc), expected, strict=True):

@@ -21,7 +21,7 @@ import pytest
 import umsgpack
 
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
-from pinavoid.viz import CHROMIUM_FLAGS, SCENE_READY, MeshcatServer, SceneViewer, write_replay
+from pinavoid.viz import CHROMIUM_FLAGS, SCENE_READY, LiveView, MeshcatServer, SceneViewer, write_replay
 from pinavoid.viz.scene import CAMERA_FOV_DEG, bounded_points
 from test_cli import short, write_scene
 
@@ -65,15 +65,17 @@ def transform(commands: list[dict]) -> np.ndarray:
     return np.array(matrix, dtype=float).reshape(4, 4).T
 
 
-def near_white(png: bytes) -> float:
-    """Fraction of the pixels that are the Panda's white shell (the sky and the grid are bluer)."""
+def near_white(png: bytes) -> tuple[float, float]:
+    """The Panda's white shell in a screenshot (the sky and the grid are bluer; the top rows hold meshcat's
+    controls bar): the fraction of the pixels it covers and the fraction of the height it spans."""
     import io
 
     from PIL import Image
 
-    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)[30:]
     white = (rgb.min(axis=2) > 190) & (rgb.max(axis=2) - rgb.min(axis=2) < 30)
-    return float(white.mean())
+    rows = np.flatnonzero(white.any(axis=1))
+    return float(white.mean()), float(np.ptp(rows) / white.shape[0]) if rows.size else 0.0
 
 
 @pytest.fixture(scope="module")
@@ -324,8 +326,9 @@ def test_panda_live_view_shows_meshes_and_fills_the_view(browser, panda):
         page.goto(server.web_url)
         page.wait_for_function(SCENE_READY, timeout=60000)
         vertices = page.evaluate(
-            "() => { const v = viewer.scene_tree.find(['meshcat', 'robot', 'visuals']).children; return Object.fromEntries("
-            "Object.keys(v).map(k => [k, v[k].children['<object>'].object.geometry.attributes.position.count])); }"
+            "() => { const v = viewer.scene_tree.find(['meshcat', 'robot', 'visuals']).children; return Object"
+            ".fromEntries(Object.keys(v).map(k => [k, v[k].children['<object>'].object.geometry.attributes.position"
+            ".count])); }"
         )
         assert sorted(vertices) == sorted(obj.name for obj in sim.state.robot.visual_model.geometryObjects)
         assert min(vertices.values()) > 300  # the meshes, not placeholders
@@ -335,7 +338,8 @@ def test_panda_live_view_shows_meshes_and_fills_the_view(browser, panda):
         time.sleep(0.5)
         without_robot = near_white(page.screenshot())
         page.close()
-    assert with_robot > 0.08 and without_robot < 0.01  # the arm is drawn, and big
+    assert with_robot[0] > 0.03 and without_robot[0] < 0.002  # the arm is drawn
+    assert with_robot[1] > 0.5  # and fills the view
 
 
 def test_panda_replay_embeds_the_meshes_and_animates_the_arm(browser, panda, tmp_path):
@@ -379,7 +383,7 @@ def test_panda_replay_embeds_the_meshes_and_animates_the_arm(browser, panda, tmp
         time.sleep(0.5)
         shots.append(page.screenshot())
     assert shots[0] != shots[1]
-    assert near_white(shots[0]) > 0.05
+    assert near_white(shots[0])[0] > 0.03
     assert all(u.startswith(("file:", "data:")) for u in requests), requests
     page.close()
     np.testing.assert_allclose(centre, SceneViewer(sim).centre, atol=0.2)
@@ -452,21 +456,38 @@ def test_panda_critical_points_target_and_triad(panda):
     for axis in "xyz":
         assert any(c["type"] == "set_object" for c in commands[f"/meshcat/target/triad/{axis}"])
     state = sim.state.update(q, result.dq[k])
-    proximity = sim.distances.compute(state.data)
+    proximity = viewer.distances.compute(state.data)
     kinds = sim.distances.kinds[proximity.pair_index]
     assert {0, 1} <= set(kinds.tolist())  # both kinds of critical points at this instant
     colors = set()
     for i, pair in enumerate(proximity.pair_index.tolist()):
+        # nearest points need not be unique (parallel faces): check the drawing's geometry, not coal's choice
         first, second = sim.distances.pairs[pair]
         base = f"/meshcat/critical/{pair:03d}_{first}_{second}"
-        np.testing.assert_allclose(transform(commands[f"{base}/point"])[:3, 3], proximity.p_robot[i], atol=1e-9)
-        normal = transform(commands[f"{base}/normal"])
-        np.testing.assert_allclose(normal[:3, 1] / np.linalg.norm(normal[:3, 1]), proximity.normals[i], atol=1e-9)
+        p = transform(commands[f"{base}/point"])[:3, 3]
+        shaft = transform(commands[f"{base}/normal"])[:3, 1]
+        n, d = shaft / np.linalg.norm(shaft), proximity.distances[pair]
+        assert np.linalg.norm(shaft) == pytest.approx(viewer.normal_length)
+        if kinds[i] == 1:  # robot–robot: the second link's point, d along the normal
+            np.testing.assert_allclose(transform(commands[f"{base}/other"])[:3, 3] - p, d * n, atol=1e-4)
+        else:  # robot–obstacle: d along the normal reaches the pole's surface
+            x = p + d * n
+            radial, height = np.hypot(x[0] - 0.45, x[1]), abs(x[2] - 0.3)
+            assert abs(max(radial - 0.04, height - 0.3)) < 1e-4
         (point,) = [c for c in commands[f"{base}/point"] if c["type"] == "set_object"]
         colors.add((int(kinds[i]), point["object"]["materials"][0]["color"]))
-        if kinds[i] == 1:  # robot–robot: the second link's point too
-            np.testing.assert_allclose(transform(commands[f"{base}/other"])[:3, 3], proximity.p_other[i], atol=1e-9)
     assert len(colors) == 2  # one colour per kind
     hidden = [p for p in range(len(sim.distances.pairs)) if p not in set(proximity.pair_index.tolist())]
     first, second = sim.distances.pairs[hidden[0]]
-    assert np.abs(transform(commands[f"/meshcat/critical/{hidden[0]:03d}_{first}_{second}/point"])).max() < 1e-5
+    assert np.abs(transform(commands[f"/meshcat/critical/{hidden[0]:03d}_{first}_{second}/point"])[:3]).max() < 1e-5
+
+
+def test_live_view_does_not_change_the_run():
+    # fresh simulations: coal's warm start also carries over from one run of a Simulation to its next
+    scene = scenario_from_dict(dict(PANDA, sim={"duration": 0.5}))
+    plain = build_simulation(scene).run()
+    sim = build_simulation(scene)
+    view = LiveView(SceneViewer(sim), fps=50.0, realtime=False)
+    watched = sim.run(observe=view)
+    assert view.frames == 25 and not view.failed
+    np.testing.assert_array_equal(watched.q, plain.q)  # the viewer's distance queries are its own

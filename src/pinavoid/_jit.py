@@ -122,6 +122,46 @@ def matTvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True, inline="always")
+def singular_damping(L: np.ndarray, det: float, p: int, singular: float) -> np.ndarray:
+    """The diagonal μD to add to a symmetric positive semi-definite L (m × m) of a task near a singularity.
+
+    D holds the mean diagonal of L's first ``p`` rows (linear, [m]-based) on those rows and the mean of the others
+    (angular) on the others, so D^(-1/2) L D^(-1/2) is unit-free, with eigenvalues summing to m; with ℓ̂ its smallest
+    eigenvalue (1 for isotropic rows, 0 at a singularity), μ = 1 − (ℓ̂/ε)² below ε = ``singular`` and 0 above.
+    ``det`` is det(L) (or <= 0 if unknown): the eigenvalues are computed only when det(L̂)/m^(m−1), a lower bound
+    of ℓ̂, is below ε. Returns zeros when no damping is needed (m = 1, ε = 0, or well conditioned).
+    """
+    m = L.shape[0]
+    damping = np.zeros(m)
+    if m < 2 or not singular > 0.0:
+        return damping
+    lin, ang = 0.0, 0.0
+    for r in range(m):
+        if r < p:
+            lin += L[r, r]
+        else:
+            ang += L[r, r]
+    scale = np.empty(m)
+    product = 1.0
+    for r in range(m):
+        scale[r] = lin / max(p, 1) if r < p else ang / max(m - p, 1)
+        product *= scale[r]
+    if not product > 0.0 or (det > 0.0 and det / product / m ** (m - 1) >= singular):
+        return damping
+    normalized = np.empty((m, m))
+    for r in range(m):
+        for t in range(m):
+            normalized[r, t] = L[r, t] / np.sqrt(scale[r] * scale[t])
+    smallest = max(np.linalg.eigvalsh(normalized)[0], 0.0)
+    if smallest < singular:
+        mu = 1.0 - (smallest / singular) ** 2
+        for r in range(m):
+            damping[r] = mu * scale[r]
+    return damping
+
+
 @warms_up
 def _warm() -> None:
     spd_inverse(np.eye(2))
+    singular_damping(np.eye(2), 1.0, 2, 1e-2)

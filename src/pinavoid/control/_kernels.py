@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._jit import matTvec, matvec, spd_inverse, warms_up
+from .._jit import matTvec, matvec, singular_damping, spd_inverse, warms_up
 
 
 @njit(cache=True)
@@ -27,6 +27,7 @@ def priority_torques(
     tau_o: np.ndarray,
     terms: np.ndarray,
     singular: float,
+    p: int,
 ) -> int:
     """Eq. 15 with Eq. 13 for the task's ẋ = J q̇ (``dx``) and a = ẍ_c − J̇q̇ (``a``, Eq. 12 from the task);
     fills ``terms`` (6, n) = (τ, τ_task, τ_null, τ_obstacle, τ_bias, ė_n), with ė_n = N̄(φ̇ − q̇) the null-space
@@ -34,9 +35,10 @@ def priority_torques(
 
     Uses H J̄ = JᵀΛ and N̄ᵀτ = τ − JᵀΛBᵀτ, N̄u = u − BΛJu with B = H⁻¹Jᵀ, Λ = (JB)⁻¹, so no n×n product is formed;
     J̄̇ẋ = ḂΛẋ + BΛ̇ẋ with Ḃ = H⁻¹(J̇ᵀ − ḢB), Λ̇ = −Λ(J̇B + JḂ)Λ and Ḣ = C + Cᵀ (C the Coriolis matrix).
-    Damped task-space inertia: with ℓ_min the smallest eigenvalue of Λ⁻¹ = JH⁻¹Jᵀ and ε = ``singular`` × tr(Λ⁻¹),
-    Λ = (Λ⁻¹ + μI)⁻¹ with μ = ε (1 − (ℓ_min/ε)²) when ℓ_min < ε (0 otherwise: the exact law), so a task at a
-    singularity or out of reach keeps a bounded torque and leaves an error instead of stopping the run.
+    Damped task-space inertia: Λ = (JH⁻¹Jᵀ + μD)⁻¹ with μD from :func:`pinavoid._jit.singular_damping` (zero
+    unless the unit-free conditioning of JH⁻¹Jᵀ is below ε = ``singular``; ``p`` is the number of position rows),
+    so a task at a singularity or out of reach keeps a bounded torque and leaves an error instead of stopping the
+    run.
 
     Returns 1 (exact), 2 (damped) or 0 when JH⁻¹Jᵀ is zero or not finite.
     """
@@ -58,20 +60,12 @@ def priority_torques(
             L[r, t] = s
     Lam, det = spd_inverse(L)
     status = 1
-    if m > 1 and singular > 0.0:
-        trace = 0.0
+    damping = singular_damping(L, det, p, singular)
+    if damping.any():
         for r in range(m):
-            trace += L[r, r]
-        threshold = singular * trace
-        # ℓ_min >= det / tr^(m-1): the eigenvalues are needed only when this bound is below the threshold
-        if not (det > 0.0 and det / trace ** (m - 1) >= threshold):
-            smallest = max(np.linalg.eigvalsh(L)[0], 0.0)
-            if smallest < threshold:
-                mu = threshold * (1.0 - (smallest / threshold) ** 2)
-                for r in range(m):
-                    L[r, r] += mu
-                Lam, det = spd_inverse(L)
-                status = 2
+            L[r, r] += damping[r]
+        Lam, det = spd_inverse(L)
+        status = 2
     if not det > 0.0:
         return 0
     # task term: JᵀΛ(xc − J̇q̇)
@@ -104,4 +98,4 @@ def priority_torques(
 @warms_up
 def _warm() -> None:
     n, z, e = 3, np.zeros(3), np.eye(3)
-    priority_torques(e, e, e[:2], e[:2], e, z, z, z[:2], z[:2], z, z, z, z, z, np.empty((6, n)), 1e-3)
+    priority_torques(e, e, e[:2], e[:2], e, z, z, z[:2], z[:2], z, z, z, z, z, np.empty((6, n)), 1e-2, 2)

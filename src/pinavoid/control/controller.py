@@ -103,7 +103,7 @@ class PriorityController:
         Kn: float | np.ndarray,
         friction: float | np.ndarray = 0.0,
         reference: Callable[[float], Target] | None = None,
-        singular: float = 1e-6,
+        singular: float = 0.015,
     ) -> None:
         names = [term.name for term in (*null_terms, *torque_terms)]
         if len(set(names)) != len(names):
@@ -171,7 +171,7 @@ class PriorityController:
             out = np.empty((6, state.nv))
         status = priority_torques(
             state.H, state.H_inv, task.J, task.dJ, state.C, state.nle, state.dq, task.dx, task.a, self._Kn,
-            self._friction, phi_dot, phi_ddot, tau_o, out, self.singular,
+            self._friction, phi_dot, phi_ddot, tau_o, out, self.singular, self.task.p,
         )  # fmt: skip
         if not status:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")

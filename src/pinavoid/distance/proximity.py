@@ -118,10 +118,10 @@ class Proximity(NamedTuple):
 
     def select(self, kind: int) -> tuple[Proximity, np.ndarray]:
         """The critical points of one pair kind (``OBSTACLE`` or ``SELF``) and their indices among all, shape (k',)."""
-        mask = self.kinds == kind
-        if mask.all():
-            return self, np.arange(self.n_points)
-        index = np.flatnonzero(mask)
+        kinds = self.kinds
+        if not kinds.size or (kinds[0] == kind and kinds[-1] == kind):  # the points are sorted by pair, kinds too
+            return self, np.arange(kinds.size)
+        index = np.flatnonzero(kinds == kind)
         return self._replace(
             pair_index=self.pair_index[index], point_distances=self.point_distances[index],
             p_robot=self.p_robot[index], p_other=self.p_other[index], normals=self.normals[index],
@@ -185,8 +185,7 @@ class Distances:
         self._other_masks = np.array([zero if b is None else robot.support_mask(gm.geometryObjects[b].parentJoint)
                                       for _, b in bodies], dtype=float).reshape(len(pairs), nv)  # fmt: skip
         self._relative = self.kinds == SELF
-        self._thresholds = [self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs)
-        self._kprox = np.array(self._thresholds)
+        self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
         self._empty = (np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                        np.zeros((0, 3, nv)), np.zeros(0), np.zeros(0, dtype=np.int64))  # fmt: skip
 
@@ -217,9 +216,9 @@ class Distances:
             kprox = self.Kprox
             near_list = [i for i, v in enumerate(values) if v < kprox]
         else:
-            clearance = min(values[:n_obs]) if n_obs else float("inf")
-            self_clearance = min(values[n_obs:])
-            near_list = [i for i, (v, k) in enumerate(zip(values, self._thresholds, strict=True)) if v < k]
+            clearance = float(d[:n_obs].min()) if n_obs else float("inf")
+            self_clearance = float(d[n_obs:].min())
+            near_list = np.flatnonzero(d < self._kprox).tolist()
         if not near_list:
             return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds)
         near = np.array(near_list)

@@ -27,9 +27,14 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("status", "status", "{}"),
     ("Kn", "K_n [1/s]", "{:g}"),
     ("min_clearance_m", "min clearance [m]", "{:+.4f}"),
+    ("min_self_clearance_m", "min self-clearance [m]", "{:+.4f}"),
     ("contact_steps", "contact steps", "{:d}"),
     ("max_tracking_error_m", "max track. err. [mm]", "mm"),
     ("rms_tracking_error_m", "rms track. err. [mm]", "mm"),
+    ("max_orientation_error_deg", "max orient. err. [°]", "{:.3f}"),
+    ("min_joint_limit_margin_rad", "min joint margin [rad]", "{:+.3f}"),
+    ("max_effort_ratio", "max \\|τ\\|/τ_max", "{:.2f}"),
+    ("saturated_steps", "saturated steps", "{:d}"),
     ("mean_manipulability", "mean manip.", "{:.2f}"),
     ("max_joint_speed_rad_s", "max ‖q̇‖∞ [rad/s]", "{:.2f}"),
     ("max_abs_torque_Nm", "max \\|τ\\| [N m]", "{:.0f}"),
@@ -50,12 +55,26 @@ def _cell(value: Any, fmt: str) -> str:
     return fmt.format(value)
 
 
+#: columns shown only when they apply (a pose task, self-collision pairs, joint limits avoided or torques saturated)
+OPTIONAL = ("min_self_clearance_m", "max_orientation_error_deg", "min_joint_limit_margin_rad", "max_effort_ratio",
+            "saturated_steps")  # fmt: skip
+
+
+def _applies(key: str, rows: Sequence[dict[str, Any]]) -> bool:
+    if key not in OPTIONAL:
+        return True
+    if key in ("min_joint_limit_margin_rad", "max_effort_ratio", "saturated_steps"):
+        return any(row.get("robot_model") for row in rows)  # example-robot-data arms: real limits
+    return any(row.get(key) is not None for row in rows)
+
+
 def markdown_table(rows: Sequence[dict[str, Any]], title: str) -> str:
-    """The comparison as a Markdown table (one row per strategy)."""
-    lines = [f"# {title}", "", "| " + " | ".join(h for _, h, _ in COLUMNS) + " |",
-             "|" + "---|" * len(COLUMNS)]  # fmt: skip
+    """The comparison as a Markdown table (one row per strategy; columns that apply to the scene)."""
+    columns = [c for c in COLUMNS if _applies(c[0], rows)]
+    lines = [f"# {title}", "", "| " + " | ".join(h for _, h, _ in columns) + " |",
+             "|" + "---|" * len(columns)]  # fmt: skip
     for row in rows:
-        lines.append("| " + " | ".join(_cell(row.get(k), f) for k, _, f in COLUMNS) + " |")
+        lines.append("| " + " | ".join(_cell(row.get(k), f) for k, _, f in columns) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -100,8 +119,15 @@ def save_comparison_plots(runs: Sequence[tuple[str, Simulation, Result]], folder
     kprox = runs[0][1].distances.Kprox
     _overlay(folder / "clearance.png", runs, lambda r: r.arrays["clearance"], "clearance [m]",
              f"Clearance — {title}", ((kprox, "K_prox"), (0.0, "contact")))  # fmt: skip
+    if runs[0][1].distances.n_self_pairs:
+        _overlay(folder / "self_clearance.png", runs, lambda r: r.arrays["self_clearance"], "self-clearance [m]",
+                 f"Self-clearance — {title}", ((runs[0][1].distances.Kprox_self, "K_prox,self"), (0.0, "contact")))  # fmt: skip
     _overlay(folder / "tracking_error.png", runs, lambda r: r.tracking_error * 1e3, "tracking error [mm]",
              f"Tracking error — {title}")  # fmt: skip
+    if runs[0][1].task.m > runs[0][1].task.p:  # a pose task
+        _overlay(folder / "orientation_error.png", runs,
+                 lambda r: np.degrees(np.linalg.norm(r.arrays["orientation_error"], axis=1)),
+                 "orientation error [°]", f"Orientation error — {title}")  # fmt: skip
     _overlay(folder / "manipulability.png", runs, lambda r: r.arrays["manipulability"], "√det(J Jᵀ) [-]",
              f"Manipulability — {title}")  # fmt: skip
     _overlay(folder / "torques.png", runs, lambda r: np.abs(r.arrays["tau"]).max(axis=1) if r.steps else r.arrays["t"],
@@ -124,7 +150,8 @@ def write_comparison(runs: Sequence[tuple[str, Simulation, Result]], out_dir: st
     try:
         rows = []
         for name, _, result in runs:
-            row = {**result.metrics(), "Kn": float(np.atleast_1d(scenario.control(name)["Kn"])[0])}
+            row = {**result.metrics(), "Kn": float(np.atleast_1d(scenario.control(name)["Kn"])[0]),
+                   "robot_model": scenario.config["robot"]["model"]}  # fmt: skip
             rows.append(row)
             sub = staging / name
             sub.mkdir()

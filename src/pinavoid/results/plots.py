@@ -190,9 +190,9 @@ def draw_projections(
         axes[0].figure.colorbar(sm, ax=list(axes), label="time [s]", shrink=0.8)
 
 
-def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 12) -> None:
-    """The configurations of one run, written to ``path``: the Fig. 2 view (x–y) for a planar run, the x–y, x–z
-    and y–z projections side by side otherwise."""
+def configuration_figure(result: Result, scene: Any, instants: int = 12) -> Figure:
+    """The configurations of one run (:func:`draw_configurations`): the Fig. 2 view (x–y) for a planar run, the
+    x–y, x–z and y–z projections side by side otherwise (:func:`configuration_planes`)."""
     title = f"{result.meta.get('scenario')} — strategy {result.meta.get('strategy')}"
     planes = configuration_planes(result, scene)
     if len(planes) == 1:
@@ -210,7 +210,12 @@ def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 
             ax.set_title(f"{_AXIS[a]}–{_AXIS[b]}")
         axes[0].legend(loc="lower left", fontsize=8)
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)
+    return fig
+
+
+def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 12) -> None:
+    """:func:`configuration_figure` written to ``path``."""
+    configuration_figure(result, scene, instants).savefig(path, dpi=110)
 
 
 def plot_series(path: Path, curves: list[tuple[np.ndarray, np.ndarray, str]], ylabel: str, title: str,

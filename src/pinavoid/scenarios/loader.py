@@ -272,7 +272,7 @@ def build_terms(robot: Robot, task: Task, control: dict[str, Any], q0: np.ndarra
     null_terms: list[NullSpaceTerm] = []
     torque_terms: list[TorqueTerm] = []
     if control["Km"] > 0.0:
-        null_terms.append(Manipulability(task, control["Km"]))
+        null_terms.append(Manipulability(task, control["Km"], control["criterion_singular"]))
     posture = _per_joint(control["K_posture"], robot.nv, "control.K_posture")
     if np.any(posture > 0.0):
         null_terms.append(Posture(q0, posture))

@@ -43,9 +43,10 @@ class Plant:
 
     def applied(self, tau: np.ndarray) -> np.ndarray:
         """The torque that acts for a commanded ``tau`` [N m]: saturated at ±``effort_limit`` when set."""
-        if self.effort_limit is None:
+        limit = self.effort_limit
+        if limit is None:
             return tau
-        return np.clip(tau, -self.effort_limit, self.effort_limit)
+        return np.minimum(np.maximum(tau, -limit), limit)  # np.clip, without its overhead
 
     def acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Joint accelerations q̈ [rad/s²] under torque ``tau`` [N m]."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._jit import matmul, matmul_bt, matvec, spd_inverse, warms_up
+from .._jit import matmul, matmul_bt, matvec, singular_damping, spd_inverse, warms_up
 
 
 @njit(cache=True)
@@ -127,13 +127,22 @@ def frame_jacobian_hessian(J6: np.ndarray, before: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def manipulability_terms(
-    J6: np.ndarray, dJ6: np.ndarray, rows: np.ndarray, before: np.ndarray, dq: np.ndarray, Km: float
+    J6: np.ndarray,
+    dJ6: np.ndarray,
+    rows: np.ndarray,
+    before: np.ndarray,
+    dq: np.ndarray,
+    Km: float,
+    singular: float,
 ) -> tuple[float, np.ndarray, np.ndarray]:
     """p = K_m √det(JJᵀ), ∇p and d∇p/dt in closed form, for J the ``rows`` of the frame Jacobian J6.
 
     ∇p_k = p⟨M, D_k⟩ with M = A⁻¹J, A = JJᵀ, D_k = ∂J/∂q_k (:func:`_jacobian_derivative`), and
     d∇p_k/dt = ṗ⟨M, D_k⟩ + p⟨Ṁ, D_k⟩ + p⟨M, Ḋ_k⟩ with ṗ = ∇p·q̇, Ṁ = A⁻¹(J̇ − ȦM), Ȧ = J̇Jᵀ + JJ̇ᵀ and Ḋ_k the
     same cross products with (ω̇, J̇) in turn (dJ6 = J̇6, so no third derivative of the kinematics is needed).
+
+    Near a singularity p A⁻¹ grows as 1/σ_min in Ṁ: there A⁻¹ is damped, (A + μD)⁻¹ with the μD of
+    :func:`pinavoid._jit.singular_damping` (ε = ``singular``; 0 never damps), which bounds ∇p and its rate.
     """
     m, n = rows.shape[0], J6.shape[1]
     J = np.empty((m, n))
@@ -142,11 +151,21 @@ def manipulability_terms(
         for c in range(n):
             J[i, c] = J6[rows[i], c]
             dJ[i, c] = dJ6[rows[i], c]
-    A_inv, det = spd_inverse(matmul_bt(J, J))
+    A = matmul_bt(J, J)
+    A_inv, det = spd_inverse(A)
     grad = np.zeros(n)
     rate = np.zeros(n)
     if not det > 0.0:
         return 0.0, grad, rate
+    linear = 0
+    for i in range(m):
+        if rows[i] < 3:
+            linear += 1
+    damping = singular_damping(A, det, linear, singular)
+    if damping.any():
+        for i in range(m):
+            A[i, i] += damping[i]
+        A_inv = spd_inverse(A)[0]
     p = Km * np.sqrt(det)
     M = matmul(A_inv, J)
     dA = matmul_bt(dJ, J)
@@ -219,6 +238,6 @@ def _warm() -> None:
     n, z = 3, np.zeros(3)
     rows, before = np.array([0, 1]), np.ones((n, n), dtype=np.bool_)
     J6 = np.vstack([np.eye(3), np.eye(3)])
-    manipulability_terms(J6, J6, rows, before, z, 0.1)
+    manipulability_terms(J6, J6, rows, before, z, 0.1, 1e-2)
     frame_jacobian_hessian(J6, before)
     task_acceleration(J6[:2], J6[:2], z, z[:2], z[:2], z[:2], z[:2], z[:2], np.empty(2), np.empty(2), np.empty(2))

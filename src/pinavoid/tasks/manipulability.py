@@ -38,12 +38,15 @@ class Manipulability(NullSpaceTerm):
     Args:
         task: the task whose frame and rows define J.
         Km: scale K_m of the criterion [-].
+        singular: near a singularity (unit-free conditioning of JJᵀ below this) (JJᵀ)⁻¹ is damped, so ∇p and its
+            rate stay bounded (0: never damped).
     """
 
     name = "manipulability"
 
-    def __init__(self, task: Task, Km: float) -> None:
+    def __init__(self, task: Task, Km: float, singular: float = 0.02) -> None:
         self.Km = float(Km)
+        self.singular = float(singular)
         self.model = task.model
         self.frame_id = task.frame_id
         self.rows = task.rows
@@ -60,7 +63,7 @@ class Manipulability(NullSpaceTerm):
         self, J6: np.ndarray, dJ6: np.ndarray, dq: np.ndarray
     ) -> tuple[float, np.ndarray, np.ndarray]:
         """p [-], ∇p and d∇p/dt (shape (nv,) each) from the task frame's J6, J̇6 and q̇, in closed form."""
-        return manipulability_terms(J6, dJ6, self.rows, self._before, dq, self.Km)
+        return manipulability_terms(J6, dJ6, self.rows, self._before, dq, self.Km, self.singular)
 
     def value_and_gradient(self, J: np.ndarray, data: pin.Data) -> tuple[float, np.ndarray]:
         """p [-] and ∇p (shape (nv,)) from Pinocchio's kinematic Hessian (the reference implementation).

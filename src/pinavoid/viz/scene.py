@@ -1,6 +1,7 @@
 """The scene in meshcat: the robot's own visual meshes (through Pinocchio's MeshcatVisualizer), the obstacles, the
 desired path, the task target (with a triad of the desired orientation for pose tasks), the critical points of the
-robot–obstacle and robot–robot pairs with their normals, and the artificial forces as arrows.
+robot–obstacle and robot–robot pairs with their normals, and the artificial forces as arrows. The robot's collision
+geometry, on which the distances are computed, is there too, hidden (tick ``robot/collisions`` in the controls).
 
 :class:`SceneViewer` shows one instant (:meth:`~SceneViewer.show`) — live during a run — and records a whole
 :class:`~pinavoid.sim.Result` as a meshcat animation (:meth:`~SceneViewer.record`), which :func:`write_replay` saves
@@ -31,10 +32,11 @@ import numpy as np
 import pinocchio as pin
 from pinocchio.visualize import MeshcatVisualizer
 
-from ..distance import SELF, Obstacle, Proximity
+from ..distance import SELF, Distances, Obstacle, Proximity
 from ..sim import Result, Simulation
 from ..state import RobotState
 from ..tasks import Target
+from .server import VIEWER_FIXES_JS
 
 OBSTACLE_COLOR = 0xC0392B
 PATH_COLOR = 0x222222
@@ -76,6 +78,18 @@ def _arrow(start: np.ndarray, vector: np.ndarray) -> np.ndarray:
     else:
         rotation = tf.rotation_matrix(np.arctan2(sin, cos), cross / sin)
     return tf.translation_matrix(start + vector / 2) @ rotation @ np.diag([1.0, length, 1.0, 1.0])
+
+
+def _own_distances(distances: Distances) -> Distances:
+    """The same pairs with their own coal data: coal warm-starts each pair's GJK from its last query, so drawing
+    with the simulation's own :class:`~pinavoid.distance.Distances` would change a live run's results (~1e-5)."""
+    model = distances.robot.collision_model
+    self_pairs = [(model.getGeometryId(a), model.getGeometryId(b))
+                  for (a, b), kind in zip(distances.pairs, distances.kinds, strict=True) if kind == SELF]  # fmt: skip
+    if any(i >= model.ngeoms or j >= model.ngeoms for i, j in self_pairs):
+        return distances  # names not found: share the simulation's
+    own = Distances(distances.robot, distances.obstacles, distances.Kprox, self_pairs, distances.Kprox_self)
+    return own if own.pairs == distances.pairs else distances
 
 
 def bounded_points(obstacle: Obstacle) -> np.ndarray | None:
@@ -128,8 +142,11 @@ class SceneViewer:
     Attributes:
         centre: centre of the workspace's bounding box, world frame [m], shape (3,); the scene is shifted so that
             it is the point the camera orbits.
-        radius: radius of the workspace about :attr:`centre` [m] (robot joints at q0, path, bounded obstacles).
+        radius: radius of the workspace about :attr:`centre` [m]: the robot (joints, task frame, visual bounding
+            boxes) at q0 or at the configurations last given to :meth:`frame_camera`, the path, the bounded
+            obstacles.
         planar: the robot and its task stay in the world x-y plane (camera from above).
+        distances: the simulation's pairs with their own coal data (drawing never changes a live run).
         marker: radius of the critical-point spheres [m] (0.015 √(radius / 1 m) m); other markers scale with it.
         camera_position: the camera's position relative to :attr:`centre`, world axes [m], shape (3,).
         grid_cell: the grid's cell size [m].
@@ -144,8 +161,9 @@ class SceneViewer:
         robot = sim.state.robot
         self.robot = robot
         self.task = sim.task
-        self.pairs = sim.distances.pairs
-        self.kinds = np.asarray(sim.distances.kinds)
+        self.distances = _own_distances(sim.distances)
+        self.pairs = self.distances.pairs
+        self.kinds = np.asarray(self.distances.kinds)
         self._state = RobotState(robot)
         self._zero = np.zeros(robot.nv)
         self._visual_data = pin.GeometryData(robot.visual_model)
@@ -172,7 +190,7 @@ class SceneViewer:
             self.viz.loadViewerModel(rootNodeName="robot")
         for warning in caught:  # Pinocchio's are several lines long: one line per geometry that could not be drawn
             text = " ".join(str(warning.message).split())
-            warnings.warn(f"pinavoid viewer: {text}", UserWarning, stacklevel=2)
+            warnings.warn(f"pinavoid viewer: {text}", warning.category, stacklevel=2)
         #: (node, mesh scale, geometry data, index) of every robot geometry, visual then collision (hidden)
         self._robot_nodes = [
             (self.viz.getViewerNodeName(obj, kind), np.asarray(obj.meshScale, dtype=float), data, index)
@@ -329,7 +347,7 @@ class SceneViewer:
         """Reference, distances and artificial forces [N] (k, 3) at (q, q̇ = ``dq`` or 0, t); the robot state is
         updated for the drawing."""
         state = self._state.update(np.asarray(q, dtype=float), self._zero if dq is None else np.asarray(dq, float))
-        proximity = self.sim.distances.compute(state.data)
+        proximity = self.distances.compute(state.data)
         target = self.sim.path(t)
         try:
             forces = self.sim.controller.compute(t, state, proximity, target).forces
@@ -437,8 +455,8 @@ def write_replay(sim: Simulation, result: Result, path: str | Path, fps: float =
 
 
 def embed_replay(sim: Simulation, result: Result, height: int = 420, fps: float = 10.0) -> Any:
-    """The replay inside a Jupyter cell (an ``<iframe srcdoc>``; ~1 MB in the notebook for a planar arm, ~5 MB for a
-    Panda, if its output is saved)."""
+    """The replay inside a Jupyter cell (an ``<iframe srcdoc>``; 1–2 MB in the notebook for a planar arm, 6–7 MB for
+    a Panda, whose DAE meshes dominate, if its output is saved)."""
     import html
 
     from IPython.display import HTML
@@ -498,7 +516,7 @@ class _OfflineWindow:
 
         encoded = [base64.b64encode(gzip.compress(blob, compresslevel=6, mtime=0)).decode() for blob in self.commands()]
         script = (Path(VIEWER_ROOT) / "main.min.js").read_text()
-        return _PAGE.format(script=script, commands=json.dumps(encoded))
+        return _PAGE.format(script=script, commands=json.dumps(encoded), fixes=VIEWER_FIXES_JS)
 
 
 # The commands are decompressed in parallel, then run in one go in the server's order (a node's object before its
@@ -517,6 +535,7 @@ async function pinavoid_unpack(blob) {{
   const packed = await fetch("data:application/gzip;base64," + blob);
   return new Response(packed.body.pipeThrough(new DecompressionStream("gzip"))).arrayBuffer();
 }}
+{fixes}
 var pinavoid_loaded = Promise.all(pinavoid_commands.map(pinavoid_unpack)).then(buffers => {{
   for (const buffer of buffers) viewer.handle_command_bytearray(new Uint8Array(buffer));
   return buffers.length;

@@ -22,6 +22,41 @@ from ..errors import PinavoidError
 
 LOOPBACK = "127.0.0.1"
 
+#: JavaScript for every viewer page, after ``viewer`` is made: meshcat 0.3.2 merges a multi-material DAE mesh (the UR
+#: arms' links) into one group whose material is an array, which three.js does not draw; after each ``set_object``
+#: such groups get their first material
+VIEWER_FIXES_JS = """
+function pinavoid_fix_materials(root) {
+  root.traverse(o => {
+    if (Array.isArray(o.material)) o.material = o.material.map(m => Array.isArray(m) ? m[0] : m);
+  });
+}
+(function () {
+  const handle = viewer.handle_command.bind(viewer);
+  viewer.handle_command = function (command) {
+    handle(command);
+    if (command.type === "set_object") pinavoid_fix_materials(viewer.scene);
+  };
+})();
+"""
+
+#: the live viewer's page: meshcat's own, with :data:`VIEWER_FIXES_JS`
+_INDEX = """<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>pinavoid viewer</title>
+<style>body { margin: 0; } #meshcat-pane { width: 100vw; height: 100vh; overflow: hidden; }</style></head>
+<body>
+<div id="meshcat-pane"></div>
+<script type="text/javascript" src="main.min.js"></script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+FIXES
+try { viewer.connect(); } catch (e) { console.info("Not connected to MeshCat websocket server: ", e); }
+</script>
+</body>
+</html>
+""".replace("FIXES", VIEWER_FIXES_JS)
+
 
 class ViewerError(PinavoidError):
     """The viewer could not start (server, browser geometry, mesh files)."""
@@ -129,11 +164,23 @@ class MeshcatServer:
 
 def main() -> None:
     """Run meshcat's bridge with its file server on 127.0.0.1 (the entry point of the server process)."""
+    import tornado.web
     from meshcat.servers import zmqserver
+
+    class Index(tornado.web.RequestHandler):
+        def get(self, *args: str) -> None:
+            self.set_header("Content-Type", "text/html; charset=utf-8")
+            self.set_header("Cache-Control", "no-store")
+            self.write(_INDEX)
 
     class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
         def make_app(self):  # type: ignore[no-untyped-def]
-            app = super().make_app()
+            app = tornado.web.Application([
+                (r"/static/(index\.html)?", Index),
+                (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache,
+                 {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}),
+                (r"/", zmqserver.WebSocketHandler, {"bridge": self}),
+            ])  # fmt: skip
             listen = app.listen
             app.listen = lambda port, **kwargs: listen(port, address=LOOPBACK, **kwargs)
             return app

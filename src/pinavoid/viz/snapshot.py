@@ -37,7 +37,8 @@ CHROMIUM_FLAGS = (
 
 
 def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: tuple[int, int] = (900, 650)) -> Path:
-    """Draw the scene at (``q``, ``t``) in a loopback meshcat server, photograph it in headless Chromium, stop both."""
+    """Draw the scene at (``q``, ``t``) in a loopback meshcat server (the camera framed on the robot at q0 and at
+    ``q``), photograph it in headless Chromium once the meshes are in (:data:`SCENE_READY`), stop both."""
     executable = shutil.which("chromium")
     if executable is None:
         raise ViewerError("snapshot needs Debian's chromium (apt-get install chromium)")
@@ -52,6 +53,7 @@ def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: t
         tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile,
     ):
         viewer = SceneViewer(sim, server.visualizer())
+        viewer.frame_camera(np.vstack([sim.q0, q]))  # the robot where it is shown, too
         viewer.show(q, t)
         context = p.chromium.launch_persistent_context(
             profile, executable_path=executable, headless=True, args=list(CHROMIUM_FLAGS),

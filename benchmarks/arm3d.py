@@ -1,0 +1,98 @@
+"""µs per control step and realtime factor of a 3-D arm: the Panda (7 joints) with 5 obstacles and self-collision on,
+its collision meshes as convex hulls and as bounding capsules, side by side in one run.
+
+Each configuration is the built-in ``panda-pole`` scene with four more obstacles around the arm (a ball, a box, a
+capsule and a table top), the force strategy and self-collision on (44 robot–robot pairs), run for 5 s simulated at
+1 kHz; the step is split into dynamics, distances, controller and integration as in ``step_cost.py``.
+
+    python benchmarks/arm3d.py [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from pinavoid import build_simulation, load_scenario, scenario_from_dict
+
+EXTRA = [
+    {"name": "ball", "shape": "sphere", "position": [0.45, -0.30, 0.55], "radius": 0.06},
+    {"name": "crate", "shape": "box", "position": [0.55, 0.45, 0.15], "size": [0.2, 0.2, 0.3]},
+    {"name": "bar", "shape": "capsule", "position": [-0.35, 0.0, 0.9], "rpy": [1.5708, 0.0, 0.0], "radius": 0.03,
+     "length": 0.8},
+    {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.0},
+]  # fmt: skip
+
+
+def scene(collision: str):
+    base = load_scenario("panda-pole")
+    config = base.config
+    document = {
+        **config,
+        "robot": {**config["robot"], "collision": collision, "self_collision": True},
+        "obstacles": [*config["obstacles"], *EXTRA],
+    }
+    return scenario_from_dict(document, base_dir=base.base_dir)
+
+
+def split_costs(collision: str, steps: int) -> dict[str, float]:
+    """Re-run the closed loop of `Simulation.run` with a timer around each phase [µs/step]."""
+    sim = build_simulation(scene(collision))
+    state, distances, controller, plant = sim.state, sim.distances, sim.controller, sim.plant
+    dt = sim.dt
+    reference = sim.path.evaluate(np.arange(steps) * dt)
+    q, dq = sim.q0.copy(), np.zeros(state.nv)
+    totals = dict.fromkeys(("dynamics", "distances", "controller", "integration"), 0.0)
+    clock = time.perf_counter
+    for k in range(steps):
+        target = type(reference)(*(None if a is None else a[k] for a in reference))
+        t0 = clock()
+        state.update(q, dq)
+        t1 = clock()
+        proximity = distances.compute(state.data)
+        t2 = clock()
+        out = controller.compute(k * dt, state, proximity, target)
+        t3 = clock()
+        q, dq = plant.step(q, dq, out.tau, dt)
+        t4 = clock()
+        totals["dynamics"] += t1 - t0
+        totals["distances"] += t2 - t1
+        totals["controller"] += t3 - t2
+        totals["integration"] += t4 - t3
+    return {k: v / steps * 1e6 for k, v in totals.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="runs per configuration, interleaved [-]")
+    args = parser.parse_args()
+    split_costs("capsules", 200)  # warm-up: loads (or compiles) the numba kernels
+    sims = {c: build_simulation(scene(c)) for c in ("convex", "capsules")}
+    for collision, sim in sims.items():
+        d = sim.distances
+        print(f"{collision}: {d.n_obstacle_pairs} robot–obstacle pairs, {d.n_self_pairs} robot–robot pairs")
+    factors: dict[str, list[float]] = {c: [] for c in sims}
+    metrics = {}
+    for _ in range(args.repeat):  # round-robin, so both see the same machine load
+        for collision in sims:
+            result = build_simulation(scene(collision)).run()
+            m = result.metrics()
+            factors[collision].append(m["realtime_factor"])
+            metrics[collision] = m
+    header = ("collision", "dynamics", "distances", "controller", "integration", "total", "realtime ×")
+    print(" ".join(f"{h:>11}" for h in header), " [µs/step]; realtime factor of Simulation.run: median (min–max)")
+    for collision in sims:
+        cost = split_costs(collision, 2000)
+        f = np.array(factors[collision])
+        row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], sum(cost.values()))
+        print(f"{collision:>11} " + " ".join(f"{v:11.1f}" for v in row)
+              + f" {np.median(f):7.1f} ({f.min():.1f}–{f.max():.1f})")  # fmt: skip
+    for collision, m in metrics.items():
+        print(f"{collision}: min clearance {m['min_clearance_m']:+.4f} m, min self-clearance "
+              f"{m['min_self_clearance_m']:+.4f} m, max tracking error {m['max_tracking_error_m'] * 1e3:.3f} mm")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
