@@ -90,8 +90,9 @@ def main() -> None:
         print(f"{collision:>11} " + " ".join(f"{v:11.1f}" for v in row)
               + f" {np.median(f):7.1f} ({f.min():.1f}–{f.max():.1f})")  # fmt: skip
     for collision, m in metrics.items():
+        error = m["max_tracking_error_m"] * 1e3
         print(f"{collision}: min clearance {m['min_clearance_m']:+.4f} m, min self-clearance "
-              f"{m['min_self_clearance_m']:+.4f} m, max tracking error {m['max_tracking_error_m'] * 1e3:.3f} mm")  # fmt: skip
+              f"{m['min_self_clearance_m']:+.4f} m, max tracking error {error:.3f} mm")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -280,7 +280,7 @@ def test_urdf_by_path_with_package_dirs_and_srdf(tmp_path):
     assert sim.plant.effort_limit is None  # saturation is on by default for robot.model only
     missing = copy.deepcopy(document)
     missing["robot"]["package_dirs"] = [str(tmp_path)]
-    with pytest.raises(Exception, match="robot.urdf: cannot parse URDF") as info:
+    with pytest.raises(Exception, match=r"robot\.urdf: cannot parse URDF") as info:
         build_simulation(scenario_from_dict(missing, base_dir=tmp_path))
     assert isinstance(info.value, PinavoidError)
 

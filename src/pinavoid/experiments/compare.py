@@ -120,8 +120,9 @@ def save_comparison_plots(runs: Sequence[tuple[str, Simulation, Result]], folder
     _overlay(folder / "clearance.png", runs, lambda r: r.arrays["clearance"], "clearance [m]",
              f"Clearance — {title}", ((kprox, "K_prox"), (0.0, "contact")))  # fmt: skip
     if runs[0][1].distances.n_self_pairs:
+        references = ((runs[0][1].distances.Kprox_self, "K_prox,self"), (0.0, "contact"))
         _overlay(folder / "self_clearance.png", runs, lambda r: r.arrays["self_clearance"], "self-clearance [m]",
-                 f"Self-clearance — {title}", ((runs[0][1].distances.Kprox_self, "K_prox,self"), (0.0, "contact")))  # fmt: skip
+                 f"Self-clearance — {title}", references)  # fmt: skip
     _overlay(folder / "tracking_error.png", runs, lambda r: r.tracking_error * 1e3, "tracking error [mm]",
              f"Tracking error — {title}")  # fmt: skip
     if runs[0][1].task.m > runs[0][1].task.p:  # a pose task
