@@ -324,3 +324,14 @@ def test_effort_limits_saturate_the_plant_and_are_counted():
     assert limits["max_joint_limit_violation_rad"] == 0.0
     margin = np.minimum(q - np.array(sim.meta["lower"]), np.array(sim.meta["upper"]) - q)
     assert limits["min_joint_limit_margin_rad"] == pytest.approx(margin.min())
+
+
+def test_a_simulation_run_twice_gives_the_same_result():
+    """coal's GJK warm-starts from the previous query: each run starts from fresh coal data."""
+    document = tomllib.loads(scene_text("panda-fold").replace("duration = 0.05", "duration = 0.5"))
+    sim = build_simulation(scenario_from_dict(document))
+    first = sim.run()
+    sim.distances.compute(RobotState(sim.state.robot).update(sim.q0 + 0.3, np.zeros(7)).data)  # other queries between
+    second = sim.run()
+    for name in ("q", "tau", "distances", "self_clearance"):
+        np.testing.assert_array_equal(first.arrays[name], second.arrays[name])

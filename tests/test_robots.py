@@ -174,26 +174,36 @@ def test_convex_hull_contains_vertices_by_coal_distance(load):
 
 @pytest.mark.parametrize("name", ["panda", "xarm7", "ur5"])
 def test_fitted_capsules_contain_their_mesh_and_are_tight(load, name):
+    """Every mesh (and, for a link of several polytopes such as the Panda's four-box fingers, every box corner) lies
+    inside its link's capsule, and the capsule is no wider than the geometry it bounds."""
     mesh, capsules = load(name, "mesh"), load(name, "capsules")
     checked = 0
-    pairs = zip(mesh.collision_model.geometryObjects, capsules.collision_model.geometryObjects, strict=True)
-    for geom_mesh, geom_capsule in pairs:
-        if not isinstance(geom_mesh.geometry, coal.BVHModelBase):
-            continue
+    for geom_capsule in capsules.collision_model.geometryObjects:
         capsule = geom_capsule.geometry
+        sources = [g for g in mesh.collision_model.geometryObjects if g.parentFrame == geom_capsule.parentFrame]
+        if not any(isinstance(g.geometry, coal.BVHModelBase) for g in sources) and len(sources) < 2:
+            continue  # a primitive kept as it is
         assert isinstance(capsule, coal.Capsule)
-        vertices = mesh_vertices(geom_mesh.geometry)
-        # vertices in the joint frame, then in the capsule frame (z along the segment)
-        in_joint = vertices @ geom_mesh.placement.rotation.T + geom_mesh.placement.translation
-        local = (in_joint - geom_capsule.placement.translation) @ geom_capsule.placement.rotation
+        points = []
+        for g in sources:  # vertices in the joint frame
+            if isinstance(g.geometry, coal.Box):
+                h = np.asarray(g.geometry.halfSide)
+                local = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * h
+            else:
+                local = mesh_vertices(g.geometry)
+            points.append(local @ g.placement.rotation.T + g.placement.translation)
+        in_joint = np.vstack(points)
+        local = (in_joint - geom_capsule.placement.translation) @ geom_capsule.placement.rotation  # capsule frame
         half = float(capsule.halfLength)
         gap = np.hypot(np.hypot(local[:, 0], local[:, 1]), local[:, 2] - np.clip(local[:, 2], -half, half))
-        assert np.all(gap <= capsule.radius), f"{geom_mesh.name}: {np.max(gap - capsule.radius)}"
-        spread = np.linalg.norm(vertices - vertices.mean(axis=0), axis=1).max()
+        assert np.all(gap <= capsule.radius), f"{geom_capsule.name}: {np.max(gap - capsule.radius)}"
+        spread = np.linalg.norm(in_joint - in_joint.mean(axis=0), axis=1).max()
         assert capsule.radius <= spread
         assert 2 * half <= np.ptp(local[:, 2]) + 1e-12  # the segment never sticks out beyond the vertices
         checked += 1
     assert checked >= 6
+    if name == "panda":  # one capsule per finger instead of four boxes: 11 geometries, 20 self pairs
+        assert capsules.collision_model.ngeoms == 11 and len(capsules.self_collision_pairs()) == 20
 
 
 def test_capsule_fit_recovers_a_capsule_from_its_surface():

@@ -491,3 +491,27 @@ def test_live_view_does_not_change_the_run():
     watched = sim.run(observe=view)
     assert view.frames == 25 and not view.failed
     np.testing.assert_array_equal(watched.q, plain.q)  # the viewer's distance queries are its own
+
+
+UNDRAWN_MATERIALS = (
+    "() => { const v = viewer.scene_tree.find(['meshcat', 'robot', 'visuals']).children; return Object.keys(v)"
+    ".filter(k => { const m = v[k].children['<object>'].object.material; return (Array.isArray(m) ? m : [m])"
+    ".some(x => !x || Array.isArray(x)); }); }"
+)
+
+
+def test_multi_material_dae_meshes_are_drawn(browser, tmp_path):
+    """The UR5's DAE links carry several materials each, which meshcat 0.3.2's loader leaves undrawable."""
+    ur5 = {"name": "ur5", "robot": {"model": "ur5", "task": "xyz"}, "path": {"waypoints": [[0.3, 0.2, 0.4]],
+           "duration": 1.0}, "sim": {"duration": 0.1}}  # fmt: skip
+    sim = build_simulation(scenario_from_dict(ur5))  # no obstacles: SCENE_READY waits for the path instead
+    page = browser.new_page()
+    page.goto(write_replay(sim, sim.run(), tmp_path / "replay.html").as_uri())
+    page.wait_for_function(SCENE_READY, timeout=60000)
+    assert page.evaluate(UNDRAWN_MATERIALS) == []
+    with MeshcatServer() as server:
+        SceneViewer(sim, server.visualizer()).show(sim.q0, 0.0)
+        page.goto(server.web_url)
+        page.wait_for_function(SCENE_READY, timeout=60000)
+        assert page.evaluate(UNDRAWN_MATERIALS) == []
+    page.close()

@@ -31,6 +31,7 @@ def warm_up() -> None:
     # the kernel modules register themselves on import
     from .control import _kernels as _control  # noqa: F401
     from .distance import _kernels as _distance  # noqa: F401
+    from .limits import _kernels as _limits  # noqa: F401
     from .sim import _kernels as _sim  # noqa: F401
     from .strategies import _kernels as _strategies  # noqa: F401
     from .tasks import _kernels as _tasks  # noqa: F401

@@ -15,6 +15,7 @@ state and the step's distances, and works the same in pinavoid's simulator and i
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -71,12 +72,11 @@ def _combine(outputs: Sequence[TermOutput]) -> dict[str, float]:
     combined: dict[str, float] = {}
     for output in outputs:
         for key, value in output.diagnostics.items():
-            how = DIAGNOSTICS.get(key, ("", "max"))[1]
             old = combined.get(key)
-            if old is None or not np.isfinite(old):
+            if old is None or not math.isfinite(old):
                 combined[key] = value
-            elif np.isfinite(value):
-                combined[key] = min(old, value) if how == "min" else max(old, value)
+            elif math.isfinite(value):
+                combined[key] = min(old, value) if DIAGNOSTICS.get(key, ("", "max"))[1] == "min" else max(old, value)
     return combined
 
 
@@ -118,6 +118,7 @@ class PriorityController:
         self._Kn = np.array(np.broadcast_to(np.asarray(Kn, dtype=float), (nv,)), dtype=float)  # writable copy
         self._friction = np.array(np.broadcast_to(np.asarray(friction, dtype=float), (nv,)), dtype=float)
         self._zero = np.zeros(nv)
+        self._no_forces = np.zeros((0, 3))
 
     @property
     def Kn(self) -> np.ndarray:
@@ -158,7 +159,7 @@ class PriorityController:
             if result.rate is not None:
                 phi_ddot = result.rate if phi_ddot is None else phi_ddot + result.rate
         tau_o = None
-        forces = np.zeros((proximity.n_points, 3))
+        forces = self._no_forces if proximity.n_points == 0 else np.zeros((proximity.n_points, 3))
         for torque_term in self.torque_terms:
             result = outputs[torque_term.name] = torque_term.compute(ctx)
             tau_o = result.value if tau_o is None else tau_o + result.value

@@ -77,6 +77,7 @@ class Proximity(NamedTuple):
         kinds: kind of each point (0 robot–obstacle, 1 robot–robot), shape (k,).
         pairs: (first, second) names of every pair.
         pair_kinds: kind of every pair, shape (n_pairs,).
+        n_obstacle_points: how many of the k points are robot–obstacle (they come first, in pair order).
     """
 
     distances: np.ndarray
@@ -92,6 +93,7 @@ class Proximity(NamedTuple):
     kinds: np.ndarray
     pairs: tuple[tuple[str, str], ...] = ()
     pair_kinds: np.ndarray | None = None
+    n_obstacle_points: int = -1
 
     @property
     def n_points(self) -> int:
@@ -118,15 +120,18 @@ class Proximity(NamedTuple):
 
     def select(self, kind: int) -> tuple[Proximity, np.ndarray]:
         """The critical points of one pair kind (``OBSTACLE`` or ``SELF``) and their indices among all, shape (k',)."""
-        kinds = self.kinds
-        if not kinds.size or (kinds[0] == kind and kinds[-1] == kind):  # the points are sorted by pair, kinds too
-            return self, np.arange(kinds.size)
-        index = np.flatnonzero(kinds == kind)
+        k = self.pair_index.size
+        split = int(np.count_nonzero(self.kinds == OBSTACLE)) if self.n_obstacle_points < 0 else self.n_obstacle_points
+        if (split == k and kind == OBSTACLE) or (split == 0 and kind == SELF):
+            return self, np.arange(k)
+        # the points are in pair order, robot–obstacle pairs first: each kind is a slice (views, no copies)
+        index = slice(0, split) if kind == OBSTACLE else slice(split, k)
         return self._replace(
             pair_index=self.pair_index[index], point_distances=self.point_distances[index],
             p_robot=self.p_robot[index], p_other=self.p_other[index], normals=self.normals[index],
             jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index],
-        ), index  # fmt: skip
+            n_obstacle_points=split if kind == OBSTACLE else 0,
+        ), np.arange(k)[index]  # fmt: skip
 
 
 class Distances:
@@ -171,12 +176,11 @@ class Distances:
             pairs.append((names[link_ids[a]], names[link_ids[b]]))
             bodies.append((link_ids[a], link_ids[b]))
         self.geometry_model = gm
-        self.geometry_data = pin.GeometryData(gm)
+        self.reset()
         #: (first, second) names of every pair, in evaluation order: robot–obstacle pairs, then robot–robot
         self.pairs: tuple[tuple[str, str], ...] = tuple(pairs)
         #: kind of every pair (0 robot–obstacle, 1 robot–robot), shape (n_pairs,)
         self.kinds = np.array([OBSTACLE] * self.n_obstacle_pairs + [SELF] * len(self_pairs), dtype=np.int64)
-        self._results = list(self.geometry_data.distanceResults)
         nv = robot.nv
         zero = np.zeros(nv)
         # per pair: which joints move the first and the second body, shape (n_pairs, nv)
@@ -188,6 +192,12 @@ class Distances:
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
         self._empty = (np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                        np.zeros((0, 3, nv)), np.zeros(0), np.zeros(0, dtype=np.int64))  # fmt: skip
+
+    def reset(self) -> None:
+        """Fresh coal data: GJK warm-starts from the previous query of each pair, so a run that must not depend
+        on what was computed before (:meth:`pinavoid.sim.Simulation.run`) starts from here."""
+        self.geometry_data = pin.GeometryData(self.geometry_model)
+        self._results = list(self.geometry_data.distanceResults)
 
     @property
     def n_pairs(self) -> int:
@@ -216,11 +226,15 @@ class Distances:
             kprox = self.Kprox
             near_list = [i for i, v in enumerate(values) if v < kprox]
         else:
-            clearance = float(d[:n_obs].min()) if n_obs else float("inf")
-            self_clearance = float(d[n_obs:].min())
-            near_list = np.flatnonzero(d < self._kprox).tolist()
+            first, second = values[:n_obs], values[n_obs:]
+            clearance = min(first) if n_obs else float("inf")
+            self_clearance = min(second)
+            kprox, kself = self.Kprox, self.Kprox_self
+            near_list = [i for i, v in enumerate(first) if v < kprox]
+            n_first = len(near_list)
+            near_list += [n_obs + i for i, v in enumerate(second) if v < kself]
         if not near_list:
-            return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds)
+            return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0)
         near = np.array(near_list)
         picked = [results[i] for i in near_list]
         # one concatenation, laid out (3, k, 3) so each of the three blocks is contiguous
@@ -229,8 +243,9 @@ class Distances:
         flat += [res.normal for res in picked]
         p_robot, p_other, normal = np.concatenate(flat).reshape(3, -1, 3)
         jacobians = _point_jacobians(data.J, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
+        n_first = len(near_list) if n_obs == len(values) else n_first
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
-                         self._kprox[near], self.kinds[near], self.pairs, self.kinds)  # fmt: skip
+                         self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first)  # fmt: skip
 
 
 # skew(p).ravel() = p @ _SKEW: the cross-product matrix of each point in one product

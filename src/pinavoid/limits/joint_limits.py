@@ -13,10 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..terms import StepContext, TermOutput, TorqueTerm
+from ._kernels import joint_limit_torques
 
 
 def joint_limit_torque(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, K: float, margin: float) -> np.ndarray:
-    """τ [N m] of the joint-limit law at ``q`` (shape (nv,)), zero outside the margins."""
+    """τ [N m] of the joint-limit law at ``q`` (shape (nv,)), zero outside the margins (NumPy; the loop uses
+    the compiled :func:`pinavoid.limits._kernels.joint_limit_torques`)."""
     push_up = np.maximum(margin - (q - lower), 0.0)
     push_down = np.maximum(margin - (upper - q), 0.0)
     return K * (push_up - push_down)
@@ -40,4 +42,4 @@ class JointLimitTorque(TorqueTerm):
         self.margin = float(margin)
 
     def compute(self, ctx: StepContext) -> TermOutput:
-        return TermOutput(joint_limit_torque(ctx.state.q, self.lower, self.upper, self.K, self.margin))
+        return TermOutput(joint_limit_torques(ctx.state.q, self.lower, self.upper, self.K, self.margin))

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError, FrameNotFound, RobotModelError
-from .geometry import bounding_capsule, convex_hull
+from .geometry import bounding_capsule, convex_hull, fit_capsule, mesh_vertices
 from .planar import planar_urdf
 
 #: How a robot's collision meshes are represented: ``"convex"`` their convex hulls (exact signed distance, also
@@ -302,8 +302,12 @@ class Robot:
         """Replace every collision mesh (``coal.BVHModelBase``) by its convex hull or a bounding capsule.
 
         A capsule's placement in the mesh frame is composed with the geometry object's placement in its joint
-        frame. Primitives (boxes, spheres, capsules) are kept.
+        frame. Primitives (boxes, spheres, capsules) are kept, except in ``capsules`` mode for a link made of
+        several polytopes (meshes, boxes: the Panda's fingers are four boxes each): that link becomes one capsule
+        bounding all of them, which keeps the pair count (and the step's cost) one per link.
         """
+        if collision == "capsules":
+            self._merge_polytope_links()
         for geom in self.collision_model.geometryObjects:
             shape = geom.geometry
             if not isinstance(shape, coal.BVHModelBase):
@@ -317,6 +321,47 @@ class Robot:
                     raise RobotModelError(f"{geom.name}: {exc}") from None
                 geom.geometry = capsule
                 geom.placement = geom.placement * placement
+
+    def _merge_polytope_links(self) -> None:
+        """One bounding capsule per link whose collision geometries (two or more) are all meshes or boxes."""
+        objects = list(self.collision_model.geometryObjects)
+        by_link: dict[int, list[int]] = {}
+        for i, geom in enumerate(objects):
+            by_link.setdefault(int(geom.parentFrame), []).append(i)
+        merged = {}
+        for frame, indices in by_link.items():
+            shapes = [objects[i].geometry for i in indices]
+            if len(indices) < 2 or not all(isinstance(g, (coal.BVHModelBase, coal.Box)) for g in shapes):
+                continue
+            if len({objects[i].parentJoint for i in indices}) != 1:
+                continue
+            points = []
+            for i in indices:
+                geom = objects[i]
+                local = _box_corners(geom.geometry) if isinstance(geom.geometry, coal.Box) else \
+                    mesh_vertices(geom.geometry)  # fmt: skip
+                points.append(local @ geom.placement.rotation.T + geom.placement.translation)  # in the joint frame
+            radius, length, placement = fit_capsule(np.vstack(points))
+            first = objects[indices[0]]
+            capsule = pin.GeometryObject(first.name, first.parentJoint, first.parentFrame, placement,
+                                         coal.Capsule(radius, length))  # fmt: skip
+            merged[frame] = (indices, capsule)
+        if not merged:
+            return
+        replaced = {i for indices, _ in merged.values() for i in indices}
+        model = pin.GeometryModel()
+        for i, geom in enumerate(objects):
+            if i not in replaced:
+                model.addGeometryObject(geom)
+            elif i == min(merged[int(geom.parentFrame)][0]):
+                model.addGeometryObject(merged[int(geom.parentFrame)][1])
+        self.collision_model = model
+
+
+def _box_corners(box: coal.Box) -> np.ndarray:
+    """The 8 corners of a coal box in its frame [m], shape (8, 3)."""
+    half = np.asarray(box.halfSide, dtype=float)
+    return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
 
 
 def _first_line(exc: Exception) -> str:

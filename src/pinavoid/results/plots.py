@@ -90,10 +90,15 @@ def _bounded_outlines(scene: Any, plane: tuple[int, int]) -> list[np.ndarray]:
     return outlines
 
 
-def plot_bounds(result: Result, scene: Any, plane: tuple[int, int] = (0, 1), margin: float = 0.08) -> np.ndarray:
-    """The region a configuration plot shows in ``plane`` [m], [[min_a, min_b], [max_a, max_b]]: the joint chains,
-    the task frame's trajectory, the desired path and the bounded obstacles (a half-space is clipped to it), padded
-    by ``margin`` of its size on every side."""
+def plot_bounds(result: Result, scene: Any, plane: tuple[int, int] = (0, 1), margin: float = 0.08,
+                reach: float = 0.25, max_ratio: float = 2.5) -> np.ndarray:  # fmt: skip
+    """The region a configuration plot shows in ``plane`` [m], [[min_a, min_b], [max_a, max_b]].
+
+    The joint chains, the task frame's trajectory, the desired path and the bounded obstacles, padded by ``margin``
+    of the region's size on every side; grown to show the edge and a ``margin`` band of an unbounded obstacle (a
+    half-space, clipped to the region) that is out of the region by less than ``reach`` of its size; and widened
+    so neither side is more than ``max_ratio`` times the other.
+    """
     a, b = plane
     points = [_frame_trajectory(result, scene)[:, [a, b]]] if result.steps else []
     steps = _instants(result, 12)
@@ -107,8 +112,21 @@ def plot_bounds(result: Result, scene: Any, plane: tuple[int, int] = (0, 1), mar
     points += _bounded_outlines(scene, plane)
     cloud = np.vstack(points)
     lo, hi = cloud.min(axis=0), cloud.max(axis=0)
-    pad = margin * max(float(np.max(hi - lo)), 0.1)
-    return np.array([lo - pad, hi + pad])
+    size = max(float(np.max(hi - lo)), 0.1)
+    lo, hi = lo - margin * size, hi + margin * size
+    near = np.array([lo - reach * size, hi + reach * size])
+    for obstacle in scene.distances.obstacles:
+        if obstacle.outline(plane, None) is not None or obstacle.outline(plane, np.array([lo, hi])) is not None:
+            continue  # bounded, or unbounded and already in view
+        outline = obstacle.outline(plane, near)  # a half-space just outside: show its edge and a band of it
+        if outline is not None:
+            below, above = np.max(outline, axis=0) < lo, np.min(outline, axis=0) > hi
+            lo = np.where(below, np.max(outline, axis=0) - margin * size, lo)
+            hi = np.where(above, np.min(outline, axis=0) + margin * size, hi)
+    extent = hi - lo
+    wide = extent.max() / max_ratio
+    grow = np.maximum(wide - extent, 0.0) / 2.0
+    return np.array([lo - grow, hi + grow])
 
 
 def _path_in(scene: Any, plane: tuple[int, int], samples: int = 400) -> np.ndarray | None:

@@ -20,6 +20,9 @@ from .result import ARRAYS, Result
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
 _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
+#: the per-step scalars, logged as one row of a (steps, 9) block (each array is a column view of it)
+_SCALARS = ("clearance", "self_clearance", "n_critical", "manipulability", "max_force", "max_avoid_speed",
+            "min_singular_value", "task_damped", "kinetic_energy")  # fmt: skip
 
 
 class Simulation:
@@ -104,6 +107,9 @@ class Simulation:
         terms = np.full((n, 6, nv), np.nan)
         for i, name in enumerate(_TERM_ROWS):
             arrays[name] = terms[:, i]
+        scalars = np.full((n, len(_SCALARS)), np.nan)
+        for i, name in enumerate(_SCALARS):
+            arrays[name] = scalars[:, i]
         # the target is known in advance: evaluate the whole reference at once
         arrays["t"][:] = np.arange(n) * self.dt
         reference = self.path.evaluate(arrays["t"])
@@ -112,17 +118,15 @@ class Simulation:
         term_logs = [(name, arrays[f"phi_dot_{name}"]) for name in (t.name for t in self.controller.null_terms)]
         term_logs += [(name, arrays[f"tau_o_{name}"]) for name in (t.name for t in self.controller.torque_terms)]
         a_q, a_dq, a_x, a_oe = arrays["q"], arrays["dq"], arrays["x"], arrays["orientation_error"]
-        a_clear, a_self, a_dist, a_ncrit = arrays["clearance"], arrays["self_clearance"], arrays["distances"], \
-            arrays["n_critical"]  # fmt: skip
-        a_manip, a_force, a_speed, a_sigma, a_damped = (arrays[k] for k in (
-            "manipulability", "max_force", "max_avoid_speed", "min_singular_value", "task_damped"))  # fmt: skip
-        a_phi, a_energy = arrays["phi_dot"], arrays["kinetic_energy"]
+        a_dist, a_phi = arrays["distances"], arrays["phi_dot"]
+        nan = math.nan
         p = self.task.p
         q = self.q0.copy()
         dq = np.zeros(nv)
         state, dt, controller = self.state, self.dt, self.controller
         k = 0
         self.partial_result = None
+        self.distances.reset()  # the same run gives the same result, whatever was computed before
         warm_up()  # numba's start-up is not part of the loop's wall time
         start = time.perf_counter()
         try:
@@ -147,16 +151,13 @@ class Simulation:
                         f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k
                     ) from None
                 diagnostics = out.diagnostics
-                a_q[k], a_dq[k], a_x[k] = q, dq, out.task.x
+                a_q[k], a_dq[k], a_x[k], a_dist[k], a_phi[k] = q, dq, out.task.x, proximity.distances, out.phi_dot
                 if p < out.task.e.size:
                     a_oe[k] = out.task.e[p:]
-                a_clear[k], a_self[k], a_dist[k] = proximity.clearance, proximity.self_clearance, proximity.distances
-                a_ncrit[k], a_manip[k], a_phi[k], a_energy[k] = proximity.n_points, diagnostics["manipulability"], \
-                    out.phi_dot, energy  # fmt: skip
-                a_force[k] = diagnostics.get("max_force", 0.0)
-                a_speed[k] = diagnostics.get("max_avoid_speed", 0.0)
-                a_sigma[k] = diagnostics.get("min_singular_value", math.nan)
-                a_damped[k] = diagnostics["task_damped"]
+                scalars[k] = (proximity.clearance, proximity.self_clearance, proximity.n_points,
+                              diagnostics["manipulability"], diagnostics.get("max_force", 0.0),
+                              diagnostics.get("max_avoid_speed", 0.0), diagnostics.get("min_singular_value", nan),
+                              diagnostics["task_damped"], energy)  # fmt: skip
                 for name, log in term_logs:
                     log[k] = out.terms[name].value
                 if not math.isfinite(out.tau.sum()):
@@ -195,6 +196,7 @@ class Simulation:
             pairs=self.distances.pairs,
             pair_kinds=tuple(PAIR_KINDS[int(k)] for k in self.distances.kinds),
             Kprox_m=self.distances.Kprox,
+            Kprox_self_m=self.distances.Kprox_self,
             terms=self.controller.term_names,
         )
         return Result(arrays, meta)

@@ -15,11 +15,11 @@ from .scene import SceneViewer
 from .server import MeshcatServer, ViewerError
 
 #: JavaScript predicate, true once a meshcat page shows the scene: every visual geometry of the robot holds its mesh
-#: (DAE meshes are parsed in the browser, seconds for a Panda in software WebGL) and the obstacles are drawn
+#: (DAE meshes are parsed in the browser, seconds for a Panda in software WebGL) and the path is drawn
 SCENE_READY = """() => {
   if (typeof viewer === 'undefined') return false;
   const root = viewer.scene_tree.find(['meshcat']);
-  if (!('robot' in root.children) || !('obstacles' in root.children)) return false;
+  if (!('robot' in root.children) || !('path' in root.children)) return false;
   const visuals = root.children['robot'].children['visuals'];
   if (visuals === undefined) return false;
   const names = Object.keys(visuals.children);
