@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 
 from ..errors import SimulationDiverged
 from ..results.io import json_safe
-from ..results.plots import draw_configurations, plot_series
+from ..results.plots import configuration_planes, draw_configurations, draw_projections, plot_series
 from ..scenarios import Scenario, build_simulation
 from ..sim import Result, Simulation
 
@@ -133,11 +133,19 @@ def save_comparison_plots(runs: Sequence[tuple[str, Simulation, Result]], folder
              f"Manipulability — {title}")  # fmt: skip
     _overlay(folder / "torques.png", runs, lambda r: np.abs(r.arrays["tau"]).max(axis=1) if r.steps else r.arrays["t"],
              "max_i |τ_i| [N m]", f"Largest joint torque — {title}")  # fmt: skip
-    fig = Figure(figsize=(4.2 * len(runs), 4.4))
-    axes = fig.subplots(1, len(runs), squeeze=False)
-    for ax, (name, sim, result) in zip(axes[0], runs, strict=True):
-        draw_configurations(ax, result, sim, instants=10, colorbar=False)
-        ax.set_title(name)
+    planes = configuration_planes(runs[0][2], runs[0][1])
+    if len(planes) == 1:  # planar: the strategies side by side, the Fig. 2 view each
+        fig = Figure(figsize=(4.2 * len(runs), 4.4))
+        axes = fig.subplots(1, len(runs), squeeze=False)
+        for ax, (name, sim, result) in zip(axes[0], runs, strict=True):
+            draw_configurations(ax, result, sim, instants=10, colorbar=False)
+            ax.set_title(name)
+    else:  # 3-D: one row per strategy, the x–y, x–z and y–z projections
+        fig = Figure(figsize=(4.0 * len(planes), 3.4 * len(runs)))
+        axes = fig.subplots(len(runs), len(planes), squeeze=False)
+        for row, (name, sim, result) in zip(axes, runs, strict=True):
+            draw_projections(row, result, sim, instants=8, colorbar=False, planes=planes)
+            row[0].set_title(name, fontsize=10, loc="left")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(folder / "configurations.png", dpi=100)
