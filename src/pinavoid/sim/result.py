@@ -172,6 +172,7 @@ class Result:
             "task": meta.get("task"),
             "min_clearance_m": float(finite_clear.min()) if finite_clear.size else None,
             "min_self_clearance_m": _finite_min(a["self_clearance"]),
+            "self_contact_steps": int(np.count_nonzero(a["self_clearance"] < 0.0)),
             "contact_steps": int(np.count_nonzero(clearance < 0.0)),
             "proximity_steps": int(np.count_nonzero(a["n_critical"] > 0)),
             "max_tracking_error_m": fmax(err),
