@@ -335,3 +335,28 @@ def test_a_simulation_run_twice_gives_the_same_result():
     second = sim.run()
     for name in ("q", "tau", "distances", "self_clearance"):
         np.testing.assert_array_equal(first.arrays[name], second.arrays[name])
+
+
+@pytest.mark.parametrize("model, task", [("panda", "pose"), ("panda", "xyz"), ("xarm7", "pose"), ("xarm7", "xyz"),
+                                         ("ur5", "xyz"), ("z1", "xyz")])  # fmt: skip
+def test_example_robots_run_their_tasks(model, task):
+    """Each arm tracks a 10 cm move of its tool (position, or pose with a 0.3 rad turn) from its default q0."""
+    from pinavoid.model import get_example_robot
+
+    robot = load_example_robot(model)
+    q0 = get_example_robot(model).default_q0(robot)
+    start = PoseTask(robot, get_example_robot(model).task_frame, 1.0, 1.0).placement(q0)
+    goal = (start.translation + [0.05, -0.05, 0.05]).tolist()
+    document = {
+        "name": f"{model}-{task}", "robot": {"model": model, "task": task, "self_collision": True},
+        "path": {"waypoints": [goal], "duration": 1.0}, "sim": {"duration": 1.3},
+        "control": {"Kp": 400.0, "Kv": 40.0, "Kn": 10.0, "Km": 0.0, "K_posture": 1.0, "K_limits": 20.0},
+    }  # fmt: skip
+    if task == "pose":
+        rpy = pin.rpy.matrixToRpy(pin.exp3(np.array([0.0, 0.0, 0.3])) @ start.rotation)
+        document["path"]["orientations"] = [rpy.tolist()]
+    m = build_simulation(scenario_from_dict(document)).run().metrics()
+    assert m["status"] == "ok" and m["final_tracking_error_m"] < 1e-3 and m["max_tracking_error_m"] < 0.01
+    assert m["max_joint_limit_violation_rad"] == 0.0 and m["saturated_steps"] == 0
+    if task == "pose":
+        assert m["final_orientation_error_deg"] < 0.1

@@ -52,11 +52,12 @@ def test_closed_form_hessian_matches_pinocchio(robot, panda, rng, which):
 def test_manipulability_rate_on_a_3d_tree(panda, rng, task):
     s, t, q = panda_state(panda, rng)
     rows = "xyz" if task == "xyz" else None
-    crit = Manipulability(PositionTask(panda, "panda_hand", "xyz", 1.0, 1.0), 0.1) if rows else None
+    # undamped (singular = 0): random configurations may come near a singularity, where the criterion is damped
+    crit = Manipulability(PositionTask(panda, "panda_hand", "xyz", 1.0, 1.0), 0.1, 0.0) if rows else None
     if crit is None:
         from pinavoid.tasks import PoseTask
 
-        crit = Manipulability(PoseTask(panda, "panda_hand", 1.0, 1.0), 0.1)
+        crit = Manipulability(PoseTask(panda, "panda_hand", 1.0, 1.0), 0.1, 0.0)
     J = t.J6[crit.rows]
     _, grad, rate = crit.gradient_and_rate(t.J6, t.dJ6, s.dq)
     np.testing.assert_allclose(grad, crit.value_and_gradient(J, s.data)[1], atol=1e-13)

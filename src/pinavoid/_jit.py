@@ -124,45 +124,54 @@ def matTvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def singular_damping(L: np.ndarray, det: float, p: int, singular: float) -> np.ndarray:
-    """The diagonal μD to add to a symmetric positive semi-definite L (m × m) of a task near a singularity.
-
-    D holds the mean diagonal of L's first ``p`` rows (linear, [m]-based) on those rows and the mean of the others
-    (angular) on the others, so D^(-1/2) L D^(-1/2) is unit-free, with eigenvalues summing to m; with ℓ̂ its smallest
-    eigenvalue (1 for isotropic rows, 0 at a singularity), μ = 1 − (ℓ̂/ε)² below ε = ``singular`` and 0 above.
-    ``det`` is det(L) (or <= 0 if unknown): the eigenvalues are computed only when det(L̂)/m^(m−1), a lower bound
-    of ℓ̂, is below ε. Returns zeros when no damping is needed (m = 1, ε = 0, or well conditioned).
-    """
-    m = L.shape[0]
-    damping = np.zeros(m)
-    if m < 2 or not singular > 0.0:
-        return damping
+def group_scale(A: np.ndarray, p: int) -> np.ndarray:
+    """The mean diagonal of a symmetric m × m ``A``'s first ``p`` rows (linear, [m]-based) on those rows and the
+    mean of the others (angular) on the others, shape (m,): D^(-1/2) A D^(-1/2) is then unit-free."""
+    m = A.shape[0]
     lin, ang = 0.0, 0.0
     for r in range(m):
         if r < p:
-            lin += L[r, r]
+            lin += A[r, r]
         else:
-            ang += L[r, r]
+            ang += A[r, r]
     scale = np.empty(m)
-    product = 1.0
     for r in range(m):
         scale[r] = lin / max(p, 1) if r < p else ang / max(m - p, 1)
+    return scale
+
+
+@njit(cache=True, inline="always")
+def singular_factor(A: np.ndarray, det: float, p: int, singular: float) -> float:
+    """μ ∈ [0, 1] of a damped inverse near a singularity, from a symmetric positive semi-definite A = JJᵀ (m × m).
+
+    With D = :func:`group_scale` (A, p) and ℓ̂ the smallest eigenvalue of the unit-free D^(-1/2) A D^(-1/2) (their
+    sum is m; 0 at a singularity), μ = 1 − (ℓ̂/ε)² below ε = ``singular`` and 0 above. ``det`` is det(A) (<= 0 if
+    unknown): the eigenvalues are computed only when det(Â)/m^(m−1), a lower bound of ℓ̂, is below ε. 0 for m = 1
+    or ε = 0.
+    """
+    m = A.shape[0]
+    if m < 2 or not singular > 0.0:
+        return 0.0
+    scale = group_scale(A, p)
+    product = 1.0
+    for r in range(m):
         product *= scale[r]
-    if not product > 0.0 or (det > 0.0 and det / product / m ** (m - 1) >= singular):
-        return damping
+    if not product > 0.0:
+        return 1.0
+    if det > 0.0 and det / product / m ** (m - 1) >= singular:
+        return 0.0
     normalized = np.empty((m, m))
     for r in range(m):
         for t in range(m):
-            normalized[r, t] = L[r, t] / np.sqrt(scale[r] * scale[t])
+            normalized[r, t] = A[r, t] / np.sqrt(scale[r] * scale[t])
     smallest = max(np.linalg.eigvalsh(normalized)[0], 0.0)
-    if smallest < singular:
-        mu = 1.0 - (smallest / singular) ** 2
-        for r in range(m):
-            damping[r] = mu * scale[r]
-    return damping
+    if smallest >= singular:
+        return 0.0
+    return 1.0 - (smallest / singular) ** 2
 
 
 @warms_up
 def _warm() -> None:
     spd_inverse(np.eye(2))
-    singular_damping(np.eye(2), 1.0, 2, 1e-2)
+    singular_factor(np.eye(2), 1.0, 2, 1e-2)
+    group_scale(np.eye(2), 2)

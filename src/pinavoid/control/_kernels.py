@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._jit import matTvec, matvec, singular_damping, spd_inverse, warms_up
+from .._jit import group_scale, matmul_bt, matTvec, matvec, singular_factor, spd_inverse, warms_up
 
 
 @njit(cache=True)
@@ -35,10 +35,10 @@ def priority_torques(
 
     Uses H J̄ = JᵀΛ and N̄ᵀτ = τ − JᵀΛBᵀτ, N̄u = u − BΛJu with B = H⁻¹Jᵀ, Λ = (JB)⁻¹, so no n×n product is formed;
     J̄̇ẋ = ḂΛẋ + BΛ̇ẋ with Ḃ = H⁻¹(J̇ᵀ − ḢB), Λ̇ = −Λ(J̇B + JḂ)Λ and Ḣ = C + Cᵀ (C the Coriolis matrix).
-    Damped task-space inertia: Λ = (JH⁻¹Jᵀ + μD)⁻¹ with μD from :func:`pinavoid._jit.singular_damping` (zero
-    unless the unit-free conditioning of JH⁻¹Jᵀ is below ε = ``singular``; ``p`` is the number of position rows),
-    so a task at a singularity or out of reach keeps a bounded torque and leaves an error instead of stopping the
-    run.
+    Damped task-space inertia: Λ = (JH⁻¹Jᵀ + μD)⁻¹ with D = :func:`pinavoid._jit.group_scale` (JH⁻¹Jᵀ) and μ from
+    the kinematic conditioning of JJᵀ (:func:`pinavoid._jit.singular_factor`: 0 unless it is below ε =
+    ``singular``; ``p`` is the number of position rows), so a task at a singularity or out of reach keeps a bounded
+    torque and leaves an error instead of stopping the run.
 
     Returns 1 (exact), 2 (damped) or 0 when JH⁻¹Jᵀ is zero or not finite.
     """
@@ -60,12 +60,17 @@ def priority_torques(
             L[r, t] = s
     Lam, det = spd_inverse(L)
     status = 1
-    damping = singular_damping(L, det, p, singular)
-    if damping.any():
-        for r in range(m):
-            L[r, r] += damping[r]
-        Lam, det = spd_inverse(L)
-        status = 2
+    if m > 1 and singular > 0.0:
+        # near a kinematic singularity of J (the conditioning of JJᵀ, not of the inertia-weighted L: a light wrist
+        # makes L anisotropic without any singularity), damp L in its own scale
+        A = matmul_bt(J, J)
+        mu = singular_factor(A, spd_inverse(A)[1], p, singular)
+        if mu > 0.0:
+            scale = group_scale(L, p)
+            for r in range(m):
+                L[r, r] += mu * scale[r]
+            Lam, det = spd_inverse(L)
+            status = 2
     if not det > 0.0:
         return 0
     # task term: JᵀΛ(xc − J̇q̇)

@@ -103,7 +103,7 @@ class PriorityController:
         Kn: float | np.ndarray,
         friction: float | np.ndarray = 0.0,
         reference: Callable[[float], Target] | None = None,
-        singular: float = 0.015,
+        singular: float = 0.005,
     ) -> None:
         names = [term.name for term in (*null_terms, *torque_terms)]
         if len(set(names)) != len(names):

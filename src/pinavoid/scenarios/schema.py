@@ -265,10 +265,13 @@ CONTROL = Table(
             doc="distance to a joint limit where its torque starts",
         ),
         "task_singular": Field(
-            "number", default=0.015, minimum=0.0, doc="damped task-space inertia below this unit-free conditioning"
+            "number",
+            default=0.005,
+            minimum=0.0,
+            doc="damped task-space inertia below this kinematic conditioning of J J^T",
         ),
         "criterion_singular": Field(
-            "number", default=0.02, minimum=0.0, doc="manipulability criterion: (J J^T)^-1 damped below this"
+            "number", default=0.005, minimum=0.0, doc="manipulability criterion: (J J^T)^-1 damped below this"
         ),
         "dt": Field("number", default=0.001, exclusive_minimum=0.0, unit="s", doc="control period"),
     },

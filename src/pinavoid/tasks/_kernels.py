@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._jit import matmul, matmul_bt, matvec, singular_damping, spd_inverse, warms_up
+from .._jit import group_scale, matmul, matmul_bt, matvec, singular_factor, spd_inverse, warms_up
 
 
 @njit(cache=True)
@@ -141,8 +141,8 @@ def manipulability_terms(
     d∇p_k/dt = ṗ⟨M, D_k⟩ + p⟨Ṁ, D_k⟩ + p⟨M, Ḋ_k⟩ with ṗ = ∇p·q̇, Ṁ = A⁻¹(J̇ − ȦM), Ȧ = J̇Jᵀ + JJ̇ᵀ and Ḋ_k the
     same cross products with (ω̇, J̇) in turn (dJ6 = J̇6, so no third derivative of the kinematics is needed).
 
-    Near a singularity p A⁻¹ grows as 1/σ_min in Ṁ: there A⁻¹ is damped, (A + μD)⁻¹ with the μD of
-    :func:`pinavoid._jit.singular_damping` (ε = ``singular``; 0 never damps), which bounds ∇p and its rate.
+    Near a singularity p A⁻¹ grows as 1/σ_min in Ṁ: there A⁻¹ is damped, (A + μD)⁻¹ with D = :func:`pinavoid._jit.group_scale` (A) and μ of
+    :func:`pinavoid._jit.singular_factor` (ε = ``singular``; 0 never damps), which bounds ∇p and its rate.
     """
     m, n = rows.shape[0], J6.shape[1]
     J = np.empty((m, n))
@@ -161,10 +161,11 @@ def manipulability_terms(
     for i in range(m):
         if rows[i] < 3:
             linear += 1
-    damping = singular_damping(A, det, linear, singular)
-    if damping.any():
+    mu = singular_factor(A, det, linear, singular)
+    if mu > 0.0:
+        scale = group_scale(A, linear)
         for i in range(m):
-            A[i, i] += damping[i]
+            A[i, i] += mu * scale[i]
         A_inv = spd_inverse(A)[0]
     p = Km * np.sqrt(det)
     M = matmul(A_inv, J)

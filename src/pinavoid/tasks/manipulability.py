@@ -44,7 +44,7 @@ class Manipulability(NullSpaceTerm):
 
     name = "manipulability"
 
-    def __init__(self, task: Task, Km: float, singular: float = 0.02) -> None:
+    def __init__(self, task: Task, Km: float, singular: float = 0.005) -> None:
         self.Km = float(Km)
         self.singular = float(singular)
         self.model = task.model
