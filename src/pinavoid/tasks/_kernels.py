@@ -141,8 +141,9 @@ def manipulability_terms(
     d∇p_k/dt = ṗ⟨M, D_k⟩ + p⟨Ṁ, D_k⟩ + p⟨M, Ḋ_k⟩ with ṗ = ∇p·q̇, Ṁ = A⁻¹(J̇ − ȦM), Ȧ = J̇Jᵀ + JJ̇ᵀ and Ḋ_k the
     same cross products with (ω̇, J̇) in turn (dJ6 = J̇6, so no third derivative of the kinematics is needed).
 
-    Near a singularity p A⁻¹ grows as 1/σ_min in Ṁ: there A⁻¹ is damped, (A + μD)⁻¹ with D = :func:`pinavoid._jit.group_scale` (A) and μ of
-    :func:`pinavoid._jit.singular_factor` (ε = ``singular``; 0 never damps), which bounds ∇p and its rate.
+    Near a singularity p A⁻¹ grows as 1/σ_min in Ṁ: there A⁻¹ is damped, (A + μD)⁻¹ with
+    D = :func:`pinavoid._jit.group_scale` (A) and μ of :func:`pinavoid._jit.singular_factor` (ε = ``singular``;
+    0 never damps), which bounds ∇p and its rate.
     """
     m, n = rows.shape[0], J6.shape[1]
     J = np.empty((m, n))
