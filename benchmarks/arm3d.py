@@ -11,10 +11,10 @@ capsule and a table top), the force strategy and self-collision on (44 robot–r
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
+from phases import phase_costs
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
 
 EXTRA = [
@@ -38,30 +38,8 @@ def scene(collision: str):
 
 
 def split_costs(collision: str, steps: int) -> dict[str, float]:
-    """Re-run the closed loop of `Simulation.run` with a timer around each phase [µs/step]."""
-    sim = build_simulation(scene(collision))
-    state, distances, controller, plant = sim.state, sim.distances, sim.controller, sim.plant
-    dt = sim.dt
-    reference = sim.path.evaluate(np.arange(steps) * dt)
-    q, dq = sim.q0.copy(), np.zeros(state.nv)
-    totals = dict.fromkeys(("dynamics", "distances", "controller", "integration"), 0.0)
-    clock = time.perf_counter
-    for k in range(steps):
-        target = type(reference)(*(None if a is None else a[k] for a in reference))
-        t0 = clock()
-        state.update(q, dq)
-        t1 = clock()
-        proximity = distances.compute(state.data)
-        t2 = clock()
-        out = controller.compute(k * dt, state, proximity, target)
-        t3 = clock()
-        q, dq = plant.step(q, dq, out.tau, dt)
-        t4 = clock()
-        totals["dynamics"] += t1 - t0
-        totals["distances"] += t2 - t1
-        totals["controller"] += t3 - t2
-        totals["integration"] += t4 - t3
-    return {k: v / steps * 1e6 for k, v in totals.items()}
+    """µs per step of each phase of the closed loop (see `phases.phase_costs`)."""
+    return phase_costs(build_simulation(scene(collision)), steps)
 
 
 def main() -> None:

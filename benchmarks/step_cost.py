@@ -10,10 +10,10 @@ none strategies on `paper-fig2`, all in one process so the figures compare side 
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
+from phases import phase_costs
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
 
 
@@ -32,31 +32,9 @@ def scene_with(n_obstacles: int, steps: int, dt: float):
 
 
 def split_costs(n_obstacles: int, steps: int) -> dict[str, float]:
-    """Re-run the closed loop of `Simulation.run` with a timer around each phase."""
-    scenario = load_scenario()
-    dt = scenario.config["control"]["dt"]
-    sim = build_simulation(scene_with(n_obstacles, steps, dt))
-    state, distances, controller, plant, path = sim.state, sim.distances, sim.controller, sim.plant, sim.path
-    reference = path.evaluate(np.arange(steps) * dt)
-    q, dq = sim.q0.copy(), np.zeros(state.nv)
-    totals = dict.fromkeys(("dynamics", "distances", "controller", "integration"), 0.0)
-    clock = time.perf_counter
-    for k in range(steps):
-        t0 = clock()
-        state.update(q, dq)
-        t1 = clock()
-        query = distances.compute(state.data)
-        t2 = clock()
-        target = type(reference)(*(None if a is None else a[k] for a in reference))
-        out = controller.compute(k * dt, state, query, target)
-        t3 = clock()
-        q, dq = plant.step(q, dq, out.tau, dt)
-        t4 = clock()
-        totals["dynamics"] += t1 - t0
-        totals["distances"] += t2 - t1
-        totals["controller"] += t3 - t2
-        totals["integration"] += t4 - t3
-    return {k: v / steps * 1e6 for k, v in totals.items()}
+    """µs per step of each phase of the closed loop with ``n_obstacles`` spheres (see `phases.phase_costs`)."""
+    dt = load_scenario().config["control"]["dt"]
+    return phase_costs(build_simulation(scene_with(n_obstacles, steps, dt)), steps)
 
 
 def main() -> None:
