@@ -12,6 +12,7 @@ import pytest
 from pinavoid import PinavoidError, SimulationDiverged, build_simulation, load_scenario, scenario_from_dict
 from pinavoid.cli import main
 from pinavoid.distance import SELF, Distances
+from pinavoid.errors import ConfigError
 from pinavoid.limits import JointLimitTorque
 from pinavoid.model import load_example_robot
 from pinavoid.scenarios.loader import BUILTIN_DIR
@@ -64,6 +65,12 @@ def test_velocity_strategies_run_in_3d(scene_runs, name):
         assert np.all(np.isfinite(result.q)) and metrics["max_avoid_speed_m_s"] > 0.0
         # the velocity terms act only where a point is critical, and the task is still tracked
         assert metrics["max_tracking_error_m"] < 5e-3
+        if name == "xarm7-table-wall":
+            # folded back against the wall, J_F N loses rank and the damped pseudoinverse gives up the avoidance
+            # direction: the velocity strategies go a few mm into the wall (README, "Real 3-D arms")
+            assert -0.03 < metrics["min_clearance_m"] < 0.0 and metrics["min_singular_value"] < 1e-3
+        else:
+            assert worst_clearance(metrics) > 0.0 and metrics["max_joint_limit_violation_rad"] == 0.0
 
 
 def test_each_term_is_reported(scene_runs):
@@ -193,7 +200,7 @@ BAD_3D = [
     ("unknown locked joint", lambda t: t.replace('task = "pose"', 'task = "pose"\nlocked_joints = ["wrist"]'),
      "robot.locked_joints: unknown joint 'wrist'; joints of panda: panda_joint1"),
     ("unknown SRDF configuration", lambda t: t.replace('task = "pose"', 'task = "pose"\nq0 = "sleep"'),
-     "robot.q0: unknown SRDF configuration 'sleep'; the robot has: default"),
+     "robot.q0: unknown reference configuration 'sleep'; the SRDF defines: default"),
     ("q0 outside the limits",
      lambda t: t.replace('task = "pose"', 'task = "pose"\nq0 = [0, -0.8, 0, 0.5, 0, 1.6, 0.8]'),
      "robot.q0: joint 'panda_joint4' = 0.5 [rad] is outside its limits [-3.0718, -0.0698]"),
@@ -257,8 +264,12 @@ def test_halfspace_and_mesh_obstacles_in_a_scenario(tmp_path):
                                  obstacle.geometry(), coal.Transform3s(obstacle.placement().rotation,
                                  obstacle.placement().translation), request, result)  # fmt: skip
         assert d == pytest.approx(expected, abs=1e-6)
-    # the hand at 0.307 m in x: the cube's face at 0.5 m, the floor far below the links
+    # the hull of the scaled cube is the box of the same size: the same distances as a Box obstacle
     assert sim.distances.obstacles[1].local_points().max(axis=0) == pytest.approx([0.1, 0.2, 0.1])
+    boxed = copy.deepcopy(document)
+    boxed["obstacles"][1] = {"name": "cube", "shape": "box", "size": [0.2, 0.4, 0.2], "position": [0.6, 0.0, 0.5]}
+    box_sim = build_simulation(scenario_from_dict(boxed, base_dir=tmp_path))
+    np.testing.assert_allclose(box_sim.distances.compute(state.data).distances, prox.distances, atol=1e-6)
     result = sim.run()
     assert result.metrics()["status"] == "ok"
 
@@ -360,3 +371,27 @@ def test_example_robots_run_their_tasks(model, task):
     assert m["max_joint_limit_violation_rad"] == 0.0 and m["saturated_steps"] == 0
     if task == "pose":
         assert m["final_orientation_error_deg"] < 0.1
+
+
+def test_orientation_path_turns_beyond_half_a_turn():
+    """Waypoints at yaw 0, 2, 4, 6 rad: each reached from the previous one the short way, a monotone 6 rad turn."""
+    R = [pin.rpy.rpyToMatrix(0.0, 0.0, y) for y in (0.0, 2.0, 4.0, 6.0)]
+    path = OrientationPath(R[0], np.array(R[1:]), duration=3.0)
+    times = np.linspace(0.0, 3.0, 61)
+    rotations, omega, _ = path.evaluate(times)
+    assert np.all(omega[1:-1, 2] > 0.0) and np.abs(omega[:, :2]).max() < 1e-9
+    np.testing.assert_allclose(rotations[-1], R[-1], atol=1e-12)
+    turned = np.sum(omega[:-1, 2] * np.diff(times))  # ∫ω dt ≈ 6 rad (left Riemann sum)
+    assert turned == pytest.approx(6.0, rel=0.05)
+
+
+def test_locked_joints_are_held_at_the_full_q0():
+    document = tomllib.loads(scene_text("panda-pole"))
+    document["robot"]["locked_joints"] = ["panda_joint7", "panda_finger_joint1", "panda_finger_joint2"]
+    document["robot"]["q0"] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.5, 0.02, 0.02]  # every joint of the URDF
+    sim = build_simulation(scenario_from_dict(document))
+    assert sim.state.nv == 6 and sim.q0.tolist() == [0.0, -0.785, 0.0, -2.356, 0.0, 1.571]
+    assert sim.state.robot.q_lock[6:].tolist() == [0.5, 0.02, 0.02]
+    document["robot"]["q0"] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 3.5, 0.02, 0.02]  # joint 7 beyond its limit
+    with pytest.raises(ConfigError, match=r"robot\.q0: .*panda_joint7"):
+        build_simulation(scenario_from_dict(document))

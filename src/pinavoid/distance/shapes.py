@@ -302,15 +302,14 @@ class Mesh(Obstacle):
     _hull: list = field(default_factory=list, compare=False, repr=False)
 
     def __post_init__(self) -> None:
+        from ..model.geometry import load_convex_mesh
+
         self._positive("scale", self.scale)
-        if not Path(self.file).is_file():
-            raise ConfigError(f"obstacle {self.name}.file", f"mesh file {self.file!r} not found")
+        # loaded now, so a missing, unreadable or flat file is an error of the scenario, not of the first step
+        self._hull.append(load_convex_mesh(self.file, np.asarray(self.scale, dtype=float),
+                                           field=f"obstacle {self.name}.file"))  # fmt: skip
 
     def geometry(self) -> coal.CollisionGeometry:
-        if not self._hull:
-            from ..model.geometry import load_convex_mesh
-
-            self._hull.append(load_convex_mesh(self.file, np.asarray(self.scale, dtype=float)))
         return self._hull[0]
 
     def local_points(self) -> np.ndarray:
@@ -344,6 +343,9 @@ def make_obstacle(values: dict[str, Any], base_dir: Path | None = None, where: s
     if shape not in SHAPES:
         raise ConfigError(f"{where}.shape", f"unknown shape {shape!r}; allowed: {', '.join(SHAPES)}")
     cls = SHAPES[shape]
+    missing = [key for key in cls.required if values.get(key) is None]
+    if missing:
+        raise ConfigError(f"{where}.{missing[0]}", f"required for shape {shape!r} (needs {', '.join(cls.required)})")
     kwargs: dict[str, Any] = {"name": values["name"]}
     for key, value in values.items():
         if key in ("name", "shape") or value is None:
@@ -358,9 +360,6 @@ def make_obstacle(values: dict[str, Any], base_dir: Path | None = None, where: s
         if key == "file" and base_dir is not None and not Path(value).is_absolute():
             value = str(Path(base_dir) / value)
         kwargs[key] = value
-    missing = [key for key in cls.required if key not in kwargs]
-    if missing:
-        raise ConfigError(f"{where}.{missing[0]}", f"required for shape {shape!r} (needs {', '.join(cls.required)})")
     try:
         return cls(**kwargs)
     except ConfigError as exc:  # re-anchor the message on the scenario's field

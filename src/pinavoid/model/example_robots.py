@@ -210,6 +210,8 @@ def load_example_robot(
     collision: str = "convex",
     gravity: np.ndarray | list[float] | None = None,
     capsules: bool = True,
+    lock_reference: str | None = None,
+    q_lock: np.ndarray | list[float] | None = None,
 ) -> Robot:
     """Load an example-robot-data arm offline, with its SRDF.
 
@@ -220,6 +222,8 @@ def load_example_robot(
         collision: collision-mesh representation, one of :data:`~pinavoid.model.robot.COLLISION_MODELS`.
         gravity: gravity [m/s^2], shape (3,); None keeps Pinocchio's (0, 0, -9.81).
         capsules: turn URDF collision cylinders into capsules.
+        lock_reference: SRDF configuration to hold the locked joints at (default: the entry's reference).
+        q_lock: a full-model configuration to hold them at instead, shape (nq,).
 
     Raises:
         ConfigError: unknown robot, unknown locked joint or collision model.
@@ -235,8 +239,8 @@ def load_example_robot(
         package_dirs=[str(share)],
         srdf=robots / entry.srdf if entry.srdf is not None else None,
         locked_joints=entry.locked_joints if locked_joints is None else tuple(locked_joints),
-        lock_reference=entry.reference if has_reference else None,
-        q_lock=None if has_reference else dict(entry.q0),
+        lock_reference=lock_reference if lock_reference is not None else (entry.reference if has_reference else None),
+        q_lock=q_lock if q_lock is not None else (None if has_reference or lock_reference else dict(entry.q0)),
         collision=collision,
     )
     robot.disabled_pairs |= {frozenset(pair) for pair in entry.disabled_pairs}

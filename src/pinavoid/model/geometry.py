@@ -56,6 +56,12 @@ def convex_hull(mesh: coal.BVHModelBase, name: str = "mesh") -> coal.ConvexBase:
     Raises:
         RobotModelError: Qhull cannot build the hull (e.g. all vertices coplanar).
     """
+    vertices = mesh_vertices(mesh)
+    centred = vertices - vertices.mean(axis=0)
+    sigma = np.linalg.svd(centred, compute_uv=False) if vertices.shape[0] >= 4 else np.zeros(3)
+    if sigma.size < 3 or not sigma[2] > 1e-9 * max(sigma[0], 1e-300):  # coal's Qhull call crashes on a flat mesh
+        raise RobotModelError(f"{name}: cannot build the convex hull: the mesh is flat (its vertices span less than "
+                              "3 dimensions), so it encloses no volume")  # fmt: skip
     try:
         mesh.buildConvexHull(True, "Qt")
     except Exception as exc:  # Qhull errors come back as RuntimeError with multi-line text
@@ -188,9 +194,11 @@ def load_convex_mesh(
         raise ConfigError(field, f"mesh scale must be 3 positive numbers (x, y, z) [-], got {list(np.ravel(scale))}")
     try:
         mesh = coal.MeshLoader().load(str(file), factors)
-    except Exception as exc:  # Assimp errors come back as RuntimeError/ValueError
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ConfigError(field, f"cannot read mesh file {str(file)!r}: {first}") from None
+    except Exception as exc:  # Assimp errors come back as RuntimeError/ValueError, their first line a source path
+        lines = [line.strip() for line in str(exc).strip().splitlines() if line.strip()]
+        messages = [line.removeprefix("message:").strip() for line in lines if line.startswith("message:")]
+        reason = messages[0] if messages else (lines[-1] if lines else type(exc).__name__)
+        raise ConfigError(field, f"Assimp cannot read mesh file {str(file)!r}: {reason}") from None
     if mesh is None or mesh.num_vertices < 4:
         raise ConfigError(field, f"mesh file {str(file)!r} has fewer than 4 vertices: not a solid")
     try:

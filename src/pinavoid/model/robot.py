@@ -156,6 +156,10 @@ class Robot:
             self.srdf_path = Path(srdf)
             self.disabled_pairs = _read_srdf(model, self.srdf_path)
         self.collision = collision
+        #: the joint of each configuration coordinate of the full (unreduced) model, one per coordinate
+        self.full_joint_names = [
+            str(model.names[j]) for j in range(1, model.njoints) for _ in range(model.joints[j].nq)
+        ]
         self.locked_joints, self.q_lock = _locking(model, locked_joints, q_lock, lock_reference)
         if self.locked_joints:
             ids = [model.getJointId(name) for name in self.locked_joints]
@@ -230,6 +234,14 @@ class Robot:
             jm = self.model.joints[j]
             mask[jm.idx_v : jm.idx_v + jm.nv] = True
         return mask
+
+    def reduce_configuration(self, q_full: np.ndarray | Sequence[float], field: str = "robot.q0") -> np.ndarray:
+        """The movable joints' entries of a configuration of the full model (locked joints included), shape (nv,)."""
+        q_full = np.asarray(q_full, dtype=float)
+        if q_full.shape != (len(self.full_joint_names),):
+            raise ConfigError(field, f"expected {len(self.full_joint_names)} joint positions of the full model, got "
+                              f"{q_full.size}")  # fmt: skip
+        return np.array([q_full[self.full_joint_names.index(name)] for name in self.joint_names])
 
     def check_configuration(self, q: np.ndarray | Sequence[float], field: str = "robot.q0") -> np.ndarray:
         """Return ``q`` as a float array of shape (nv,) after checking it lies within the joint limits.
@@ -403,6 +415,8 @@ def _locking(
             f"unknown joint {unknown[0]!r}; joints of {model.name}: {', '.join(joint_names)}",
         )
     names = list(dict.fromkeys(locked_joints))  # drop repeats, keep the order
+    if not names:
+        return [], np.array(pin.neutral(model), dtype=float)
     references = {str(e.key()): np.array(e.data(), dtype=float) for e in model.referenceConfigurations}
     if lock_reference is not None and lock_reference not in references:
         raise ConfigError(

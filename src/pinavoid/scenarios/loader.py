@@ -9,9 +9,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from ..control import PriorityController
-from ..distance import OBSTACLE, SELF, SHAPES, Distances, Obstacle, make_obstacle
+from ..distance import OBSTACLE, SELF, Distances, Obstacle, make_obstacle
 from ..errors import ConfigError
 from ..limits import JointLimitTorque
 from ..model import Robot, get_example_robot, load_example_robot, resolve_urdf
@@ -19,6 +20,7 @@ from ..sim import Plant, Simulation
 from ..state import RobotState
 from ..strategies import STRATEGIES
 from ..tasks import (
+    TASKS,
     JointRange,
     Manipulability,
     OrientationPath,
@@ -72,8 +74,7 @@ class Scenario:
     @property
     def task(self) -> str:
         """``robot.task`` with its default: ``xy`` for a URDF, ``xyz`` for an example-robot-data model."""
-        task = self.config["robot"]["task"]
-        return task if task is not None else ("xyz" if self.config["robot"]["model"] else "xy")
+        return task_name(self.config["robot"])
 
     def control(self, strategy: str | None = None) -> dict[str, Any]:
         """The ``[control]`` values a run of ``strategy`` (default: ``control.strategy``) uses: ``[control]``
@@ -101,10 +102,16 @@ class Scenario:
         return scenario_from_dict(document, base_dir=self.base_dir, source=self.source)
 
 
+def task_name(robot: dict[str, Any]) -> str:
+    """A validated ``[robot]`` table's task: ``robot.task``, else ``xyz`` for a model and ``xy`` for a URDF."""
+    task = robot["task"]
+    return str(task) if task is not None else ("xyz" if robot["model"] else "xy")
+
+
 def scenario_from_dict(document: dict[str, Any], base_dir: str | Path = ".", source: Path | None = None) -> Scenario:
     """Validate a scenario given as a dict (the structure of the TOML file)."""
     config = validate(document)
-    _check_consistency(config)
+    _check_consistency(config, Path(base_dir))
     return Scenario(config, Path(base_dir), source)
 
 
@@ -130,8 +137,9 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
     return scenario_from_dict(document, base_dir=path.parent, source=path)
 
 
-def _check_consistency(config: dict[str, Any]) -> None:
-    """Checks across fields that need no robot model."""
+def _check_consistency(config: dict[str, Any], base_dir: Path) -> None:
+    """Checks across fields that need no robot model (the obstacles are made, so their shapes' fields are checked
+    and mesh files read, here once)."""
     robot = config["robot"]
     if (robot["urdf"] is None) == (robot["model"] is None):
         raise ConfigError("robot", "give exactly one of robot.urdf (a URDF file, a shipped name or planarN) and "
@@ -143,7 +151,7 @@ def _check_consistency(config: dict[str, Any]) -> None:
     elif robot["srdf"] is not None or robot["package_dirs"] is not None:
         raise ConfigError("robot.srdf" if robot["srdf"] is not None else "robot.package_dirs",
                           "only for robot.urdf: a robot.model comes with its SRDF and meshes")  # fmt: skip
-    task = robot["task"] if robot["task"] is not None else ("xyz" if robot["model"] else "xy")
+    task = task_name(robot)
     rows = task_rows(task)
     p = sum(1 for r in rows if r < 3)
     width = len(config["path"]["waypoints"][0])
@@ -179,15 +187,7 @@ def _check_consistency(config: dict[str, Any]) -> None:
         if obstacle["name"] in names:
             raise ConfigError(f"{where}.name", f"duplicate obstacle name {obstacle['name']!r}")
         names.add(obstacle["name"])
-        cls = SHAPES[obstacle["shape"]]
-        for key in cls.required:
-            if obstacle.get(key) is None:
-                raise ConfigError(f"{where}.{key}", f"required for shape {obstacle['shape']!r} (needs "
-                                  f"{', '.join(cls.required)})")  # fmt: skip
-        for key, value in obstacle.items():
-            if key not in ("name", "shape") and value is not None and key not in cls.fields:
-                raise ConfigError(f"{where}.{key}", f"not used by shape {obstacle['shape']!r} (it takes "
-                                  f"{', '.join(cls.fields)})")  # fmt: skip
+        make_obstacle(obstacle, base_dir, where)
 
 
 def _per_joint(value: float | list[float], nv: int, field: str) -> np.ndarray:
@@ -199,24 +199,43 @@ def _per_joint(value: float | list[float], nv: int, field: str) -> np.ndarray:
 
 
 def build_robot(scenario: Scenario) -> Robot:
-    """The scenario's robot: an example-robot-data ``model`` or a ``urdf`` (with its SRDF and package folders)."""
+    """The scenario's robot: an example-robot-data ``model`` or a ``urdf`` (with its SRDF and package folders).
+
+    Locked joints are held at their value in ``robot.q0`` when it is an SRDF configuration's name or a full-model
+    list (every joint, locked ones included); with a list of the movable joints only, at the model's default
+    configuration (a model's reference, a URDF's neutral one).
+    """
     cfg = scenario.config["robot"]
     q0 = cfg["q0"]
-    if cfg["model"] is not None:
-        get_example_robot(cfg["model"])  # unknown names: the list of those that work
-        return load_example_robot(cfg["model"], locked_joints=cfg["locked_joints"], collision=cfg["collision"],
-                                  gravity=cfg["gravity"], capsules=cfg["capsules"])  # fmt: skip
-    base = scenario.base_dir
-    urdf = resolve_urdf(cfg["urdf"], base)
-    dirs = [str(d if Path(d).is_absolute() else base / d) for d in (cfg["package_dirs"] or [])]
-    srdf = None
-    if cfg["srdf"] is not None:
-        srdf = Path(cfg["srdf"]) if Path(cfg["srdf"]).is_absolute() else base / cfg["srdf"]
-        if not srdf.is_file():
-            raise ConfigError("robot.srdf", f"SRDF file {str(srdf)!r} not found")
-    return Robot(urdf, gravity=cfg["gravity"], capsules=cfg["capsules"], package_dirs=dirs, srdf=srdf,
-                 locked_joints=cfg["locked_joints"] or (), lock_reference=q0 if isinstance(q0, str) else None,
-                 collision=cfg["collision"])  # fmt: skip
+    reference = q0 if isinstance(q0, str) else None
+    locked = cfg["locked_joints"]
+    try:
+        if cfg["model"] is not None:
+            get_example_robot(cfg["model"])  # unknown names: the list of those that work
+            options = {"locked_joints": locked, "collision": cfg["collision"], "gravity": cfg["gravity"],
+                       "capsules": cfg["capsules"]}  # fmt: skip
+            robot = load_example_robot(cfg["model"], lock_reference=reference, **options)
+            if isinstance(q0, list) and len(q0) == len(robot.full_joint_names) != robot.nv:  # hold them at q0
+                robot = load_example_robot(cfg["model"], q_lock=q0, **options)
+            return robot
+        base = scenario.base_dir
+        urdf = resolve_urdf(cfg["urdf"], base)
+        dirs = [str(d if Path(d).is_absolute() else base / d) for d in (cfg["package_dirs"] or [])]
+        srdf = None
+        if cfg["srdf"] is not None:
+            srdf = Path(cfg["srdf"]) if Path(cfg["srdf"]).is_absolute() else base / cfg["srdf"]
+            if not srdf.is_file():
+                raise ConfigError("robot.srdf", f"SRDF file {str(srdf)!r} not found")
+        q_lock = None
+        if locked and isinstance(q0, list) and len(q0) == pin.buildModelFromUrdf(str(urdf)).nq:
+            q_lock = q0
+        return Robot(urdf, gravity=cfg["gravity"], capsules=cfg["capsules"], package_dirs=dirs, srdf=srdf,
+                     locked_joints=locked or (), lock_reference=reference, q_lock=q_lock,
+                     collision=cfg["collision"])  # fmt: skip
+    except ConfigError as exc:  # the loader's own names for what the scenario calls robot.q0
+        if exc.field in ("robot.lock_reference", "robot.q_lock"):
+            raise ConfigError("robot.q0", str(exc).split(": ", 1)[1]) from None
+        raise
 
 
 def initial_configuration(scenario: Scenario, robot: Robot) -> np.ndarray:
@@ -232,6 +251,8 @@ def initial_configuration(scenario: Scenario, robot: Robot) -> np.ndarray:
             raise ConfigError("robot.q0", f"unknown SRDF configuration {q0!r}; the robot has: {names}")
         return robot.check_configuration(robot.reference_configurations[q0])
     q = np.array(q0, dtype=float)
+    if robot.locked_joints and q.size == len(robot.full_joint_names) != robot.nv:  # the full model's q0
+        q = robot.reduce_configuration(q)
     if q.size != robot.nv:
         raise ConfigError("robot.q0", f"expected {robot.nv} joint positions for {robot.name} (nv = {robot.nv}, "
                           f"joints {', '.join(robot.joint_names)}), got {q.size}")  # fmt: skip
@@ -242,7 +263,8 @@ def build_task(scenario: Scenario, robot: Robot, control: dict[str, Any]) -> Tas
     """The main task of ``robot.task`` on ``robot.task_frame`` (a model's default frame when not given)."""
     cfg = scenario.config["robot"]
     frame = cfg["task_frame"] or get_example_robot(cfg["model"]).task_frame
-    if scenario.task == "pose":
+    task = TASKS.get(scenario.task, PositionTask)
+    if task is PoseTask:
         if robot.nv < 6:
             raise ConfigError("robot.task", f"'pose' needs at least 6 joints, {robot.name} has {robot.nv} left "
                               "(after robot.locked_joints); use position axes such as 'xyz'")  # fmt: skip
@@ -257,8 +279,6 @@ def build_reference(scenario: Scenario, task: Task, q0: np.ndarray) -> SplinePat
     positions = SplinePath(start.translation[task.position_rows], np.array(path["waypoints"]), path["duration"])
     if not isinstance(task, PoseTask):
         return positions
-    import pinocchio as pin
-
     if path["orientations"] is None:  # hold the orientation at q0
         rotations = np.repeat(start.rotation[None], len(path["waypoints"]), axis=0)
     else:

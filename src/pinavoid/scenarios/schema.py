@@ -302,7 +302,11 @@ SCHEMA = Table(
                     unit="rad",
                     doc="initial joint positions, one per joint, or an SRDF configuration's name",
                 ),
-                "locked_joints": Field("str_list", default=None, doc="joints held at their q0 value (model: grippers)"),
+                "locked_joints": Field(
+                    "str_list",
+                    default=None,
+                    doc="joints held fixed, at their q0 value (q0 a name or a full list); replaces a model's default",
+                ),
                 "collision": Field("str", default="convex", choices=COLLISION_MODELS, doc="collision meshes as"),
                 "self_collision": Field(
                     "bool", default=False, doc="robot–robot pairs (except SRDF-disabled, adjacent)"

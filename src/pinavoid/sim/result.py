@@ -30,7 +30,8 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "self_clearance": ("()", "m"),
     "distances": ("(P,)", "m"),
     "manipulability": ("()", "-"),
-    "n_critical": ("()", "-"),
+    "n_critical": ("()", "-"),  # robot–obstacle critical points
+    "n_self_critical": ("()", "-"),
     "max_force": ("()", "N"),
     "max_avoid_speed": ("()", "m/s"),
     "min_singular_value": ("()", "-"),
@@ -79,13 +80,9 @@ def _limit_metrics(a: dict[str, np.ndarray], meta: dict[str, Any]) -> dict[str, 
         tmax = np.asarray(meta["effort_limit"])
         ratio = np.abs(tau) / np.where(tmax > 0, tmax, np.inf)
         out["max_effort_ratio"] = float(np.max(ratio))
-        out["saturated_steps"] = int(np.count_nonzero(np.any(ratio > 1.0, axis=1)))
+        if meta.get("saturate"):  # steps at which the plant saturated some joint's torque
+            out["saturated_steps"] = int(np.count_nonzero(np.any(ratio > 1.0, axis=1)))
     return out
-
-
-def _nanmin(values: np.ndarray) -> float | None:
-    finite = values[np.isfinite(values)]
-    return float(finite.min()) if finite.size else None
 
 
 def oscillation_index(clearance: np.ndarray, n_critical: np.ndarray, dt: float, hysteresis: float = 1e-3) -> float:
@@ -173,6 +170,7 @@ class Result:
             "min_clearance_m": float(finite_clear.min()) if finite_clear.size else None,
             "min_self_clearance_m": _finite_min(a["self_clearance"]),
             "self_contact_steps": int(np.count_nonzero(a["self_clearance"] < 0.0)),
+            "self_proximity_steps": int(np.count_nonzero(a["n_self_critical"] > 0)),
             "contact_steps": int(np.count_nonzero(clearance < 0.0)),
             "proximity_steps": int(np.count_nonzero(a["n_critical"] > 0)),
             "max_tracking_error_m": fmax(err),
@@ -187,7 +185,7 @@ class Result:
             "max_joint_speed_rad_s": fmax(np.abs(a["dq"])),
             "max_force_N": fmax(a["max_force"]),
             "max_avoid_speed_m_s": fmax(a["max_avoid_speed"]),
-            "min_singular_value": _nanmin(a["min_singular_value"]),
+            "min_singular_value": _finite_min(a["min_singular_value"]),
             "oscillation_index_per_s": oscillation_index(a["clearance"], a["n_critical"], float(meta["dt_s"])),
             "rms_null_velocity_error_rad_s": _rms_near(a["null_velocity_error"], a["n_critical"]),
             "Kprox_m": meta.get("Kprox_m"),

@@ -20,9 +20,9 @@ from .result import ARRAYS, Result
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
 _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
-#: the per-step scalars, logged as one row of a (steps, 9) block (each array is a column view of it)
-_SCALARS = ("clearance", "self_clearance", "n_critical", "manipulability", "max_force", "max_avoid_speed",
-            "min_singular_value", "task_damped", "kinetic_energy")  # fmt: skip
+#: the per-step scalars, logged as one row of a (steps, 10) block (each array is a column view of it)
+_SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
+            "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy")  # fmt: skip
 
 
 class Simulation:
@@ -154,7 +154,8 @@ class Simulation:
                 a_q[k], a_dq[k], a_x[k], a_dist[k], a_phi[k] = q, dq, out.task.x, proximity.distances, out.phi_dot
                 if p < out.task.e.size:
                     a_oe[k] = out.task.e[p:]
-                scalars[k] = (proximity.clearance, proximity.self_clearance, proximity.n_points,
+                n_obs = proximity.n_obstacle_points
+                scalars[k] = (proximity.clearance, proximity.self_clearance, n_obs, proximity.n_points - n_obs,
                               diagnostics["manipulability"], diagnostics.get("max_force", 0.0),
                               diagnostics.get("max_avoid_speed", 0.0), diagnostics.get("min_singular_value", nan),
                               diagnostics["task_damped"], energy)  # fmt: skip

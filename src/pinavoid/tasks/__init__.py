@@ -13,13 +13,13 @@ from .position import TASK_AXES, PositionTask, parse_axes
 from .posture import JointRange, Posture
 from .trajectory import OrientationPath, PoseTrajectory, SplinePath, left_jacobian_and_rate
 
-#: main tasks by scenario name; any other ``robot.task`` value is a set of position axes
-TASKS = {"pose": PoseTask, "position": PositionTask}
+#: main tasks by scenario name (``robot.task``); any other value is a set of position axes for a PositionTask
+TASKS: dict[str, type[Task]] = {"pose": PoseTask}
 
 
 def task_rows(task: str, field: str = "robot.task") -> tuple[int, ...]:
-    """Rows of the 6-D frame Jacobian the scenario task ``task`` controls (``"pose"`` or position axes)."""
-    return (0, 1, 2, 3, 4, 5) if task == "pose" else parse_axes(task, field)
+    """Rows of the 6-D frame Jacobian the scenario task ``task`` controls (a name of :data:`TASKS` or axes)."""
+    return TASKS[task].ROWS if task in TASKS else parse_axes(task, field)
 
 
 __all__ = [

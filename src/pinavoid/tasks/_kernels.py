@@ -241,5 +241,4 @@ def _warm() -> None:
     rows, before = np.array([0, 1]), np.ones((n, n), dtype=np.bool_)
     J6 = np.vstack([np.eye(3), np.eye(3)])
     manipulability_terms(J6, J6, rows, before, z, 0.1, 1e-2)
-    frame_jacobian_hessian(J6, before)
     task_acceleration(J6[:2], J6[:2], z, z[:2], z[:2], z[:2], z[:2], z[:2], np.empty(2), np.empty(2), np.empty(2))

@@ -84,6 +84,8 @@ class Task(ABC):
 
     #: name used in scenario files (``robot.task``)
     name: str = ""
+    #: rows of the 6-D frame Jacobian of a task with fixed rows (empty when given per instance, as axes)
+    ROWS: tuple[int, ...] = ()
 
     def __init__(self, robot: Robot, frame: str, rows: tuple[int, ...], Kp: float | np.ndarray,
                  Kv: float | np.ndarray) -> None:  # fmt: skip

@@ -30,9 +30,11 @@ class PoseTask(Task):
     """
 
     name = "pose"
+    #: rows of the 6-D frame Jacobian: linear x, y, z, then angular x, y, z
+    ROWS = (0, 1, 2, 3, 4, 5)
 
     def __init__(self, robot: Robot, frame: str, Kp: float | np.ndarray, Kv: float | np.ndarray) -> None:
-        super().__init__(robot, frame, (0, 1, 2, 3, 4, 5), Kp, Kv)
+        super().__init__(robot, frame, self.ROWS, Kp, Kv)
 
     def error(self, placement: pin.SE3, target: Target) -> np.ndarray:
         e = np.empty(6)

@@ -2,7 +2,8 @@
 
 - :class:`SplinePath`: a clamped cubic spline of positions through waypoints at uniform knot times.
 - :class:`OrientationPath`: orientations through one rotation per waypoint, at the same knots, as a clamped cubic
-  spline in the exponential coordinates about the start orientation: R(t) = R₀ exp(φ(t)) with φ(t_i) = log₃(R₀ᵀR_i).
+  spline in the exponential coordinates about the start orientation: R(t) = R₀ exp(φ(t)) with exp(φ(t_i)) = R₀ᵀR_i,
+  each φ(t_i) the rotation vector of R₀ᵀR_i nearest φ(t_(i-1)) (so consecutive waypoints are joined the short way).
   Its world-frame angular velocity and acceleration are exact: ω = R₀ J_l(φ) φ̇, ω̇ = R₀ (J̇_l(φ) φ̇ + J_l(φ) φ̈),
   J_l the left Jacobian of SO(3). Zero at both ends, like the positions.
 - :class:`PoseTrajectory`: both together, the reference of a pose task.
@@ -125,12 +126,25 @@ def left_jacobian_and_rate(phi: np.ndarray, dphi: np.ndarray) -> tuple[np.ndarra
     return Jl, dJl
 
 
+def _unwrap(phi: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """Of the rotation vectors (θ + 2πk) u equivalent to ``phi`` = θ u (exp of each is the same rotation), the one
+    nearest ``previous``: consecutive waypoints are joined the short way, and a path may turn by more than π."""
+    theta = float(np.linalg.norm(phi))
+    if theta < 1e-12:
+        axis = previous / np.linalg.norm(previous) if np.linalg.norm(previous) > 1e-12 else np.array([0.0, 0.0, 1.0])
+    else:
+        axis = phi / theta
+    candidates = [(theta + 2.0 * np.pi * k) * axis for k in range(-3, 4)]
+    return min(candidates, key=lambda c: float(np.linalg.norm(c - previous)))
+
+
 class OrientationPath:
     """Orientations through ``rotations`` at uniform knot times over ``duration``, starting at ``start``.
 
     Args:
         start: orientation at t = 0 (the task frame's at q0), world frame, shape (3, 3).
-        rotations: one orientation per waypoint, world frame, shape (k, 3, 3); each less than 180° from ``start``.
+        rotations: one orientation per waypoint, world frame, shape (k, 3, 3); each is reached from the one before
+            by the shorter rotation.
         duration: time to reach the last one [s].
     """
 
@@ -138,12 +152,8 @@ class OrientationPath:
         self.start = np.asarray(start, dtype=float)
         rotations = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
         phis = [np.zeros(3)]
-        for i, R in enumerate(rotations):
-            phi = pin.log3(self.start.T @ R)
-            if np.linalg.norm(phi) > np.pi - 1e-6:
-                raise ConfigError(f"path.orientations[{i}]", "must be less than 180° from the start orientation "
-                                  "(the exponential coordinates about it are ambiguous there)")  # fmt: skip
-            phis.append(phi)
+        for R in rotations:
+            phis.append(_unwrap(pin.log3(self.start.T @ R), phis[-1]))
         self.duration = float(duration)
         self.knots = np.linspace(0.0, self.duration, len(phis))
         self.phis = np.array(phis)
