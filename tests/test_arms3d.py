@@ -395,3 +395,26 @@ def test_locked_joints_are_held_at_the_full_q0():
     document["robot"]["q0"] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 3.5, 0.02, 0.02]  # joint 7 beyond its limit
     with pytest.raises(ConfigError, match=r"robot\.q0: .*panda_joint7"):
         build_simulation(scenario_from_dict(document))
+
+
+def test_robots_command_lists_the_arms_that_work(capsys):
+    assert main(["robots"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    names = [line.split(":")[0] for line in lines]
+    assert {"panda", "xarm7", "ur5"} <= set(names)
+    assert "panda: 7 joints, locked panda_finger_joint1, panda_finger_joint2; task frame panda_hand_tcp" in lines[
+        names.index("panda")]  # fmt: skip
+
+
+def test_compare_on_a_3d_scene(tmp_path):
+    from pinavoid.experiments.compare import run_strategies, write_comparison
+
+    scenario = scenario_from_dict(tomllib.loads(scene_text("panda-fold").replace("duration = 0.05", "duration = 0.3")))
+    runs = run_strategies(scenario, ["force", "none"])
+    write_comparison(runs, tmp_path / "cmp", scenario)
+    table = (tmp_path / "cmp" / "comparison.md").read_text()
+    for header in ("min self-clearance [m]", "min joint margin [rad]", "saturated steps"):
+        assert header in table
+    assert "max orient. err." not in table  # a position task
+    for png in ("configurations", "clearance", "self_clearance", "tracking_error"):
+        assert (tmp_path / "cmp" / f"{png}.png").stat().st_size > 10_000
