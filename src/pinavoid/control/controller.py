@@ -84,14 +84,15 @@ class PriorityController:
     """Eq. 15: the task's PD law in the range of J̄, null-space velocity control in N̄, torque terms through N̄ᵀ.
 
     Args:
-        task: the main task (Eq. 12) with its reference (``task_reference``).
+        task: the main task (Eq. 12).
         null_terms: the terms whose φ̇ are summed (Eq. 13, 14, 17).
         torque_terms: the terms whose τ_o are summed (Eq. 15, 16).
         Kn: null-space gain K_n [1/s], scalar or one per joint.
         friction: modelled viscous friction B_v [N m s/rad], scalar or one per joint.
         reference: the task's reference x_d(t) (a callable returning a :class:`~pinavoid.tasks.Target`), used when
             :meth:`compute` is given no target.
-        singular: relative threshold ε of the damped task-space inertia [-] (see the kernel; 0: never damped).
+        singular: the damped task-space inertia's threshold ε on the kinematic conditioning of JJᵀ [-] (see the
+            kernel; 0: never damped).
     """
 
     def __init__(
