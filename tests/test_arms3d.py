@@ -418,3 +418,14 @@ def test_compare_on_a_3d_scene(tmp_path):
     assert "max orient. err." not in table  # a position task
     for png in ("configurations", "clearance", "self_clearance", "tracking_error"):
         assert (tmp_path / "cmp" / f"{png}.png").stat().st_size > 10_000
+
+
+def test_run_prints_the_figures_that_apply(tmp_path, capsys):
+    """panda-fold has no obstacle, only robot–robot pairs: the summary says self-clearance, the plots are written."""
+    scene = tmp_path / "fold.toml"
+    scene.write_text(scene_text("panda-fold").replace("duration = 0.05", "duration = 0.2"))
+    assert main(["run", str(scene), "--out", str(tmp_path / "out")]) == 0
+    printed = capsys.readouterr().out
+    assert "min self-clearance +" in printed and "min clearance" not in printed and "saturated steps" in printed
+    for png in ("configurations", "clearance", "self_clearance", "joint_limits", "tracking_error", "torques"):
+        assert (tmp_path / "out" / f"{png}.png").is_file()

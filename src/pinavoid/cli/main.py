@@ -163,16 +163,33 @@ def _run(args: argparse.Namespace) -> int:
               file=sys.stderr)  # fmt: skip
         return status
     if not args.quiet:
-        print(
-            f"{scenario.name} [{strategy}]: {m['steps']} steps, {m['sim_time_s']:.2f} s simulated in "
-            f"{m['wall_time_s']:.2f} s (realtime x{m['realtime_factor']:.1f})\n"
-            f"  min clearance {m['min_clearance_m']:+.4f} m ({m['contact_steps']} contact steps), "
-            f"tracking error max {m['max_tracking_error_m'] * 1e3:.2f} mm / "
-            f"rms {m['rms_tracking_error_m'] * 1e3:.2f} mm, "
-            f"mean manipulability {m['mean_manipulability']:.2f}, max |tau| {m['max_abs_torque_Nm']:.0f} N m\n"
-            f"  results in {out}"
-        )
+        print(summary(scenario.name, strategy, m, out))
     return status
+
+
+def summary(name: str, strategy: str, m: dict, out: Path) -> str:
+    """The lines ``pinavoid run`` prints for the metrics ``m`` of a finished run (the figures that apply)."""
+    lines = [f"{name} [{strategy}]: {m['steps']} steps, {m['sim_time_s']:.2f} s simulated in "
+             f"{m['wall_time_s']:.2f} s (realtime x{m['realtime_factor']:.1f})"]  # fmt: skip
+    clearance = []
+    if m["min_clearance_m"] is not None:
+        clearance.append(f"min clearance {m['min_clearance_m']:+.4f} m ({m['contact_steps']} contact steps)")
+    if m["min_self_clearance_m"] is not None:
+        clearance.append(f"min self-clearance {m['min_self_clearance_m']:+.4f} m ({m['self_contact_steps']} steps "
+                         "in self-contact)")  # fmt: skip
+    task = (f"tracking error max {m['max_tracking_error_m'] * 1e3:.2f} mm / rms "
+            f"{m['rms_tracking_error_m'] * 1e3:.2f} mm")  # fmt: skip
+    if m["max_orientation_error_deg"] is not None:
+        task += f", orientation error max {m['max_orientation_error_deg']:.3f} deg"
+    lines.append("  " + ", ".join([*clearance, task]))
+    extra = [f"mean manipulability {m['mean_manipulability']:.2f}", f"max |tau| {m['max_abs_torque_Nm']:.0f} N m"]
+    if m["max_effort_ratio"] is not None:
+        extra.append(f"max |tau|/tau_max {m['max_effort_ratio']:.2f} ({m['saturated_steps']} saturated steps)")
+    if m["min_joint_limit_margin_rad"] is not None and m["max_joint_limit_violation_rad"]:
+        extra.append(f"joint limits exceeded by up to {m['max_joint_limit_violation_rad']:.3f} rad")
+    lines.append("  " + ", ".join(extra))
+    lines.append(f"  results in {out}")
+    return "\n".join(lines)
 
 
 def _compare(args: argparse.Namespace) -> int:
