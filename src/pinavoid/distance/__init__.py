@@ -6,25 +6,34 @@ than its K_prox, a critical point (d, p₁, p₂, unit normal n, J_F). Obstacles
 (:data:`SHAPES`).
 """
 
+from .motion import MOTION_FIELDS, MOTIONS, Circle, Linear, Motion, ObstacleState, Waypoints, make_motion
 from .proximity import OBSTACLE, PAIR_KINDS, SELF, CriticalPoint, Distances, Proximity, point_jacobians
 from .shapes import SHAPES, Box, Capsule, Cylinder, Halfspace, Mesh, Obstacle, ShapeField, Sphere, make_obstacle
 
 __all__ = [
+    "MOTIONS",
+    "MOTION_FIELDS",
     "OBSTACLE",
     "PAIR_KINDS",
     "SELF",
     "SHAPES",
     "Box",
     "Capsule",
+    "Circle",
     "CriticalPoint",
     "Cylinder",
     "Distances",
     "Halfspace",
+    "Linear",
     "Mesh",
+    "Motion",
     "Obstacle",
+    "ObstacleState",
     "Proximity",
     "ShapeField",
     "Sphere",
+    "Waypoints",
+    "make_motion",
     "make_obstacle",
     "point_jacobians",
 ]

@@ -27,6 +27,7 @@ import pinocchio as pin
 
 from ..model import Robot
 from ._kernels import point_jacobians as _point_jacobians
+from .motion import ObstacleState
 from .shapes import Obstacle
 
 #: pair kinds: index in :attr:`Distances.kinds` -> name
@@ -78,6 +79,9 @@ class Proximity(NamedTuple):
         pairs: (first, second) names of every pair.
         pair_kinds: kind of every pair, shape (n_pairs,).
         n_obstacle_points: how many of the k points are robot–obstacle (they come first, in pair order).
+        other_velocities: velocity of each point on the second body that its obstacle's motion gives [m/s], world
+            frame, shape (k, 3) (zero for static obstacles and robot–robot points, whose motion is in J_F).
+        t: the time the distances are for [s].
     """
 
     distances: np.ndarray
@@ -94,6 +98,8 @@ class Proximity(NamedTuple):
     pairs: tuple[tuple[str, str], ...] = ()
     pair_kinds: np.ndarray | None = None
     n_obstacle_points: int = -1
+    other_velocities: np.ndarray | None = None
+    t: float = 0.0
 
     @property
     def n_points(self) -> int:
@@ -131,6 +137,7 @@ class Proximity(NamedTuple):
             p_robot=self.p_robot[index], p_other=self.p_other[index], normals=self.normals[index],
             jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index],
             n_obstacle_points=split if kind == OBSTACLE else 0,
+            other_velocities=None if self.other_velocities is None else self.other_velocities[index],
         ), np.arange(k)[index]  # fmt: skip
 
 
@@ -163,13 +170,18 @@ class Distances:
             obstacle_ids.append(gm.addGeometryObject(go))
         pairs, bodies = [], []
         names = [g.name for g in gm.geometryObjects]
+        pair_obstacles = []
         for li in link_ids:
             if gm.geometryObjects[li].parentJoint == 0:
                 continue  # a link no joint moves (the base) can avoid nothing: it may stand on a table
-            for oi, obstacle in zip(obstacle_ids, self.obstacles, strict=True):
+            for j, (oi, obstacle) in enumerate(zip(obstacle_ids, self.obstacles, strict=True)):
                 gm.addCollisionPair(pin.CollisionPair(li, oi))
                 pairs.append((names[li], obstacle.name))
                 bodies.append((li, None))
+                pair_obstacles.append(j)
+        #: obstacles that move: (index in :attr:`obstacles`, geometry id)
+        self._moving = [(j, oi) for j, (oi, o) in enumerate(zip(obstacle_ids, self.obstacles, strict=True))
+                        if o.motion is not None]  # fmt: skip
         self.n_obstacle_pairs = len(pairs)
         for a, b in self_pairs:
             gm.addCollisionPair(pin.CollisionPair(link_ids[a], link_ids[b]))
@@ -189,7 +201,9 @@ class Distances:
         self._other_masks = np.array([zero if b is None else robot.support_mask(gm.geometryObjects[b].parentJoint)
                                       for _, b in bodies], dtype=float).reshape(len(pairs), nv)  # fmt: skip
         self._relative = self.kinds == SELF
+        self._pair_obstacle = np.array(pair_obstacles + [-1] * len(self_pairs), dtype=np.int64)
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
+        self._no_velocity = np.zeros((0, 3))
         self._empty = (np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                        np.zeros((0, 3, nv)), np.zeros(0), np.zeros(0, dtype=np.int64))  # fmt: skip
 
@@ -207,13 +221,27 @@ class Distances:
     def n_self_pairs(self) -> int:
         return self.n_pairs - self.n_obstacle_pairs
 
-    def compute(self, data: pin.Data) -> Proximity:
-        """Distances and critical points at the configuration whose kinematics ``data`` holds.
+    @property
+    def moving(self) -> bool:
+        """Whether an obstacle moves (then :meth:`compute` needs the time)."""
+        return bool(self._moving)
+
+    def obstacle_states(self, t: float) -> list[ObstacleState]:
+        """Pose and twist of every obstacle at time ``t`` [s], in :attr:`obstacles` order."""
+        return [obstacle.state(t) for obstacle in self.obstacles]
+
+    def compute(self, data: pin.Data, t: float = 0.0) -> Proximity:
+        """Distances and critical points at the configuration whose kinematics ``data`` holds, at time ``t`` [s]
+        (the moving obstacles' poses and twists then).
 
         ``data`` must hold the joint placements and the joint Jacobians in the WORLD convention (``data.J`` from
         ``computeJointJacobians`` or ``computeJointJacobiansTimeVariation``).
         """
         model = self.robot.model
+        states: dict[int, ObstacleState] = {}
+        for j, oi in self._moving:
+            state = states[j] = self.obstacles[j].state(t)
+            self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
         pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
         results = self._results
@@ -234,7 +262,9 @@ class Distances:
             n_first = len(near_list)
             near_list += [n_obs + i for i, v in enumerate(second) if v < kself]
         if not near_list:
-            return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0)
+            return Proximity(
+                d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0, self._no_velocity, t
+            )
         near = np.array(near_list)
         picked = [results[i] for i in near_list]
         # one concatenation, laid out (3, k, 3) so each of the three blocks is contiguous
@@ -244,8 +274,15 @@ class Distances:
         p_robot, p_other, normal = np.concatenate(flat).reshape(3, -1, 3)
         jacobians = _point_jacobians(data.J, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
         n_first = len(near_list) if n_obs == len(values) else n_first
+        velocities = np.zeros((len(near_list), 3))
+        if states:  # the obstacle's point velocity v + ω × (p − c) at each point on a moving obstacle
+            for k, i in enumerate(near_list):
+                moving = states.get(int(self._pair_obstacle[i]))
+                if moving is not None:
+                    velocities[k] = moving.point_velocity(p_other[k])
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
-                         self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first)  # fmt: skip
+                         self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
+                         t)  # fmt: skip
 
 
 # skew(p).ravel() = p @ _SKEW: the cross-product matrix of each point in one product

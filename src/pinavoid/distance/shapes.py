@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError
+from .motion import Motion, ObstacleState, make_motion
 
 
 class ShapeField(NamedTuple):
@@ -73,6 +74,7 @@ class Obstacle(ABC):
     name: str
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    motion: Motion | None = field(default=None, compare=False)
 
     #: name in scenario files
     shape: ClassVar[str] = ""
@@ -91,8 +93,21 @@ class Obstacle(ABC):
         """The coal shape in its local frame."""
 
     def placement(self) -> pin.SE3:
-        """Pose of the shape's local frame in the world frame."""
+        """Pose of the shape's local frame in the world frame (before it moves)."""
         return pin.SE3(pin.rpy.rpyToMatrix(*map(float, self.rpy)), np.asarray(self.position, dtype=float))
+
+    def state(self, t: float) -> ObstacleState:
+        """Pose and twist at time ``t`` [s] (:mod:`pinavoid.distance.motion`; at rest without a motion)."""
+        p = self.placement()
+        if self.motion is None:
+            zero = np.zeros(3)
+            return ObstacleState(p.translation, p.rotation, zero, zero)
+        return self.motion.state(t, p.translation, p.rotation)
+
+    def placement_at(self, t: float) -> pin.SE3:
+        """Pose of the shape's local frame in the world frame at time ``t`` [s]."""
+        state = self.state(t)
+        return pin.SE3(state.rotation, state.position)
 
     def local_points(self) -> np.ndarray:
         """Points of the shape's surface in its local frame whose convex hull is the shape's (plots), (N, 3)."""
@@ -348,7 +363,13 @@ def make_obstacle(values: dict[str, Any], base_dir: Path | None = None, where: s
         raise ConfigError(f"{where}.{missing[0]}", f"required for shape {shape!r} (needs {', '.join(cls.required)})")
     kwargs: dict[str, Any] = {"name": values["name"]}
     for key, value in values.items():
-        if key in ("name", "shape") or value is None:
+        if key in ("name", "shape") or value is None or (key == "motion" and not value):
+            continue
+        if key == "motion":
+            if cls is Halfspace:
+                raise ConfigError(f"{where}.motion", "a half-space does not move")
+            origin = np.asarray(values.get("position") or (0.0, 0.0, 0.0), dtype=float)
+            kwargs["motion"] = make_motion(value, origin, f"{where}.motion")
             continue
         if key not in cls.fields:
             raise ConfigError(f"{where}.{key}", f"not used by shape {shape!r} (it takes {', '.join(cls.fields)})")

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..distance import SHAPES
+from ..distance import MOTION_FIELDS, MOTIONS, SHAPES
 from ..errors import ConfigError
 from ..model import COLLISION_MODELS
 from ..sim import INTEGRATORS
@@ -247,6 +247,18 @@ CONTROL = Table(
             "number", default=0.05, minimum=0.0, unit="m", doc="velocity strategies: damping λ of the pseudoinverses"
         ),
         "inverse": Field("str", default="consistent", choices=INVERSES, doc="velocity strategies: J# of Eq. 3-8"),
+        "Kd_o": Field(
+            "number",
+            default=0.0,
+            minimum=0.0,
+            unit="N s/m",
+            doc="force strategy: damping on the approach speed of a critical point (0: the paper's Eq. 9)",
+        ),
+        "obstacle_velocity": Field(
+            "bool",
+            default=True,
+            doc="velocity strategies: add a moving obstacle's approach speed along n to x_o",
+        ),
         "Kprox_self": Field(
             "number", default=0.05, exclusive_minimum=0.0, unit="m", doc="critical distance of robot–robot pairs"
         ),
@@ -337,6 +349,22 @@ SCHEMA = Table(
                 "name": Field("str", doc="unique obstacle name"),
                 "shape": Field("str", choices=tuple(SHAPES), doc="obstacle shape"),
                 **_shape_fields(),
+                "motion": Table(
+                    {
+                        key: Field(
+                            kind,
+                            choices=tuple(MOTIONS) if key == "kind" else (),
+                            unit=unit,
+                            doc=doc,
+                            length=3 if kind == "vector" and key != "times" else None,
+                            minimum=0.0 if key in ("start", "stop") else None,
+                        )
+                        for key, (kind, unit, doc) in MOTION_FIELDS.items()
+                    },
+                    required=False,
+                    partial=True,
+                    doc="how the obstacle moves (default: it does not)",
+                ),
             },
             many=True,
             required=False,

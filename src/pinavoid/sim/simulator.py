@@ -142,7 +142,7 @@ class Simulation:
                         f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
                         k,
                     )
-                proximity = self.distances.compute(state.data)
+                proximity = self.distances.compute(state.data, t)
                 target = Target(xd[k], xd_dot[k], xd_ddot[k], None if Rd is None else Rd[k])
                 try:
                     out = controller.compute(t, state, proximity, target, terms[k])

@@ -30,16 +30,22 @@ def artificial_force(distance: np.ndarray, normal: np.ndarray, Ks: float, Kprox:
 class ArtificialForces(TorqueTerm):
     """τ_o of Eq. 9 and 16 over the critical points of one pair kind.
 
+    With ``Kd`` > 0 a damping force on the approach speed is added inside K_prox, F_d = K_d min(ḋ, 0) n with
+    ḋ = nᵀ(v₂ − J_F q̇) the rate of the signed distance (v₂ the moving obstacle's velocity at its nearest point):
+    it pushes only while the gap closes. K_d = 0 is the paper's Eq. 9.
+
     Args:
         Ks: artificial-force gain K_s [N/m^p].
         p: exponent of the force law [-].
         kind: ``OBSTACLE`` (robot–obstacle points) or ``SELF`` (robot–robot points).
+        Kd: damping K_d on the approach speed [N s/m].
     """
 
-    def __init__(self, Ks: float, p: float = 1.0, kind: int = OBSTACLE) -> None:
+    def __init__(self, Ks: float, p: float = 1.0, kind: int = OBSTACLE, Kd: float = 0.0) -> None:
         self.Ks = float(Ks)
         self.p = float(p)
         self.kind = kind
+        self.Kd = float(Kd)
         self.name = "obstacle_forces" if kind == OBSTACLE else "self_collision_forces"
 
     def compute(self, ctx: StepContext) -> TermOutput:
@@ -50,6 +56,17 @@ class ArtificialForces(TorqueTerm):
         # artificial_force and Σ_i J_F,iᵀ F_o,i, fused in one compiled loop
         tau_o, forces, largest = force_torques(points.point_distances, points.normals, points.jacobians, self.Ks,
                                                points.kprox, self.p)  # fmt: skip
+        if self.Kd > 0.0:
+            J, n = points.jacobians, points.normals
+            relative = -np.einsum("kin,n->ki", J, ctx.state.dq)  # v₂ − J_F q̇
+            if points.other_velocities is not None:
+                relative = relative + points.other_velocities
+            rate = np.einsum("ki,ki->k", n, relative)  # ḋ
+            active = (points.point_distances < points.kprox) & (rate < 0.0)
+            damping = np.where(active, self.Kd * rate, 0.0)[:, None] * n
+            forces = forces + damping
+            tau_o = tau_o + np.einsum("kin,ki->n", J, damping)
+            largest = float(np.sqrt((forces**2).sum(axis=1)).max())
         return TermOutput(tau_o, forces=forces, points=index, diagnostics={"max_force": largest})
 
 
@@ -60,4 +77,5 @@ class ForceStrategy(Strategy):
     doc = "artificial forces at the critical points through N̄ᵀ (Eq. 9, 15, 16)"
 
     def terms(self, control: Mapping[str, Any], kinds: Sequence[int]) -> list[Term]:
-        return [ArtificialForces(control["Ks"], control["p"], kind) for kind in (OBSTACLE, SELF) if kind in kinds]
+        return [ArtificialForces(control["Ks"], control["p"], kind, control["Kd_o"]) for kind in (OBSTACLE, SELF)
+                if kind in kinds]  # fmt: skip

@@ -1,7 +1,8 @@
 """The velocity strategies (sections 3.1 and 4.1): a desired velocity ẋ_o of each critical point away from the
 obstacle, turned into a null-space velocity φ̇ (Eq. 5 or Eq. 7), summed over the points (Eq. 14) and tracked by the
 null-space controller of Eq. 13; at the kinematic level the same φ̇ enters q̇ = J#ẋ_e + N φ̇ (Eq. 3, 6, 8).
-Robot–robot critical points are treated alike, with their relative Jacobian J_F = J(p₁) − J(p₂).
+Robot–robot critical points are treated alike, with their relative Jacobian J_F = J(p₁) − J(p₂). A moving
+obstacle's approach speed along n is added to ẋ_o (``control.obstacle_velocity``).
 
 Desired critical-point velocity (after Maciejewski & Klein, the paper's ref. [7]): with the signed distance d and
 the unit normal n from the link to the obstacle, and s(d) = clip((K_prox − d)/K_prox, 0, 1),
@@ -94,7 +95,7 @@ class AvoidanceVelocity(NullSpaceTerm):
     """
 
     def __init__(self, method: str, v_max: float, damping: float, inverse: str = "consistent",
-                 kind: int = OBSTACLE) -> None:  # fmt: skip
+                 kind: int = OBSTACLE, obstacle_velocity: bool = True) -> None:  # fmt: skip
         if method not in ("mk", "pinv"):
             raise ConfigError("strategy", f"unknown velocity method {method!r}; allowed: mk, pinv")
         if inverse not in INVERSES:
@@ -104,6 +105,7 @@ class AvoidanceVelocity(NullSpaceTerm):
         self.damping = float(damping)
         self.inverse = inverse
         self.kind = kind
+        self.obstacle_velocity = bool(obstacle_velocity)
         self.name = "obstacle_avoidance" if kind == OBSTACLE else "self_collision_avoidance"
 
     def null_velocities(
@@ -114,6 +116,11 @@ class AvoidanceVelocity(NullSpaceTerm):
         k, nv = points.n_points, J.shape[1]
         speed, alpha = avoidance_speed(points.point_distances, points.kprox, self.v_max)
         xo_dot = -speed[:, None] * points.normals
+        if self.obstacle_velocity and points.other_velocities is not None and k:
+            # a moving obstacle's approach speed along n (as NEO's velocity damper adds n̂ᵀv_obs): the point moves
+            # away at least as fast as the obstacle comes
+            approach = np.minimum(np.einsum("ki,ki->k", points.normals, points.other_velocities), 0.0)
+            xo_dot = xo_dot + approach[:, None] * points.normals
         phi = np.zeros((k, nv))
         sigma = np.full(k, np.nan)
         if k == 0:
@@ -157,5 +164,6 @@ class VelocityStrategy(Strategy):
                     "pinv": "φ̇ = J_F# ẋ_o (Eq. 7, 8)"}[method]  # fmt: skip
 
     def terms(self, control: Mapping[str, Any], kinds: Sequence[int]) -> list[Term]:
-        return [AvoidanceVelocity(self.method, control["v_max"], control["damping"], control["inverse"], kind)
+        options = (control["v_max"], control["damping"], control["inverse"])
+        return [AvoidanceVelocity(self.method, *options, kind, control["obstacle_velocity"])
                 for kind in (OBSTACLE, SELF) if kind in kinds]  # fmt: skip

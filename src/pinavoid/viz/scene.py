@@ -347,7 +347,8 @@ class SceneViewer:
         """Reference, distances and artificial forces [N] (k, 3) at (q, q̇ = ``dq`` or 0, t); the robot state is
         updated for the drawing."""
         state = self._state.update(np.asarray(q, dtype=float), self._zero if dq is None else np.asarray(dq, float))
-        proximity = self.distances.compute(state.data)
+        proximity = self.distances.compute(state.data, t)
+        self._t = t
         target = self.sim.path(t)
         try:
             forces = self.sim.controller.compute(t, state, proximity, target).forces
@@ -370,6 +371,10 @@ class SceneViewer:
         if target.R is not None:
             pose[:3, :3] = target.R
         transforms["target"] = pose
+        t = getattr(self, "_t", 0.0)
+        for obstacle in self.sim.distances.obstacles:
+            if obstacle.motion is not None:
+                transforms[f"obstacles/{obstacle.name}"] = obstacle.placement_at(t).homogeneous
         for index in range(len(self.pairs)):
             for part in self._parts(index):
                 transforms[self._node(index, part)] = _HIDDEN
