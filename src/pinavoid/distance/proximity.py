@@ -272,7 +272,8 @@ class Distances:
         flat += [res.getNearestPoint2() for res in picked]
         flat += [res.normal for res in picked]
         p_robot, p_other, normal = np.concatenate(flat).reshape(3, -1, 3)
-        jacobians = _point_jacobians(data.J, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
+        J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)  # eigenpy gives a 1-joint robot's as (6,)
+        jacobians = _point_jacobians(J_world, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
         n_first = len(near_list) if n_obs == len(values) else n_first
         velocities = np.zeros((len(near_list), 3))
         if states:  # the obstacle's point velocity v + ω × (p − c) at each point on a moving obstacle

@@ -16,7 +16,7 @@ from ..distance import OBSTACLE, SELF, Distances, Obstacle, make_obstacle
 from ..errors import ConfigError
 from ..limits import JointLimitTorque
 from ..model import Robot, get_example_robot, load_example_robot, resolve_urdf
-from ..sim import Plant, Simulation
+from ..sim import ContactParameters, Disturbance, Plant, PlantWorld, Simulation
 from ..state import RobotState
 from ..strategies import STRATEGIES
 from ..tasks import (
@@ -305,6 +305,28 @@ def build_terms(robot: Robot, task: Task, control: dict[str, Any], q0: np.ndarra
     return null_terms, torque_terms
 
 
+def build_world(scenario: Scenario, robot: Robot, obstacles: tuple[Obstacle, ...],
+                self_pairs: tuple[tuple[int, int], ...] | list[tuple[int, int]]) -> PlantWorld:  # fmt: skip
+    """What the plant feels: contact with the (true) obstacles and between links (``sim.contact``), and the
+    ``[[disturbances]]``."""
+    sim = scenario.config["sim"]
+    contact = None
+    if sim["contact"] == "compliant":
+        contact = ContactParameters(sim["contact_stiffness"], sim["contact_exponent"], sim["contact_damping"],
+                                    sim["contact_friction"], sim["contact_slip_speed"])  # fmt: skip
+    pushes = []
+    for i, push in enumerate(scenario.config["disturbances"]):
+        where = f"disturbances[{i}]"
+        if push["stop"] <= push["start"]:
+            raise ConfigError(f"{where}.stop", f"must be after start ({push['start']:g} s), got {push['stop']:g} s")
+        if push["start"] >= sim["duration"]:
+            raise ConfigError(f"{where}.start", f"must be within the run (sim.duration = {sim['duration']:g} s), got "
+                              f"{push['start']:g} s")  # fmt: skip
+        pushes.append(Disturbance(robot.frame_id(push["frame"], f"{where}.frame"), tuple(push["force"]),
+                                  tuple(push["torque"]), push["start"], push["stop"]))  # fmt: skip
+    return PlantWorld(robot, obstacles, contact, self_pairs, pushes)
+
+
 def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulation:
     """Everything a run needs, built from ``scenario`` (with ``strategy`` overriding ``control.strategy``)."""
     cfg = scenario.config
@@ -327,7 +349,9 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     controller = PriorityController(task, null_terms, torque_terms, Kn=Kn, friction=friction, reference=path,
                                     singular=control["task_singular"])  # fmt: skip
     saturate = robot_cfg["saturate"] if robot_cfg["saturate"] is not None else robot_cfg["model"] is not None
-    plant = Plant(robot, friction, sim["integrator"], sim["substeps"], robot.effort_limit if saturate else None)
+    world = build_world(scenario, robot, distances.obstacles, self_pairs)
+    plant = Plant(robot, friction, sim["integrator"], sim["substeps"], robot.effort_limit if saturate else None,
+                  world)  # fmt: skip
     J = task.update(state.update(q0, np.zeros(nv)), path(0.0)).J
     sigma = np.linalg.svd(J, compute_uv=False)
     if not sigma[-1] > 1e-9 * max(sigma[0], 1e-300):
@@ -341,7 +365,7 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
         "scenario": scenario.name, "strategy": control["strategy"], "robot": robot.name, "task": scenario.task,
         "task_frame": task.frame, "lower": robot.lower.tolist(), "upper": robot.upper.tolist(),
         "velocity_limit": robot.velocity_limit.tolist(), "effort_limit": robot.effort_limit.tolist(),
-        "saturate": bool(saturate), "joint_names": list(robot.joint_names),
+        "saturate": bool(saturate), "joint_names": list(robot.joint_names), "contact": cfg["sim"]["contact"],
     }  # fmt: skip
     return Simulation(state, distances, controller, plant, path, q0, dt=control["dt"], duration=sim["duration"],
                       max_kinetic_energy=sim["max_kinetic_energy"], meta=meta)  # fmt: skip

@@ -14,7 +14,7 @@ from typing import Any
 from ..distance import MOTION_FIELDS, MOTIONS, SHAPES
 from ..errors import ConfigError
 from ..model import COLLISION_MODELS
-from ..sim import INTEGRATORS
+from ..sim import CONTACT_MODELS, INTEGRATORS
 from ..strategies import INVERSES, STRATEGIES
 
 _MISSING = object()
@@ -369,6 +369,18 @@ SCHEMA = Table(
             many=True,
             required=False,
         ),
+        "disturbances": Table(
+            {
+                "frame": Field("str", doc="the frame pushed (its origin, world axes)"),
+                "force": Field("vector", length=3, unit="N", doc="force, world frame"),
+                "torque": Field("vector", default=[0.0, 0.0, 0.0], length=3, unit="N m", doc="torque, world frame"),
+                "start": Field("number", minimum=0.0, unit="s", doc="when the push starts"),
+                "stop": Field("number", minimum=0.0, unit="s", doc="when it stops"),
+            },
+            many=True,
+            required=False,
+            doc="pushes on the plant (the controller does not see them)",
+        ),
         "control": CONTROL,
         "tuning": Table(
             {
@@ -382,6 +394,26 @@ SCHEMA = Table(
             {
                 "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="simulated time"),
                 "integrator": Field("str", default="rk4", choices=INTEGRATORS, doc="integrator"),
+                "contact": Field(
+                    "str",
+                    default="none",
+                    choices=CONTACT_MODELS,
+                    doc="contact in the plant (the controller does "
+                    "not see it): none | compliant (Hunt-Crossley with Coulomb friction)",
+                ),
+                "contact_stiffness": Field(
+                    "number", default=1.0e7, exclusive_minimum=0.0, unit="N/m^e", doc="contact stiffness k"
+                ),
+                "contact_exponent": Field("number", default=1.5, minimum=1.0, doc="contact exponent e (1.5: Hertz)"),
+                "contact_damping": Field("number", default=0.5, minimum=0.0, unit="s/m", doc="Hunt-Crossley damping c"),
+                "contact_friction": Field("number", default=0.3, minimum=0.0, doc="Coulomb friction coefficient"),
+                "contact_slip_speed": Field(
+                    "number",
+                    default=1.0e-3,
+                    exclusive_minimum=0.0,
+                    unit="m/s",
+                    doc="friction regularised below this tangential speed",
+                ),
                 "substeps": Field("int", default=1, minimum=1, doc="integration substeps per control period"),
                 "max_kinetic_energy": Field(
                     "number", default=1.0e5, exclusive_minimum=0.0, unit="J", doc="divergence threshold"

@@ -1,8 +1,19 @@
 """Simulation: the plant (forward dynamics with viscous friction, zero-order hold of τ) and the closed loop
 that records one :class:`Result` row per control step. Nothing here imports a viewer."""
 
+from .contact import CONTACT_MODELS, ContactParameters, Disturbance, PlantWorld
 from .plant import INTEGRATORS, Plant
 from .result import ARRAYS, Result
 from .simulator import Simulation
 
-__all__ = ["ARRAYS", "INTEGRATORS", "Plant", "Result", "Simulation"]
+__all__ = [
+    "ARRAYS",
+    "CONTACT_MODELS",
+    "INTEGRATORS",
+    "ContactParameters",
+    "Disturbance",
+    "Plant",
+    "PlantWorld",
+    "Result",
+    "Simulation",
+]

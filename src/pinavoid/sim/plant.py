@@ -8,6 +8,7 @@ import pinocchio as pin
 from ..errors import ConfigError
 from ..model import Robot
 from ._kernels import rk4_finish, rk4_stage, rk4_start
+from .contact import PlantWorld
 
 INTEGRATORS = ("rk4", "semi-implicit-euler")
 
@@ -25,11 +26,13 @@ class Plant:
             (symplectic Euler, 1 ABA call per substep).
         substeps: integration substeps per control period [-].
         effort_limit: τ_max [N m] per joint, shape (nv,), or None for no saturation.
+        world: contact and disturbances (:class:`~pinavoid.sim.contact.PlantWorld`), evaluated at every
+            integration stage; None: the robot alone.
     """
 
     def __init__(
         self, robot: Robot, friction: float | np.ndarray = 0.0, integrator: str = "rk4", substeps: int = 1,
-        effort_limit: np.ndarray | None = None,
+        effort_limit: np.ndarray | None = None, world: PlantWorld | None = None,
     ) -> None:  # fmt: skip
         if integrator not in INTEGRATORS:
             raise ConfigError("sim.integrator", f"unknown integrator {integrator!r}; allowed: {', '.join(INTEGRATORS)}")
@@ -40,6 +43,10 @@ class Plant:
         self.substeps = int(substeps)
         self._buffers = tuple(np.zeros(robot.nv) for _ in range(5))  # RK4 accumulators and stage arguments
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, dtype=float).copy()
+        self.world = world if world is not None and world.active else None
+        #: contact normal force of every pair [N] and deepest penetration [m] at the start of the last step
+        self.normal_forces = np.zeros(0 if self.world is None else self.world.n_pairs)
+        self.penetration = 0.0
 
     def applied(self, tau: np.ndarray) -> np.ndarray:
         """The torque that acts for a commanded ``tau`` [N m]: saturated at ±``effort_limit`` when set."""
@@ -52,9 +59,14 @@ class Plant:
         """Joint accelerations q̈ [rad/s²] under torque ``tau`` [N m]."""
         return pin.aba(self.model, self.data, q, dq, tau - self.friction * dq)
 
-    def step(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """State after ``dt`` [s] with the commanded ``tau`` held constant (saturated by :meth:`applied`)."""
+    def step(
+        self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, dt: float, t: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """State after ``dt`` [s] from time ``t`` [s] with the commanded ``tau`` held constant (saturated by
+        :meth:`applied`); contact and disturbances act at every stage."""
         tau = self.applied(tau)
+        if self.world is not None:
+            return self._step_in_world(q, dq, tau, dt, t, self.world)
         h = dt / self.substeps
         half = 0.5 * h
         model, data, B, aba = self.model, self.data, self.friction, pin.aba
@@ -75,6 +87,35 @@ class Plant:
         else:
             for _ in range(self.substeps):
                 dq = dq + h * aba(model, data, q, dq, tau - B * dq)
+                q = q + h * dq
+        return q, dq
+
+    def _step_in_world(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, dt: float, t: float,
+                       world: PlantWorld) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """The same integrators with the world's torque τ_w(q, q̇, t) added at every stage."""
+        h = dt / self.substeps
+        model, data, B, aba = self.model, self.data, self.friction, pin.aba
+        first = True
+        for i in range(self.substeps):
+            t0 = t + i * h
+            if self.integrator == "rk4":
+                f1 = world.torque(q, dq, t0)
+                if first:  # the contact at the start of the step, for the log
+                    self.normal_forces, self.penetration, first = world.normal_forces.copy(), world.penetration, False
+                a1 = aba(model, data, q, dq, tau - B * dq + f1)
+                q2, v2 = q + 0.5 * h * dq, dq + 0.5 * h * a1
+                a2 = aba(model, data, q2, v2, tau - B * v2 + world.torque(q2, v2, t0 + 0.5 * h))
+                q3, v3 = q + 0.5 * h * v2, dq + 0.5 * h * a2
+                a3 = aba(model, data, q3, v3, tau - B * v3 + world.torque(q3, v3, t0 + 0.5 * h))
+                q4, v4 = q + h * v3, dq + h * a3
+                a4 = aba(model, data, q4, v4, tau - B * v4 + world.torque(q4, v4, t0 + h))
+                q = q + h / 6.0 * (dq + 2.0 * v2 + 2.0 * v3 + v4)
+                dq = dq + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            else:
+                f = world.torque(q, dq, t0)
+                if first:
+                    self.normal_forces, self.penetration, first = world.normal_forces.copy(), world.penetration, False
+                dq = dq + h * aba(model, data, q, dq, tau - B * dq + f)
                 q = q + h * dq
         return q, dq
 

@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 
 #: arrays of a :class:`Result`, their per-row shape and unit; nv joints, m task rows, p position rows of the task,
-#: o = 3 orientation rows (pose tasks; 0 otherwise), P pairs (robot–obstacle, then robot–robot). Besides these,
+#: o = 3 orientation rows (pose tasks; 0 otherwise), P pairs (robot–obstacle, then robot–robot), C the plant's contact
+#: pairs (0 without contact: ``contact_force`` is each one's normal force, ``penetration`` the deepest, at each step's
+#: start). Besides these,
 #: each controller term has its own array: ``tau_o_<name>`` (nv,) [N m] for a torque term (before N̄ᵀ) and
 #: ``phi_dot_<name>`` (nv,) [rad/s] for a null-space term (:data:`TERM_ARRAYS`).
 ARRAYS: dict[str, tuple[str, str]] = {
@@ -39,6 +41,8 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "phi_dot": ("(nv,)", "rad/s"),
     "null_velocity_error": ("(nv,)", "rad/s"),
     "kinetic_energy": ("()", "J"),
+    "contact_force": ("(C,)", "N"),
+    "penetration": ("()", "m"),
 }
 
 #: per-term arrays: prefix -> (shape, unit) (the term's name follows the prefix)
@@ -83,6 +87,18 @@ def _limit_metrics(a: dict[str, np.ndarray], meta: dict[str, Any]) -> dict[str, 
         if meta.get("saturate"):  # steps at which the plant saturated some joint's torque
             out["saturated_steps"] = int(np.count_nonzero(np.any(ratio > 1.0, axis=1)))
     return out
+
+
+def _contact_metrics(a: dict[str, np.ndarray], dt: float) -> dict[str, Any]:
+    """Peak normal force [N], impulse ∫Σf_n dt [N s] and deepest penetration [m] of the plant's contacts."""
+    forces = a["contact_force"]
+    if not forces.size:
+        return {"max_contact_force_N": 0.0, "contact_impulse_Ns": 0.0, "max_penetration_m": 0.0}
+    return {
+        "max_contact_force_N": float(np.max(forces)),
+        "contact_impulse_Ns": float(np.sum(forces) * dt),
+        "max_penetration_m": float(np.max(a["penetration"])),
+    }
 
 
 def oscillation_index(clearance: np.ndarray, n_critical: np.ndarray, dt: float, hysteresis: float = 1e-3) -> float:
@@ -191,6 +207,7 @@ class Result:
             "Kprox_m": meta.get("Kprox_m"),
             **_limit_metrics(a, meta),
             "task_damped_steps": int(np.count_nonzero(a["task_damped"] > 0)),
+            **_contact_metrics(a, float(meta["dt_s"])),
         }
         for name in meta.get("terms", ()):
             for prefix, unit in (("tau_o_", "Nm"), ("phi_dot_", "rad_s")):

@@ -76,8 +76,11 @@ class Simulation:
     def _allocate(self, n: int) -> dict[str, np.ndarray]:
         task = self.task
         nv, m, p, P = self.state.nv, task.m, task.p, self.distances.n_pairs
-        shapes = {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(P,)": (P,), "()": ()}
+        C = self.plant.normal_forces.size
+        shapes = {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(P,)": (P,), "(C,)": (C,), "()": ()}
         arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
+        if not C:
+            arrays["penetration"][:] = 0.0
         for term in self.controller.null_terms:
             arrays[f"phi_dot_{term.name}"] = np.full((n, nv), np.nan)
         for torque_term in self.controller.torque_terms:
@@ -119,6 +122,8 @@ class Simulation:
         term_logs += [(name, arrays[f"tau_o_{name}"]) for name in (t.name for t in self.controller.torque_terms)]
         a_q, a_dq, a_x, a_oe = arrays["q"], arrays["dq"], arrays["x"], arrays["orientation_error"]
         a_dist, a_phi = arrays["distances"], arrays["phi_dot"]
+        a_contact, a_depth = arrays["contact_force"], arrays["penetration"]
+        contact = self.plant.normal_forces.size > 0
         nan = math.nan
         p = self.task.p
         q = self.q0.copy()
@@ -127,6 +132,8 @@ class Simulation:
         k = 0
         self.partial_result = None
         self.distances.reset()  # the same run gives the same result, whatever was computed before
+        if self.plant.world is not None:
+            self.plant.world.reset()
         warm_up()  # numba's start-up is not part of the loop's wall time
         start = time.perf_counter()
         try:
@@ -163,7 +170,9 @@ class Simulation:
                     log[k] = out.terms[name].value
                 if not math.isfinite(out.tau.sum()):
                     raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
-                q, dq = self.plant.step(q, dq, out.tau, dt)
+                q, dq = self.plant.step(q, dq, out.tau, dt, t)
+                if contact:
+                    a_contact[k], a_depth[k] = self.plant.normal_forces, self.plant.penetration
                 if not math.isfinite(q.sum() + dq.sum()):
                     raise SimulationDiverged(
                         f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1
