@@ -9,9 +9,11 @@ from .consistent import (
 )
 from .controller import DAMPED, ControlOutput, PriorityController
 from .resolved_rate import ResolvedRateController
+from .runtime import AvoidanceController
 
 __all__ = [
     "DAMPED",
+    "AvoidanceController",
     "ControlOutput",
     "PriorityController",
     "ResolvedRateController",

@@ -8,6 +8,7 @@ than its K_prox, a critical point (d, p₁, p₂, unit normal n, J_F). Obstacles
 
 from .motion import MOTION_FIELDS, MOTIONS, Circle, Linear, Motion, ObstacleState, Waypoints, make_motion
 from .proximity import OBSTACLE, PAIR_KINDS, SELF, CriticalPoint, Distances, Proximity, point_jacobians
+from .sensor import Sensor
 from .shapes import SHAPES, Box, Capsule, Cylinder, Halfspace, Mesh, Obstacle, ShapeField, Sphere, make_obstacle
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "Obstacle",
     "ObstacleState",
     "Proximity",
+    "Sensor",
     "ShapeField",
     "Sphere",
     "Waypoints",

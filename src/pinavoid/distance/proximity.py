@@ -25,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from ..errors import ConfigError
 from ..model import Robot
 from ._kernels import point_jacobians as _point_jacobians
 from .motion import ObstacleState
@@ -162,6 +163,8 @@ class Distances:
         self.obstacles = tuple(obstacles)
         self.Kprox = float(Kprox)
         self.Kprox_self = float(Kprox if Kprox_self is None else Kprox_self)
+        #: the robot–robot pairs, as given
+        self.self_pairs = tuple(tuple(pair) for pair in self_pairs)
         gm = pin.GeometryModel()
         link_ids = [gm.addGeometryObject(pin.GeometryObject(geom)) for geom in robot.collision_model.geometryObjects]
         obstacle_ids = []
@@ -179,6 +182,7 @@ class Distances:
                 pairs.append((names[li], obstacle.name))
                 bodies.append((li, None))
                 pair_obstacles.append(j)
+        self._obstacle_ids = obstacle_ids
         #: obstacles that move: (index in :attr:`obstacles`, geometry id)
         self._moving = [(j, oi) for j, (oi, o) in enumerate(zip(obstacle_ids, self.obstacles, strict=True))
                         if o.motion is not None]  # fmt: skip
@@ -230,16 +234,23 @@ class Distances:
         """Pose and twist of every obstacle at time ``t`` [s], in :attr:`obstacles` order."""
         return [obstacle.state(t) for obstacle in self.obstacles]
 
-    def compute(self, data: pin.Data, t: float = 0.0) -> Proximity:
+    def compute(self, data: pin.Data, t: float = 0.0, sensed: Sequence[ObstacleState] | None = None) -> Proximity:
         """Distances and critical points at the configuration whose kinematics ``data`` holds, at time ``t`` [s]
-        (the moving obstacles' poses and twists then).
+        (the moving obstacles' poses and twists then), or among the obstacles as ``sensed`` (one state per obstacle,
+        in :attr:`obstacles` order: what a sensor measured).
 
         ``data`` must hold the joint placements and the joint Jacobians in the WORLD convention (``data.J`` from
         ``computeJointJacobians`` or ``computeJointJacobiansTimeVariation``).
         """
         model = self.robot.model
         states: dict[int, ObstacleState] = {}
-        for j, oi in self._moving:
+        if sensed is not None:
+            if len(sensed) != len(self.obstacles):
+                raise ConfigError("obstacles", f"expected {len(self.obstacles)} obstacle states, got {len(sensed)}")
+            for j, oi in enumerate(self._obstacle_ids):
+                state = states[j] = sensed[j]
+                self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
+        for j, oi in self._moving if sensed is None else ():
             state = states[j] = self.obstacles[j].state(t)
             self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
         pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)

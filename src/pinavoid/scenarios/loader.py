@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..control import PriorityController
-from ..distance import OBSTACLE, SELF, Distances, Obstacle, make_obstacle
+from ..distance import OBSTACLE, SELF, Distances, Obstacle, Sensor, make_obstacle
 from ..errors import ConfigError
 from ..limits import JointLimitTorque
 from ..model import Robot, get_example_robot, load_example_robot, resolve_urdf
@@ -367,5 +367,8 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
         "velocity_limit": robot.velocity_limit.tolist(), "effort_limit": robot.effort_limit.tolist(),
         "saturate": bool(saturate), "joint_names": list(robot.joint_names), "contact": cfg["sim"]["contact"],
     }  # fmt: skip
+    sensing = cfg["sensor"]
+    sensor = Sensor(distances.obstacles, sensing["rate"], sensing["latency"], sensing["noise"], sensing["seed"])
+    meta["sensor"] = dict(sensing)
     return Simulation(state, distances, controller, plant, path, q0, dt=control["dt"], duration=sim["duration"],
-                      max_kinetic_energy=sim["max_kinetic_energy"], meta=meta)  # fmt: skip
+                      max_kinetic_energy=sim["max_kinetic_energy"], meta=meta, sensor=sensor)  # fmt: skip

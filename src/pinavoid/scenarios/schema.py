@@ -381,6 +381,22 @@ SCHEMA = Table(
             required=False,
             doc="pushes on the plant (the controller does not see them)",
         ),
+        "sensor": Table(
+            {
+                "rate": Field(
+                    "number",
+                    default=0.0,
+                    minimum=0.0,
+                    unit="Hz",
+                    doc="obstacle samples per second (0: every control step)",
+                ),
+                "latency": Field("number", default=0.0, minimum=0.0, unit="s", doc="delay of a sample"),
+                "noise": Field("number", default=0.0, minimum=0.0, unit="m", doc="std of the position noise"),
+                "seed": Field("int", default=0, minimum=0, doc="seed of the noise"),
+            },
+            required=False,
+            doc="what the controller senses of the obstacles (default: perfect and instantaneous)",
+        ),  # fmt: skip
         "control": CONTROL,
         "tuning": Table(
             {

@@ -41,6 +41,7 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "phi_dot": ("(nv,)", "rad/s"),
     "null_velocity_error": ("(nv,)", "rad/s"),
     "kinetic_energy": ("()", "J"),
+    "sensed_clearance": ("()", "m"),
     "contact_force": ("(C,)", "N"),
     "penetration": ("()", "m"),
 }

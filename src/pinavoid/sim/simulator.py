@@ -11,7 +11,7 @@ import numpy as np
 
 from .._jit import warm_up
 from ..control import PriorityController
-from ..distance import PAIR_KINDS, Distances
+from ..distance import PAIR_KINDS, Distances, Sensor
 from ..errors import SimulationDiverged
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
@@ -20,9 +20,9 @@ from .result import ARRAYS, Result
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
 _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
-#: the per-step scalars, logged as one row of a (steps, 10) block (each array is a column view of it)
+#: the per-step scalars, logged as one row of a (steps, 11) block (each array is a column view of it)
 _SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
-            "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy")  # fmt: skip
+            "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy", "sensed_clearance")  # fmt: skip
 
 
 class Simulation:
@@ -39,6 +39,8 @@ class Simulation:
         duration: simulated time [s].
         max_kinetic_energy: a run whose kinetic energy exceeds this [J] is stopped as diverged.
         meta: extra metadata copied into the :class:`Result` (scenario name, strategy, limits, ...).
+        sensor: how the controller senses the obstacles (:class:`~pinavoid.distance.Sensor`); None or a perfect
+            one: as they are. The logged clearances and distances are always the true ones.
     """
 
     def __init__(
@@ -54,6 +56,7 @@ class Simulation:
         duration: float,
         max_kinetic_energy: float = 1e5,
         meta: dict | None = None,
+        sensor: Sensor | None = None,
     ) -> None:
         self.state = state
         self.distances = distances
@@ -65,6 +68,11 @@ class Simulation:
         self.steps = round(duration / dt)
         self.max_kinetic_energy = float(max_kinetic_energy)
         self.meta = dict(meta or {})
+        self.sensor = sensor if sensor is not None and not sensor.perfect else None
+        d = distances
+        #: the true distances, when the controller's are sensed
+        self.true_distances = None if self.sensor is None else Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs,
+                                                                         d.Kprox_self)  # fmt: skip
         #: the steps completed before an interrupted :meth:`run` (``status = "interrupted"``), else None
         self.partial_result: Result | None = None
 
@@ -129,6 +137,9 @@ class Simulation:
         q = self.q0.copy()
         dq = np.zeros(nv)
         state, dt, controller = self.state, self.dt, self.controller
+        sensor, true_distances = self.sensor, self.true_distances
+        if true_distances is not None:
+            true_distances.reset()
         k = 0
         self.partial_result = None
         self.distances.reset()  # the same run gives the same result, whatever was computed before
@@ -149,7 +160,11 @@ class Simulation:
                         f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
                         k,
                     )
-                proximity = self.distances.compute(state.data, t)
+                if sensor is None:
+                    proximity = true = self.distances.compute(state.data, t)
+                else:
+                    proximity = self.distances.compute(state.data, t, sensor.measure(t))
+                    true = true_distances.compute(state.data, t)  # type: ignore[union-attr]
                 target = Target(xd[k], xd_dot[k], xd_ddot[k], None if Rd is None else Rd[k])
                 try:
                     out = controller.compute(t, state, proximity, target, terms[k])
@@ -158,14 +173,14 @@ class Simulation:
                         f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k
                     ) from None
                 diagnostics = out.diagnostics
-                a_q[k], a_dq[k], a_x[k], a_dist[k], a_phi[k] = q, dq, out.task.x, proximity.distances, out.phi_dot
+                a_q[k], a_dq[k], a_x[k], a_dist[k], a_phi[k] = q, dq, out.task.x, true.distances, out.phi_dot
                 if p < out.task.e.size:
                     a_oe[k] = out.task.e[p:]
                 n_obs = proximity.n_obstacle_points
-                scalars[k] = (proximity.clearance, proximity.self_clearance, n_obs, proximity.n_points - n_obs,
+                scalars[k] = (true.clearance, true.self_clearance, n_obs, proximity.n_points - n_obs,
                               diagnostics["manipulability"], diagnostics.get("max_force", 0.0),
                               diagnostics.get("max_avoid_speed", 0.0), diagnostics.get("min_singular_value", nan),
-                              diagnostics["task_damped"], energy)  # fmt: skip
+                              diagnostics["task_damped"], energy, proximity.clearance)  # fmt: skip
                 for name, log in term_logs:
                     log[k] = out.terms[name].value
                 if not math.isfinite(out.tau.sum()):
