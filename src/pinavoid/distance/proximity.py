@@ -164,7 +164,7 @@ class Distances:
         self.Kprox = float(Kprox)
         self.Kprox_self = float(Kprox if Kprox_self is None else Kprox_self)
         #: the robot–robot pairs, as given
-        self.self_pairs = tuple(tuple(pair) for pair in self_pairs)
+        self.self_pairs: tuple[tuple[int, int], ...] = tuple((int(a), int(b)) for a, b in self_pairs)
         gm = pin.GeometryModel()
         link_ids = [gm.addGeometryObject(pin.GeometryObject(geom)) for geom in robot.collision_model.geometryObjects]
         obstacle_ids = []

@@ -396,7 +396,7 @@ SCHEMA = Table(
             },
             required=False,
             doc="what the controller senses of the obstacles (default: perfect and instantaneous)",
-        ),  # fmt: skip
+        ),
         "control": CONTROL,
         "tuning": Table(
             {
