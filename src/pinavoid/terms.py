@@ -80,6 +80,9 @@ class Term(ABC):
     def compute(self, ctx: StepContext) -> TermOutput:
         """The term's contribution at the step ``ctx``."""
 
+    def reset(self) -> None:  # noqa: B027 - most terms remember nothing
+        """Forget what the term remembers over time (a run starts)."""
+
 
 class NullSpaceTerm(Term):
     """Contributes to φ̇ (and φ̈) of Eq. 13."""

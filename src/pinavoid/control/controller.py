@@ -126,6 +126,11 @@ class PriorityController:
         """K_n per joint [1/s], shape (nv,)."""
         return self._Kn
 
+    def reset(self) -> None:
+        """Forget what the terms remember over time (the tactile skin's contacts): a run starts."""
+        for term in (*self.null_terms, *self.torque_terms):
+            term.reset()
+
     @property
     def term_names(self) -> tuple[str, ...]:
         return tuple(term.name for term in (*self.null_terms, *self.torque_terms))

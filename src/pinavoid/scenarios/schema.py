@@ -259,6 +259,27 @@ CONTROL = Table(
             default=True,
             doc="velocity strategies: add a moving obstacle's approach speed along n to x_o",
         ),
+        "skin": Field("number", default=0.002, minimum=0.0, unit="m", doc="tactile: touched below this distance"),
+        "tactile_rate": Field(
+            "number",
+            default=5.0,
+            exclusive_minimum=0.0,
+            unit="m/s^2",
+            doc="tactile: growth of the avoidance speed with the contact's duration",
+        ),
+        "tactile_cap": Field(
+            "number", default=1.0, exclusive_minimum=0.0, unit="m/s", doc="tactile: the largest avoidance speed"
+        ),
+        "tactile_hold": Field(
+            "number",
+            default=0.3,
+            minimum=0.0,
+            unit="s",
+            doc="tactile: how long the reached speed is kept after the contact",
+        ),
+        "tactile_decay": Field(
+            "number", default=0.2, minimum=0.0, unit="s", doc="tactile: time constant of the decay after the hold"
+        ),
         "Kprox_self": Field(
             "number", default=0.05, exclusive_minimum=0.0, unit="m", doc="critical distance of robot–robot pairs"
         ),

@@ -143,6 +143,7 @@ class Simulation:
         k = 0
         self.partial_result = None
         self.distances.reset()  # the same run gives the same result, whatever was computed before
+        self.controller.reset()
         if self.plant.world is not None:
             self.plant.world.reset()
         warm_up()  # numba's start-up is not part of the loop's wall time

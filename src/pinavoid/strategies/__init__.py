@@ -10,6 +10,7 @@ from __future__ import annotations
 from .base import Strategy
 from .force import ArtificialForces, ForceStrategy, artificial_force
 from .none import NoAvoidance
+from .tactile import TactileStrategy, TactileVelocity, tactile_speed
 from .velocity import (
     INVERSES,
     AvoidanceVelocity,
@@ -23,7 +24,8 @@ from .velocity import (
 
 #: strategies by scenario name
 STRATEGIES: dict[str, Strategy] = {
-    s.name: s for s in (ForceStrategy(), VelocityStrategy("mk"), VelocityStrategy("pinv"), NoAvoidance())
+    s.name: s
+    for s in (ForceStrategy(), VelocityStrategy("mk"), VelocityStrategy("pinv"), NoAvoidance(), TactileStrategy())
 }
 
 __all__ = [
@@ -34,6 +36,8 @@ __all__ = [
     "ForceStrategy",
     "NoAvoidance",
     "Strategy",
+    "TactileStrategy",
+    "TactileVelocity",
     "VelocityStrategy",
     "artificial_force",
     "avoidance_speed",
@@ -41,4 +45,5 @@ __all__ = [
     "generalized_inverse",
     "mk_null_velocity",
     "pinv_null_velocity",
+    "tactile_speed",
 ]

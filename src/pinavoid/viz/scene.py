@@ -18,6 +18,7 @@ scales and the grid's cells follow the workspace's size, so a 10 m planar arm an
 from __future__ import annotations
 
 import base64
+import copy
 import gzip
 import json
 import math
@@ -162,6 +163,8 @@ class SceneViewer:
         self.robot = robot
         self.task = sim.task
         self.distances = _own_distances(sim.distances)
+        # its own controller too: a term that remembers (the tactile skin) must not see the viewer's instants
+        self.controller = copy.deepcopy(sim.controller)
         self.pairs = self.distances.pairs
         self.kinds = np.asarray(self.distances.kinds)
         self._state = RobotState(robot)
@@ -351,7 +354,7 @@ class SceneViewer:
         self._t = t
         target = self.sim.path(t)
         try:
-            forces = self.sim.controller.compute(t, state, proximity, target).forces
+            forces = self.controller.compute(t, state, proximity, target).forces
         except np.linalg.LinAlgError:  # a task frame no joint moves: no forces to show
             forces = np.zeros((proximity.n_points, 3))
         return target, proximity, forces
