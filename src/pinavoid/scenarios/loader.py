@@ -350,8 +350,17 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
                                     singular=control["task_singular"])  # fmt: skip
     saturate = robot_cfg["saturate"] if robot_cfg["saturate"] is not None else robot_cfg["model"] is not None
     world = build_world(scenario, robot, distances.obstacles, self_pairs)
-    plant = Plant(robot, friction, sim["integrator"], sim["substeps"], robot.effort_limit if saturate else None,
-                  world)  # fmt: skip
+    effort = robot.effort_limit if saturate else None
+    if sim["engine"] == "mujoco":
+        try:
+            from ..sim.mujoco_engine import MujocoPlant
+        except ImportError as exc:
+            raise ConfigError("sim.engine", f"'mujoco' needs the optional extra: pip install 'pinavoid[mujoco]' "
+                              f"({exc})") from None  # fmt: skip
+        plant: Plant = MujocoPlant(robot, friction, sim["integrator"], sim["substeps"], effort, world,
+                                   dt=control["dt"])  # type: ignore[assignment]  # fmt: skip
+    else:
+        plant = Plant(robot, friction, sim["integrator"], sim["substeps"], effort, world)
     J = task.update(state.update(q0, np.zeros(nv)), path(0.0)).J
     sigma = np.linalg.svd(J, compute_uv=False)
     if not sigma[-1] > 1e-9 * max(sigma[0], 1e-300):

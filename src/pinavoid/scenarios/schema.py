@@ -14,7 +14,7 @@ from typing import Any
 from ..distance import MOTION_FIELDS, MOTIONS, SHAPES
 from ..errors import ConfigError
 from ..model import COLLISION_MODELS
-from ..sim import CONTACT_MODELS, INTEGRATORS
+from ..sim import CONTACT_MODELS, ENGINES, INTEGRATORS
 from ..strategies import INVERSES, STRATEGIES
 
 _MISSING = object()
@@ -431,6 +431,8 @@ SCHEMA = Table(
             {
                 "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="simulated time"),
                 "integrator": Field("str", default="rk4", choices=INTEGRATORS, doc="integrator"),
+                "engine": Field("str", default="pinocchio", choices=ENGINES,
+                                doc="the plant: pinocchio (ABA + pinavoid's contact) | mujoco (the optional extra)"),
                 "contact": Field(
                     "str",
                     default="none",

@@ -2,13 +2,14 @@
 that records one :class:`Result` row per control step. Nothing here imports a viewer."""
 
 from .contact import CONTACT_MODELS, ContactParameters, Disturbance, PlantWorld
-from .plant import INTEGRATORS, Plant
+from .plant import ENGINES, INTEGRATORS, Plant
 from .result import ARRAYS, Result
 from .simulator import Simulation
 
 __all__ = [
     "ARRAYS",
     "CONTACT_MODELS",
+    "ENGINES",
     "INTEGRATORS",
     "ContactParameters",
     "Disturbance",

@@ -11,6 +11,8 @@ from ._kernels import rk4_finish, rk4_stage, rk4_start
 from .contact import PlantWorld
 
 INTEGRATORS = ("rk4", "semi-implicit-euler")
+#: plants a scenario may run on (``sim.engine``); ``mujoco`` is :class:`pinavoid.sim.mujoco_engine.MujocoPlant`
+ENGINES = ("pinocchio", "mujoco")
 
 
 class Plant:
