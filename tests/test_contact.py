@@ -145,3 +145,18 @@ def test_bad_contact_and_push_input(label, change, message):
     with pytest.raises(PinavoidError, match=message.replace("[", r"\[").replace("]", r"\]").replace("(", r"\(")
                        .replace(")", r"\)")):  # fmt: skip
         build_simulation(scenario_from_dict(document))
+
+
+def test_a_soft_null_space_is_pushed_away_with_less_force():
+    """The paper's claim on pushed-away: low K_n lets the contact push the arm away; the impulse it takes grows with
+    K_n (the arm resists), the impact's peak does not change much, the arm yields more and the tip holds better."""
+    from pinavoid import build_simulation, load_scenario
+
+    scenario = load_scenario("pushed-away")
+    soft, stiff = (build_simulation(scenario.with_overrides(control={"Kn": kn})).run().metrics() for kn in (3.0, 300.0))
+    assert soft["status"] == stiff["status"] == "ok"
+    assert stiff["contact_impulse_Ns"] > 10 * soft["contact_impulse_Ns"]
+    assert soft["max_joint_displacement_rad"] > 2 * stiff["max_joint_displacement_rad"]
+    assert soft["max_tracking_error_m"] < stiff["max_tracking_error_m"]
+    assert 0.5 < soft["max_contact_force_N"] / stiff["max_contact_force_N"] <= 1.0
+    assert max(soft["max_penetration_m"], stiff["max_penetration_m"]) < 5e-3

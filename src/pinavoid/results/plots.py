@@ -345,7 +345,8 @@ def save_plots(result: Result, folder: str | Path, scene: Any = None) -> list[Pa
 
     Always: ``tracking_error.png``, ``clearance.png``, ``manipulability.png``, ``torques.png``; with ``scene`` (the
     :class:`~pinavoid.sim.Simulation`): ``configurations.png``; for a pose task: ``orientation_error.png``; with
-    robot–robot pairs: ``self_clearance.png``; with known joint limits: ``joint_limits.png``.
+    robot–robot pairs: ``self_clearance.png``; with known joint limits: ``joint_limits.png``; with contact in the
+    plant: ``contact.png``.
     """
     folder = Path(folder)
     a, t, meta = result.arrays, result.arrays["t"], result.meta
@@ -377,4 +378,19 @@ def save_plots(result: Result, folder: str | Path, scene: Any = None) -> list[Pa
         plot_self_clearance(result, out("self_clearance.png"), kprox_self)
     if meta.get("lower") is not None or meta.get("effort_limit") is not None:
         plot_joint_limits(result, out("joint_limits.png"))
+    if a.get("contact_force") is not None and a["contact_force"].ndim == 2 and a["contact_force"].shape[1]:
+        plot_contact(result, out("contact.png"))
     return written
+
+
+def plot_contact(result: Result, path: Path) -> None:
+    """The plant's contact: the total normal force [N] and the deepest penetration [mm] against time."""
+    a, t = result.arrays, result.arrays["t"]
+    fig = Figure(figsize=(7.5, 5.2))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    _draw_series(top, [(t, a["contact_force"].sum(axis=1), "Σ f_n")], "normal force [N]")
+    _draw_series(bottom, [(t, a["penetration"] * 1e3, "deepest penetration")], "penetration [mm]")
+    bottom.set_xlabel("time [s]")
+    top.set_title(f"Contact in the plant — {_name(result)}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)

@@ -431,8 +431,12 @@ SCHEMA = Table(
             {
                 "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="simulated time"),
                 "integrator": Field("str", default="rk4", choices=INTEGRATORS, doc="integrator"),
-                "engine": Field("str", default="pinocchio", choices=ENGINES,
-                                doc="the plant: pinocchio (ABA + pinavoid's contact) | mujoco (the optional extra)"),
+                "engine": Field(
+                    "str",
+                    default="pinocchio",
+                    choices=ENGINES,
+                    doc="the plant: pinocchio (ABA + pinavoid's contact) | mujoco (the optional extra)",
+                ),
                 "contact": Field(
                     "str",
                     default="none",

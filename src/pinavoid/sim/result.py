@@ -200,6 +200,7 @@ class Result:
             "min_manipulability": float(np.min(a["manipulability"])) if steps else None,
             "max_abs_torque_Nm": fmax(np.abs(a["tau"])),
             "max_joint_speed_rad_s": fmax(np.abs(a["dq"])),
+            "max_joint_displacement_rad": fmax(np.linalg.norm(a["q"] - a["q"][0], axis=1)) if steps else None,
             "max_force_N": fmax(a["max_force"]),
             "max_avoid_speed_m_s": fmax(a["max_avoid_speed"]),
             "min_singular_value": _finite_min(a["min_singular_value"]),
