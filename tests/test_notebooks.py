@@ -9,10 +9,10 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
 
-def test_the_five_notebooks_exist():
+def test_the_six_notebooks_exist():
     assert [p.name for p in NOTEBOOKS] == [
         "01_paper_reproduction.ipynb", "02_velocity_vs_force.ipynb", "03_gain_tuning.ipynb",
-        "04_build_your_own_scene.ipynb", "05_your_robot.ipynb",
+        "04_build_your_own_scene.ipynb", "05_your_robot.ipynb", "06_dynamic_world.ipynb",
     ]  # fmt: skip
 
 
@@ -26,10 +26,12 @@ def test_notebook_runs(path, monkeypatch):
     # execute() raises CellExecutionError on the first failing cell; what ran must also have shown something
     outputs = [o for cell in notebook.cells if cell.cell_type == "code" for o in cell.outputs]
     assert any("image/png" in o.get("data", {}) for o in outputs)  # the plots are drawn
-    if path.stem.startswith(("01", "04", "05")):
+    if path.stem.startswith(("01", "04", "05", "06")):
         assert any("<iframe srcdoc=" in str(o.get("data", {}).get("text/html", "")) for o in outputs)  # the replay
     text = "".join(str(o.get("data", {}).get("text/plain", "")) + str(o.get("text", "")) for o in outputs)
     if path.stem.startswith("01"):
         assert "'min_clearance_m'" in text
     if path.stem.startswith("05"):
         assert "'max_orientation_error_deg'" in text and "panda" in text
+    if path.stem.startswith("06"):
+        assert "impulse [N s]" in text and "latency" in text
