@@ -9,7 +9,20 @@ than its K_prox, a critical point (d, p₁, p₂, unit normal n, J_F). Obstacles
 from .motion import MOTION_FIELDS, MOTIONS, Circle, Linear, Motion, ObstacleState, Waypoints, make_motion
 from .proximity import OBSTACLE, PAIR_KINDS, SELF, CriticalPoint, Distances, Proximity, point_jacobians
 from .sensor import Sensor
-from .shapes import SHAPES, Box, Capsule, Cylinder, Halfspace, Mesh, Obstacle, ShapeField, Sphere, make_obstacle
+from .shapes import (
+    SHAPES,
+    Box,
+    Capsule,
+    Cylinder,
+    Halfspace,
+    Mesh,
+    Obstacle,
+    Points,
+    ShapeField,
+    Sphere,
+    load_points,
+    make_obstacle,
+)
 
 __all__ = [
     "MOTIONS",
@@ -30,11 +43,13 @@ __all__ = [
     "Motion",
     "Obstacle",
     "ObstacleState",
+    "Points",
     "Proximity",
     "Sensor",
     "ShapeField",
     "Sphere",
     "Waypoints",
+    "load_points",
     "make_motion",
     "make_obstacle",
     "point_jacobians",

@@ -20,8 +20,9 @@ and beyond.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -29,7 +30,7 @@ from ..errors import ConfigError
 from ..model import Robot
 from ._kernels import point_jacobians as _point_jacobians
 from .motion import ObstacleState
-from .shapes import Obstacle
+from .shapes import Obstacle, Points
 
 #: pair kinds: index in :attr:`Distances.kinds` -> name
 PAIR_KINDS = ("obstacle", "self")
@@ -167,25 +168,37 @@ class Distances:
         self.self_pairs: tuple[tuple[int, int], ...] = tuple((int(a), int(b)) for a, b in self_pairs)
         gm = pin.GeometryModel()
         link_ids = [gm.addGeometryObject(pin.GeometryObject(geom)) for geom in robot.collision_model.geometryObjects]
-        obstacle_ids = []
+        obstacle_ids: list[int | None] = []
         for obstacle in self.obstacles:
+            if isinstance(obstacle, Points):  # point clouds: their own distances (_CloudPairs), not coal pairs
+                obstacle_ids.append(None)
+                continue
             go = pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement(), obstacle.geometry())
             obstacle_ids.append(gm.addGeometryObject(go))
         pairs, bodies = [], []
         names = [g.name for g in gm.geometryObjects]
         pair_obstacles = []
-        for li in link_ids:
-            if gm.geometryObjects[li].parentJoint == 0:
-                continue  # a link no joint moves (the base) can avoid nothing: it may stand on a table
+        movable = [li for li in link_ids if gm.geometryObjects[li].parentJoint != 0]  # the base can avoid nothing
+        for li in movable:
             for j, (oi, obstacle) in enumerate(zip(obstacle_ids, self.obstacles, strict=True)):
+                if oi is None:
+                    continue
                 gm.addCollisionPair(pin.CollisionPair(li, oi))
+                pairs.append((names[li], obstacle.name))
+                bodies.append((li, None))
+                pair_obstacles.append(j)
+        self._n_coal = len(pairs)
+        clouds = [(j, o) for j, o in enumerate(self.obstacles) if isinstance(o, Points)]
+        self._clouds = _CloudPairs(gm, movable, clouds, self.Kprox) if clouds else None
+        for j, obstacle in clouds:  # after the coal obstacle pairs: links × clouds
+            for li in movable:
                 pairs.append((names[li], obstacle.name))
                 bodies.append((li, None))
                 pair_obstacles.append(j)
         self._obstacle_ids = obstacle_ids
         #: obstacles that move: (index in :attr:`obstacles`, geometry id)
         self._moving = [(j, oi) for j, (oi, o) in enumerate(zip(obstacle_ids, self.obstacles, strict=True))
-                        if o.motion is not None]  # fmt: skip
+                        if o.motion is not None and oi is not None]  # fmt: skip
         self.n_obstacle_pairs = len(pairs)
         for a, b in self_pairs:
             gm.addCollisionPair(pin.CollisionPair(link_ids[a], link_ids[b]))
@@ -249,12 +262,15 @@ class Distances:
                 raise ConfigError("obstacles", f"expected {len(self.obstacles)} obstacle states, got {len(sensed)}")
             for j, oi in enumerate(self._obstacle_ids):
                 state = states[j] = sensed[j]
-                self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
+                if oi is not None:
+                    self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
         for j, oi in self._moving if sensed is None else ():
             state = states[j] = self.obstacles[j].state(t)
             self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
         pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
+        if self._clouds is not None:
+            return self._compute_with_clouds(data, t, states, sensed)
         results = self._results
         values = [res.min_distance for res in results]  # plain lists: cheaper than NumPy at these sizes
         d = np.array(values)
@@ -295,6 +311,169 @@ class Distances:
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
                          t)  # fmt: skip
+
+    def _compute_with_clouds(self, data: pin.Data, t: float, states: dict[int, ObstacleState],
+                             sensed: Sequence[ObstacleState] | None) -> Proximity:  # fmt: skip
+        """:meth:`compute` for a scene with point clouds: the coal pairs, then each link × cloud pair's nearest
+        point (:class:`_CloudPairs`), then the robot–robot pairs."""
+        clouds = self._clouds
+        assert clouds is not None
+        results, n_coal = self._results, self._n_coal
+        coal_values = [res.min_distance for res in results]
+        poses = {j: states[j] if j in states else self.obstacles[j].state(t) for j, _ in clouds.clouds}
+        cloud_values, cloud_points = clouds.compute(self.geometry_data, poses)
+        values = coal_values[:n_coal] + cloud_values + coal_values[n_coal:]
+        d = np.array(values)
+        n_obs = self.n_obstacle_pairs
+        clearance = min(values[:n_obs]) if n_obs else float("inf")
+        self_clearance = min(values[n_obs:]) if len(values) > n_obs else float("inf")
+        near_list = [i for i, v in enumerate(values) if v < self._kprox[i]]
+        n_first = sum(1 for i in near_list if i < n_obs)
+        if not near_list:
+            return Proximity(
+                d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0, self._no_velocity, t
+            )
+        near = np.array(near_list)
+        p_robot, p_other, normal = (
+            np.empty((len(near_list), 3)),
+            np.empty((len(near_list), 3)),
+            np.empty((len(near_list), 3)),
+        )
+        for k, i in enumerate(near_list):
+            if n_coal <= i < n_obs:
+                p_robot[k], p_other[k], normal[k] = cloud_points[i - n_coal]
+            else:
+                res = results[i if i < n_coal else i - (n_obs - n_coal)]
+                p_robot[k], p_other[k], normal[k] = res.getNearestPoint1(), res.getNearestPoint2(), res.normal
+        J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)
+        jacobians = _point_jacobians(J_world, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
+        velocities = np.zeros((len(near_list), 3))
+        for k, i in enumerate(near_list):
+            j = int(self._pair_obstacle[i])
+            state = states.get(j) if j >= 0 else None
+            if state is None and j >= 0 and self.obstacles[j].motion is not None:
+                state = poses.get(j)
+            if state is not None:
+                velocities[k] = state.point_velocity(p_other[k])
+        return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
+                         self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
+                         t)  # fmt: skip
+
+
+def _bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:
+    """Centre (in the shape's frame) [m] and radius [m] of a sphere holding ``shape``."""
+    if isinstance(shape, coal.Capsule):
+        return np.zeros(3), float(shape.radius + shape.halfLength)
+    if isinstance(shape, coal.Sphere):
+        return np.zeros(3), float(shape.radius)
+    if isinstance(shape, coal.Box):
+        return np.zeros(3), float(np.linalg.norm(shape.halfSide))
+    if isinstance(shape, coal.Cylinder):
+        return np.zeros(3), float(np.hypot(shape.radius, shape.halfLength))
+    vertices = np.asarray(shape.points() if hasattr(shape, "points") else shape.vertices(), dtype=float)
+    centre = 0.5 * (vertices.max(axis=0) + vertices.min(axis=0))
+    return centre, float(np.linalg.norm(vertices - centre, axis=1).max())
+
+
+class _CloudPairs:
+    """The link × point-cloud pairs: each link geometry's distance to its nearest point of each cloud.
+
+    Culling: a k-d tree of each cloud (in its own frame) is asked, for all links at once, for the points within
+    R_g + K_prox + r of each link's bounding-sphere centre (R_g the bounding radius, r the points' radius): any point
+    closer than K_prox to the link is among them, so the critical points are exact. Their distances are then exact:
+    closed form for capsules and spheres, coal (a sphere of radius r against the geometry) otherwise. A pair with no
+    candidate is beyond K_prox; its logged distance is the lower bound |c − p| − R_g − r from the point p nearest the
+    centre c.
+    """
+
+    def __init__(self, gm: pin.GeometryModel, links: list[int], clouds: Sequence[tuple[int, Points]],
+                 Kprox: float) -> None:  # fmt: skip
+        from scipy.spatial import cKDTree
+
+        self.links = links
+        self.clouds = clouds
+        self.Kprox = Kprox
+        self.trees = [cKDTree(obstacle.points) for _, obstacle in clouds]
+        self.radii = [float(obstacle.radius) for _, obstacle in clouds]
+        self.shapes = [gm.geometryObjects[li].geometry for li in links]
+        spheres = [_bounding_sphere(shape) for shape in self.shapes]  # in each geometry's frame
+        self.centres = np.array([centre for centre, _ in spheres])
+        self.bounds = np.array([bound for _, bound in spheres])
+        self._ball = [coal.Sphere(r) for r in self.radii]
+        self._far = (np.zeros(3), np.zeros(3), np.zeros(3))
+        #: spacing of the axis samples of a capsule [m]: the candidates lie within (nearest gap + spacing/2)
+        self.spacing = 0.05
+
+    def compute(self, geometry_data: pin.GeometryData, poses: dict[int, ObstacleState]
+                ) -> tuple[list[float], list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:  # fmt: skip
+        """Distances [m] of every (cloud, link) pair, cloud-major, and their (p_link, p_point, n)."""
+        placements = [geometry_data.oMg[li] for li in self.links]
+        centres = np.array([M.act(c) for M, c in zip(placements, self.centres, strict=True)])
+        values: list[float] = []
+        points: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        for (j, _), tree, r in zip(self.clouds, self.trees, self.radii, strict=True):
+            pose = poses[j]
+            local = (centres - pose.position) @ pose.rotation  # the centres in the cloud's frame
+            gaps, _ = tree.query(local)  # one batched query: the point nearest each link's centre
+            lower = (gaps - self.bounds - r).tolist()
+            for g in range(len(self.links)):
+                if lower[g] >= self.Kprox:  # beyond K_prox: the lower bound is logged (it is no critical point)
+                    values.append(lower[g])
+                    points.append(self._far)
+                    continue
+                found = self._candidates(g, placements[g], tree, pose, r)
+                world = tree.data[found] @ pose.rotation.T + pose.position
+                value, point = self._nearest(g, placements[g], world, r, j)
+                values.append(value)
+                points.append(point)
+        return values, points
+
+    def _candidates(self, g: int, placement: pin.SE3, tree: Any, pose: ObstacleState, r: float) -> list[int]:
+        """Indices of the points that may be the nearest to link ``g``: for a capsule (or a sphere), those within
+        U + h/2 of samples of its axis at spacing h, U the smallest sample-to-point distance (any point of the axis
+        is within h/2 of a sample, so the nearest point is among them); for another shape, those within R_g + K_prox +
+        r of its bounding sphere's centre."""
+        shape = self.shapes[g]
+        if isinstance(shape, (coal.Capsule, coal.Sphere)):
+            half = float(shape.halfLength) if isinstance(shape, coal.Capsule) else 0.0
+            count = max(2, int(np.ceil(2.0 * half / self.spacing)) + 1) if half > 0.0 else 1
+            step = 2.0 * half / (count - 1) if count > 1 else 0.0
+            axis = np.zeros((count, 3))
+            axis[:, 2] = np.linspace(-half, half, count)
+            samples = (axis @ placement.rotation.T + placement.translation - pose.position) @ pose.rotation
+            gaps, nearest = tree.query(samples)
+            reach = float(gaps.min()) + 0.5 * step + 1e-9
+            close = gaps <= reach  # the other samples have no point within reach
+            hits = tree.query_ball_point(samples[close], reach, return_sorted=False)
+            return np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hits] + [nearest[close]])).tolist()
+        centre = (placement.act(self.centres[g]) - pose.position) @ pose.rotation
+        return list(tree.query_ball_point(centre, self.bounds[g] + self.Kprox + r))
+
+    def _nearest(self, g: int, placement: pin.SE3, world: np.ndarray, r: float,
+                 cloud: int) -> tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray]]:  # fmt: skip
+        shape = self.shapes[g]
+        if isinstance(shape, (coal.Capsule, coal.Sphere)):
+            half = float(shape.halfLength) if isinstance(shape, coal.Capsule) else 0.0
+            a = placement.act(np.array([0.0, 0.0, -half]))
+            b = placement.act(np.array([0.0, 0.0, half]))
+            ab = b - a
+            s = np.clip((world - a) @ ab / max(ab @ ab, 1e-300), 0.0, 1.0) if half > 0.0 else np.zeros(len(world))
+            closest = a + s[:, None] * ab
+            gap = np.linalg.norm(world - closest, axis=1)
+            k = int(np.argmin(gap))
+            n = (world[k] - closest[k]) / max(gap[k], 1e-12)  # from the link to the point
+            rad = float(shape.radius)
+            return float(gap[k] - rad - r), (closest[k] + rad * n, world[k] - r * n, n)
+        best: tuple[float, Any] = (np.inf, None)
+        request, result = coal.DistanceRequest(), coal.DistanceResult()
+        link = coal.Transform3s(placement.rotation, placement.translation)
+        ball = self._ball[[j for j, _ in self.clouds].index(cloud)]
+        for p in world:
+            result.clear()
+            d = coal.distance(shape, link, ball, coal.Transform3s(np.eye(3), p), request, result)
+            if d < best[0]:
+                best = (d, (result.getNearestPoint1().copy(), result.getNearestPoint2().copy(), result.normal.copy()))
+        return float(best[0]), best[1]
 
 
 # skew(p).ravel() = p @ _SKEW: the cross-product matrix of each point in one product

@@ -345,8 +345,83 @@ class Mesh(Obstacle):
         return [(loader.from_file(self.file), scale)]
 
 
+def load_points(path: str | Path, field: str) -> np.ndarray:
+    """A point cloud file as an (N, 3) array [m]: ``.npy`` (an N×3 array), ``.xyz`` (text, x y z per line; more
+    columns are ignored) or ``.ply`` (ASCII, its vertices' x y z). Raises ConfigError naming ``field`` when the file
+    is missing, unreadable, empty, not N×3 or not finite."""
+    file = Path(path)
+    if not file.is_file():
+        raise ConfigError(field, f"point file {str(file)!r} not found")
+    try:
+        if file.suffix.lower() == ".npy":
+            points = np.load(file, allow_pickle=False)
+        elif file.suffix.lower() == ".ply":
+            lines = file.read_text().splitlines()
+            if not lines or lines[0].strip() != "ply" or "format ascii" not in "\n".join(lines[:3]):
+                raise ValueError("not an ASCII PLY file")
+            count = next(int(line.split()[2]) for line in lines if line.startswith("element vertex"))
+            start = next(i for i, line in enumerate(lines) if line.strip() == "end_header") + 1
+            points = np.array([[float(v) for v in line.split()[:3]] for line in lines[start : start + count]])
+        elif file.suffix.lower() in (".xyz", ".txt"):
+            points = np.loadtxt(file, ndmin=2)[:, :3] if file.read_text().strip() else np.zeros((0, 3))
+        else:
+            raise ValueError(f"unknown format {file.suffix!r} (.npy, .xyz or .ply)")
+    except (ValueError, IndexError, StopIteration, OSError) as exc:
+        raise ConfigError(field, f"cannot read point file {str(file)!r}: {exc}") from None
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ConfigError(field, f"point file {str(file)!r} must hold an N×3 array, got shape {points.shape}")
+    if points.shape[0] == 0:
+        raise ConfigError(field, f"point file {str(file)!r} holds no point")
+    if not np.all(np.isfinite(points)):
+        raise ConfigError(field, f"point file {str(file)!r} holds NaN or infinite coordinates")
+    return points
+
+
+@dataclass(frozen=True)
+class Points(Obstacle):
+    """A sensed point cloud (a depth camera's): the points of ``file`` in the cloud's frame (placed by ``position``,
+    ``rpy`` and ``motion``), each a ball of ``radius`` [m]. Its distance to a link is that of the nearest point
+    (see :class:`~pinavoid.distance.Distances`)."""
+
+    file: str = ""
+    radius: float = 0.01
+    shape: ClassVar[str] = "points"
+    fields: ClassVar[dict[str, ShapeField]] = {
+        **Obstacle.fields,
+        "file": ShapeField("str", "", "point file (.npy N×3, .xyz or ASCII .ply), relative to the scenario file"),
+        "radius": ShapeField("number", "m", "radius of each point"),
+    }
+    required: ClassVar[tuple[str, ...]] = ("file",)
+    _cloud: list = field(default_factory=list, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._positive("radius", self.radius)
+        self._cloud.append(load_points(self.file, f"obstacle {self.name}.file"))
+
+    @property
+    def points(self) -> np.ndarray:
+        """The cloud in its own frame [m], shape (N, 3)."""
+        return self._cloud[0]
+
+    def geometry(self) -> coal.CollisionGeometry:
+        return coal.Sphere(float(self.radius))  # one point's ball (the cloud is handled point by point)
+
+    def local_points(self) -> np.ndarray:
+        return self.points
+
+    def viewer_parts(self) -> list[tuple[Any, np.ndarray]]:
+        import meshcat.geometry as g
+
+        cloud = g.PointCloud(self.points.T.astype(np.float32), np.full((3, len(self.points)), 0.75, np.float32),
+                             size=max(2.0 * float(self.radius), 0.005))  # fmt: skip
+        return [(cloud, np.eye(4))]
+
+
 #: obstacle shapes by scenario name
-SHAPES: dict[str, type[Obstacle]] = {cls.shape: cls for cls in (Sphere, Box, Cylinder, Capsule, Halfspace, Mesh)}
+SHAPES: dict[str, type[Obstacle]] = {
+    cls.shape: cls for cls in (Sphere, Box, Cylinder, Capsule, Halfspace, Mesh, Points)
+}
 
 
 def make_obstacle(values: dict[str, Any], base_dir: Path | None = None, where: str = "obstacles") -> Obstacle:

@@ -304,7 +304,10 @@ class SceneViewer:
             material = g.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=0.75 if bounded else 0.3, transparent=True)
             node = vis["obstacles"][obstacle.name]
             for i, (geometry, local) in enumerate(obstacle.viewer_parts()):
-                node[f"part{i}"].set_object(geometry, material)
+                if isinstance(geometry, g.Object):  # e.g. a point cloud: geometry and material in one
+                    node[f"part{i}"].set_object(geometry)
+                else:
+                    node[f"part{i}"].set_object(geometry, material)
                 node[f"part{i}"].set_transform(np.asarray(local, dtype=float))
             node.set_transform(obstacle.placement().homogeneous)
         path = self.sim.path

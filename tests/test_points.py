@@ -1,0 +1,99 @@
+"""Sensed point clouds: their files, exact nearest-point distances against brute force, a moving cloud, the closed
+loop, the viewer, and bad point files."""
+
+import numpy as np
+import pytest
+
+from pinavoid import build_simulation, load_scenario
+from pinavoid.cli import main
+from pinavoid.distance import Distances, Linear, Points, load_points
+from pinavoid.errors import ConfigError
+from pinavoid.scenarios.loader import BUILTIN_DIR
+from pinavoid.state import RobotState
+
+CLOUD = BUILTIN_DIR / "clouds" / "ball.npy"
+
+
+def segment_distances(a, b, points):
+    ab = b - a
+    s = np.clip((points - a) @ ab / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(points - (a + s[:, None] * ab), axis=1)
+
+
+def test_point_files_npy_xyz_ply(tmp_path):
+    points = np.random.default_rng(0).normal(size=(50, 3))
+    np.save(tmp_path / "c.npy", points)
+    np.savetxt(tmp_path / "c.xyz", np.hstack([points, np.ones((50, 1))]))  # extra columns are ignored
+    header = (
+        "ply\nformat ascii 1.0\nelement vertex 50\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    )
+    (tmp_path / "c.ply").write_text(header + "".join(f"{x} {y} {z}\n" for x, y, z in points))
+    for name in ("c.npy", "c.xyz", "c.ply"):
+        np.testing.assert_allclose(load_points(tmp_path / name, "f"), points, atol=1e-12)
+
+
+@pytest.mark.parametrize("moving", [False, True])
+def test_cloud_distances_are_exact_within_Kprox(robot, rng, moving):
+    """Each link's distance to the cloud, its nearest points and normal, against a brute force over every point."""
+    motion = Linear([0.3, -0.2, 0.0]) if moving else None
+    cloud = Points("cloud", position=(2.0, 1.5, 0.0), file=str(CLOUD), radius=0.01, motion=motion)
+    field = Distances(robot, [cloud], Kprox=0.6)
+    checked = 0
+    for _ in range(8):
+        q = rng.uniform(-1.2, 1.2, robot.nv)
+        q[0] = rng.uniform(0.4, 1.2)
+        state = RobotState(robot).update(q, np.zeros(robot.nv))
+        t = rng.uniform(0.0, 1.0)
+        prox = field.compute(state.data, t)
+        pose = cloud.state(t)
+        world = cloud.points @ pose.rotation.T + pose.position
+        for k, pair in enumerate(prox.pair_index.tolist()):
+            geom = field.geometry_model.geometryObjects[field._clouds.links[pair]]
+            M = field.geometry_data.oMg[field._clouds.links[pair]]
+            h, r = float(geom.geometry.halfLength), float(geom.geometry.radius)
+            a, b = M.act(np.array([0.0, 0.0, -h])), M.act(np.array([0.0, 0.0, h]))
+            expected = segment_distances(a, b, world).min() - r - 0.01
+            assert prox.point_distances[k] == pytest.approx(expected, abs=1e-12)
+            assert np.linalg.norm(prox.p_other[k] - prox.p_robot[k]) == pytest.approx(abs(expected), abs=1e-9)
+            if moving:
+                np.testing.assert_allclose(prox.other_velocities[k], [0.3, -0.2, 0.0], atol=1e-12)
+            checked += 1
+        far = prox.distances[np.setdiff1d(np.arange(field.n_pairs), prox.pair_index)]
+        assert np.all(far >= 0.6)  # beyond K_prox (a lower bound is logged)
+    assert checked > 10
+
+
+def test_a_point_cloud_is_avoided_like_the_ball_it_samples():
+    cloud, ball = (build_simulation(load_scenario(name)).run().metrics() for name in ("point-cloud", "paper-fig2"))
+    assert cloud["status"] == "ok" and cloud["min_clearance_m"] > 0.0 and cloud["contact_steps"] == 0
+    assert cloud["min_clearance_m"] == pytest.approx(ball["min_clearance_m"], abs=0.02)
+    assert build_simulation(load_scenario("point-cloud"), "none").run().metrics()["min_clearance_m"] < -0.2
+
+
+def test_the_viewer_draws_the_cloud():
+    from pinavoid.viz import SceneViewer
+
+    sim = build_simulation(load_scenario("point-cloud"))
+    html = SceneViewer(sim).viewer.static_html()
+    assert "pinavoid replay" in html and len(html) > 100_000
+
+
+BAD = [
+    ("missing", lambda d: None, "not found"),
+    ("empty", lambda d: (d / "cloud.xyz").write_text(""), "holds no point"),
+    ("not N x 3", lambda d: np.save(d / "cloud.npy", np.zeros((10, 2))), "must hold an N×3 array, got shape (10, 2)"),
+    ("NaN", lambda d: np.save(d / "cloud.npy", np.array([[0.0, 1.0, np.nan]])), "holds NaN or infinite coordinates"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("label, make, message", BAD, ids=[b[0] for b in BAD])
+def test_bad_point_files_exit_2_with_one_line(tmp_path, capsys, label, make, message):
+    name = "cloud.xyz" if label == "empty" else "cloud.npy"
+    make(tmp_path)
+    text = (BUILTIN_DIR / "point-cloud.toml").read_text().replace('file = "clouds/ball.npy"', f'file = "{name}"')
+    (tmp_path / "scene.toml").write_text(text.replace("duration = 9.0", "duration = 0.01"))
+    assert main(["run", str(tmp_path / "scene.toml"), "--quiet", "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pinavoid: error: obstacles[0].file: ") and message in err[0], err
+    with pytest.raises(ConfigError):
+        load_points(tmp_path / name, "obstacles[0].file")
