@@ -270,7 +270,7 @@ class Distances:
         pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)
         pin.computeDistances(self.geometry_model, self.geometry_data)
         if self._clouds is not None:
-            return self._compute_with_clouds(data, t, states, sensed)
+            return self._compute_with_clouds(self._clouds, data, t, states)
         results = self._results
         values = [res.min_distance for res in results]  # plain lists: cheaper than NumPy at these sizes
         d = np.array(values)
@@ -312,12 +312,10 @@ class Distances:
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
                          t)  # fmt: skip
 
-    def _compute_with_clouds(self, data: pin.Data, t: float, states: dict[int, ObstacleState],
-                             sensed: Sequence[ObstacleState] | None) -> Proximity:  # fmt: skip
+    def _compute_with_clouds(self, clouds: _CloudPairs, data: pin.Data, t: float,
+                             states: dict[int, ObstacleState]) -> Proximity:  # fmt: skip
         """:meth:`compute` for a scene with point clouds: the coal pairs, then each link × cloud pair's nearest
         point (:class:`_CloudPairs`), then the robot–robot pairs."""
-        clouds = self._clouds
-        assert clouds is not None
         results, n_coal = self._results, self._n_coal
         coal_values = [res.min_distance for res in results]
         poses = {j: states[j] if j in states else self.obstacles[j].state(t) for j, _ in clouds.clouds}
