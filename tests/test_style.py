@@ -18,9 +18,9 @@ def run(*args: str) -> subprocess.CompletedProcess:
                     reason="ruff is installed by the test extra")  # fmt: skip
 def test_ruff():
     ruff = shutil.which("ruff") or str(Path(sys.executable).parent / "ruff")
-    lint = run(ruff, "check", "src", "tests", "benchmarks")
+    lint = run(ruff, "check", "src", "tests", "benchmarks", "examples")
     assert lint.returncode == 0, lint.stdout + lint.stderr
-    fmt = run(ruff, "format", "--check", "src", "tests", "benchmarks")
+    fmt = run(ruff, "format", "--check", "src", "tests", "benchmarks", "examples")
     assert fmt.returncode == 0, fmt.stdout + fmt.stderr
 
 

@@ -358,7 +358,7 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
             raise ConfigError("sim.engine", f"'mujoco' needs the optional extra: pip install 'pinavoid[mujoco]' "
                               f"({exc})") from None  # fmt: skip
         plant: Plant = MujocoPlant(robot, friction, sim["integrator"], sim["substeps"], effort, world,
-                                   dt=control["dt"])  # type: ignore[assignment]  # fmt: skip
+                                   dt=control["dt"])  # fmt: skip
     else:
         plant = Plant(robot, friction, sim["integrator"], sim["substeps"], effort, world)
     J = task.update(state.update(q0, np.zeros(nv)), path(0.0)).J
