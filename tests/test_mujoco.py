@@ -183,3 +183,16 @@ def test_the_example_loop_keeps_clear(capsys):
     clearance = example.main(["--duration", "2.0"])
     assert 0.03 < clearance < 0.5
     assert "minimum clearance" in capsys.readouterr().out
+
+
+def test_both_engines_find_a_soft_null_space_pushed_away_with_less_impulse():
+    """pushed-away on MuJoCo: the same conclusion as pinavoid's own contact (tests/test_contact.py)."""
+    from pinavoid import build_simulation, load_scenario
+
+    scenario = load_scenario("pushed-away").with_overrides(sim={"engine": "mujoco"})
+    soft, stiff = (build_simulation(scenario.with_overrides(control={"Kn": kn})).run().metrics() for kn in (3.0, 300.0))
+    assert soft["status"] == stiff["status"] == "ok"
+    assert stiff["contact_impulse_Ns"] > 10 * soft["contact_impulse_Ns"]
+    assert soft["max_joint_displacement_rad"] > 2 * stiff["max_joint_displacement_rad"]
+    assert soft["max_tracking_error_m"] < stiff["max_tracking_error_m"]
+    assert max(soft["max_penetration_m"], stiff["max_penetration_m"]) < 5e-3
