@@ -160,3 +160,23 @@ def test_a_soft_null_space_is_pushed_away_with_less_force():
     assert soft["max_tracking_error_m"] < stiff["max_tracking_error_m"]
     assert 0.5 < soft["max_contact_force_N"] / stiff["max_contact_force_N"] <= 1.0
     assert max(soft["max_penetration_m"], stiff["max_penetration_m"]) < 5e-3
+
+
+def test_the_viewer_draws_the_plants_contact_forces():
+    from pinavoid import build_simulation, load_scenario
+    from pinavoid.viz import SceneViewer
+
+    sim = build_simulation(load_scenario("paper-fig2").with_overrides(sim={"contact": "compliant", "duration": 4.0}),
+                           "none")  # fmt: skip
+    result = sim.run()
+    viewer = SceneViewer(sim)
+    touching = int(np.argmax(result.contact_force.sum(axis=1)))
+
+    def arrows(k):
+        frame = viewer._frame(*viewer._instant(result.q[k], k * sim.dt, result.dq[k]))
+        return {p: T for p, T in frame.items() if p.endswith("/contact") and abs(np.linalg.det(T[:3, :3])) > 1e-12}
+
+    shown = arrows(touching)
+    pressed = np.flatnonzero(result.contact_force[touching] > 0.0)
+    assert len(shown) == len(pressed) > 0  # one arrow per pressing pair
+    assert not arrows(0)  # none before the arm touches

@@ -129,6 +129,8 @@ class PlantWorld:
     def _contact(self, distances: Distances, p: ContactParameters, data: pin.Data, dq: np.ndarray,
                  t: float) -> np.ndarray:  # fmt: skip
         prox = distances.compute(data, t)
+        #: the penetrating pairs of the last evaluation (points, normals), for a viewer
+        self.last_contacts = prox
         self.normal_forces[:] = 0.0
         self.penetration = max(0.0, -float(prox.distances.min())) if prox.distances.size else 0.0
         if prox.n_points == 0:

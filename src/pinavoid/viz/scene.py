@@ -49,6 +49,7 @@ NORMAL_COLOR = 0x2980B9
 SELF_POINT_COLOR = 0x17A589
 SELF_NORMAL_COLOR = 0x0B5345
 FORCE_COLOR = 0x8E44AD
+CONTACT_COLOR = 0xE67E22
 #: the desired orientation's x, y, z axes
 TRIAD_COLORS = (0xE74C3C, 0x2ECC71, 0x3498DB)
 
@@ -165,6 +166,13 @@ class SceneViewer:
         self.distances = _own_distances(sim.distances)
         # its own controller too: a term that remembers (the tactile skin) must not see the viewer's instants
         self.controller = copy.deepcopy(sim.controller)
+        # and its own contact model, to draw the plant's contact forces (the same pairs as the distances)
+        world = getattr(sim.plant, "world", None)
+        self._world = None
+        if world is not None and world.contact is not None:
+            from ..sim.contact import PlantWorld
+
+            self._world = PlantWorld(world.robot, sim.distances.obstacles, world.contact, sim.distances.self_pairs)
         self.pairs = self.distances.pairs
         self.kinds = np.asarray(self.distances.kinds)
         self._state = RobotState(robot)
@@ -329,6 +337,12 @@ class SceneViewer:
                                  ("force", {0: FORCE_COLOR, 1: FORCE_COLOR}))
         }  # fmt: skip
         sphere, shaft, force = g.Sphere(u), g.Cylinder(1.0, 0.4 * u), g.Cylinder(1.0, 0.65 * u)
+        if self._world is not None:  # the plant's contact force on each pair, an arrow at the contact point
+            touch = g.MeshLambertMaterial(color=CONTACT_COLOR)
+            for index in range(len(self.pairs)):
+                node = vis[self._node(index, "contact")]
+                node.set_object(force, touch)
+                node.set_transform(_HIDDEN)
         for index in range(len(self.pairs)):
             kind = int(self.kinds[index])
             for part in self._parts(index):
@@ -360,6 +374,13 @@ class SceneViewer:
             forces = self.controller.compute(t, state, proximity, target).forces
         except np.linalg.LinAlgError:  # a task frame no joint moves: no forces to show
             forces = np.zeros((proximity.n_points, 3))
+        self._contact_arrows: list[tuple[int, np.ndarray, np.ndarray]] = []
+        if self._world is not None:  # the plant's contact at this instant: (pair, point, force [N])
+            self._world.torque(state.q, state.dq, t)
+            touching = self._world.last_contacts
+            for k, pair in enumerate(touching.pair_index.tolist()):
+                f_n = self._world.normal_forces[pair]
+                self._contact_arrows.append((pair, touching.p_robot[k], -f_n * touching.normals[k]))
         return target, proximity, forces
 
     def _frame(self, target: Target, proximity: Proximity, forces: np.ndarray) -> dict[str, np.ndarray]:
@@ -393,6 +414,11 @@ class SceneViewer:
                 other = proximity.p_other[k]
                 transforms[self._node(index, "other")] = tf.translation_matrix(other)
                 transforms[self._node(index, "reaction")] = _arrow(other, -self.force_scale * f)
+        if self._world is not None:
+            for index in range(len(self.pairs)):
+                transforms[self._node(index, "contact")] = _HIDDEN
+            for index, point, push in getattr(self, "_contact_arrows", []):
+                transforms[self._node(index, "contact")] = _arrow(point, self.force_scale * push)
         return transforms
 
     def show(self, q: np.ndarray, t: float = 0.0, dq: np.ndarray | None = None) -> None:
