@@ -61,3 +61,16 @@ def test_the_controller_in_a_loop_of_ones_own_is_the_simulators():
     with pytest.raises(ConfigError, match="expected 1 obstacle states, got 2"):
         controller.step(0.0, sim.q0, np.zeros(10), [far, far])
     assert np.all(np.isfinite(tau))
+
+
+def test_obstacles_sensed_once_do_not_stay_where_they_were_sensed():
+    """A static obstacle given as sensed for one step is back where the scenario puts it on the next."""
+    scenario = load_scenario("contact-start")
+    sim = build_simulation(scenario)
+    controller = AvoidanceController.from_scenario(scenario)
+    zero = np.zeros(sim.state.nv)
+    before = controller.step(0.0, sim.q0, zero).copy()
+    controller.step(0.0, sim.q0, zero, [pin.SE3(np.eye(3), np.array([0.0, 50.0, 0.0]))])
+    assert not controller.last.terms["obstacle_forces"].value.any()
+    np.testing.assert_allclose(controller.step(0.0, sim.q0, zero), before, rtol=1e-12, atol=1e-12)
+    assert controller.last.terms["obstacle_forces"].value.any()

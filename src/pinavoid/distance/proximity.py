@@ -84,6 +84,7 @@ class Proximity(NamedTuple):
         other_velocities: velocity of each point on the second body that its obstacle's motion gives [m/s], world
             frame, shape (k, 3) (zero for static obstacles and robot–robot points, whose motion is in J_F).
         t: the time the distances are for [s].
+        pair_joints: the joint of every pair's (first) link, shape (n_pairs,).
     """
 
     distances: np.ndarray
@@ -102,6 +103,7 @@ class Proximity(NamedTuple):
     n_obstacle_points: int = -1
     other_velocities: np.ndarray | None = None
     t: float = 0.0
+    pair_joints: np.ndarray | None = None
 
     @property
     def n_points(self) -> int:
@@ -196,6 +198,7 @@ class Distances:
                 bodies.append((li, None))
                 pair_obstacles.append(j)
         self._obstacle_ids = obstacle_ids
+        self._displaced = False
         #: obstacles that move: (index in :attr:`obstacles`, geometry id)
         self._moving = [(j, oi) for j, (oi, o) in enumerate(zip(obstacle_ids, self.obstacles, strict=True))
                         if o.motion is not None and oi is not None]  # fmt: skip
@@ -218,6 +221,7 @@ class Distances:
         self._other_masks = np.array([zero if b is None else robot.support_mask(gm.geometryObjects[b].parentJoint)
                                       for _, b in bodies], dtype=float).reshape(len(pairs), nv)  # fmt: skip
         self._relative = self.kinds == SELF
+        self._pair_joints = np.array([gm.geometryObjects[a].parentJoint for a, _ in bodies], dtype=np.int64)
         self._pair_obstacle = np.array(pair_obstacles + [-1] * len(self_pairs), dtype=np.int64)
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
         self._no_velocity = np.zeros((0, 3))
@@ -264,6 +268,13 @@ class Distances:
                 state = states[j] = sensed[j]
                 if oi is not None:
                     self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
+        if sensed is not None:
+            self._displaced = True
+        elif self._displaced:  # obstacles placed as sensed go back to where the scenario puts them
+            for j, oi in enumerate(self._obstacle_ids):
+                if oi is not None:
+                    self.geometry_model.geometryObjects[oi].placement = self.obstacles[j].placement()
+            self._displaced = False
         for j, oi in self._moving if sensed is None else ():
             state = states[j] = self.obstacles[j].state(t)
             self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
@@ -289,9 +300,8 @@ class Distances:
             n_first = len(near_list)
             near_list += [n_obs + i for i, v in enumerate(second) if v < kself]
         if not near_list:
-            return Proximity(
-                d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0, self._no_velocity, t
-            )
+            return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0,
+                             self._no_velocity, t, self._pair_joints)  # fmt: skip
         near = np.array(near_list)
         picked = [results[i] for i in near_list]
         # one concatenation, laid out (3, k, 3) so each of the three blocks is contiguous
@@ -310,7 +320,7 @@ class Distances:
                     velocities[k] = moving.point_velocity(p_other[k])
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
-                         t)  # fmt: skip
+                         t, self._pair_joints)  # fmt: skip
 
     def _compute_with_clouds(self, clouds: _CloudPairs, data: pin.Data, t: float,
                              states: dict[int, ObstacleState]) -> Proximity:  # fmt: skip
@@ -328,9 +338,8 @@ class Distances:
         near_list = [i for i, v in enumerate(values) if v < self._kprox[i]]
         n_first = sum(1 for i in near_list if i < n_obs)
         if not near_list:
-            return Proximity(
-                d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0, self._no_velocity, t
-            )
+            return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0,
+                             self._no_velocity, t, self._pair_joints)  # fmt: skip
         near = np.array(near_list)
         p_robot, p_other, normal = (
             np.empty((len(near_list), 3)),
@@ -355,7 +364,7 @@ class Distances:
                 velocities[k] = state.point_velocity(p_other[k])
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
-                         t)  # fmt: skip
+                         t, self._pair_joints)  # fmt: skip
 
 
 def _bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:

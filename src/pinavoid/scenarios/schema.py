@@ -270,7 +270,7 @@ CONTROL = Table(
         "tactile_cap": Field(
             "number", default=1.0, exclusive_minimum=0.0, unit="m/s", doc="tactile: the largest avoidance speed"
         ),
-        "tactile_hold": Field(
+        "hold": Field(
             "number",
             default=0.3,
             minimum=0.0,

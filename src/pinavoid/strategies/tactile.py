@@ -3,9 +3,11 @@
 A critical point is "touched" while its signed distance is below the skin thickness ``skin`` [m]. The desired
 velocity of a touched point is ẋ_o = −v n (Eq. 5, as the velocity strategies), whose magnitude grows with the
 contact's duration at ``rate`` [m/s²] up to ``cap`` [m/s]; when the contact ends the reached speed is held for
-``hold`` [s], then decays exponentially with time constant ``decay`` [s] (:func:`tactile_speed`). The point keeps
-the normal it was last touched along. The term remembers each pair's contact over time (it is reset at the start of
-each run).
+``hold`` [s], then decays exponentially with time constant ``decay`` [s] (:func:`tactile_speed`). A new touch
+during the hold or the decay starts from the speed the point still has. The term remembers each touched point,
+fixed to its link, and the normal it was last touched along, so the held speed acts wherever the link goes (the
+pair may leave K_prox); it is reset at the start of each run. (For a robot–robot pair only the first link's point
+is moved.)
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..distance import OBSTACLE, SELF
+from ..distance import OBSTACLE, SELF, point_jacobians
 from ..terms import NullSpaceTerm, StepContext, Term, TermOutput
 from .base import Strategy
 from .velocity import generalized_inverse, mk_null_velocity
@@ -56,7 +58,8 @@ class TactileVelocity(NullSpaceTerm):
         self.reset()
 
     def reset(self) -> None:
-        #: per pair: (contact start [s], release time [s] or None, speed at release [m/s], last normal)
+        #: per pair: [contact start [s], release time [s] or None, speed at release [m/s], last normal (world),
+        #: joint of the touched link, the touched point in that joint's frame]
         self._memory: dict[int, list[Any]] = {}
 
     def speed(self, pair: int, t: float) -> float:
@@ -64,46 +67,53 @@ class TactileVelocity(NullSpaceTerm):
         memory = self._memory.get(pair)
         if memory is None:
             return 0.0
-        began, released, reached, _ = memory
+        began, released, reached = memory[0], memory[1], memory[2]
         if released is None:
             return tactile_speed(t - began, None, 0.0, self.rate, self.cap, self.hold, self.decay)
         return tactile_speed(0.0, t - released, reached, self.rate, self.cap, self.hold, self.decay)
 
     def compute(self, ctx: StepContext) -> TermOutput:
         points, _ = ctx.proximity.select(self.kind)
-        t, nv = ctx.t, ctx.state.nv
+        t, nv, data = ctx.t, ctx.state.nv, ctx.state.data
+        joints = ctx.proximity.pair_joints
         touched = set()
         for k, pair in enumerate(points.pair_index.tolist()):
             if points.point_distances[k] < self.skin:
                 touched.add(pair)
+                joint = int(joints[pair]) if joints is not None else 0
+                local = data.oMi[joint].actInv(points.p_robot[k])  # the touched point, fixed to its link
                 memory = self._memory.get(pair)
-                if memory is None or memory[1] is not None:  # a new contact (or a new one after a release)
-                    self._memory[pair] = [t, None, 0.0, points.normals[k].copy()]
+                if memory is None or memory[1] is not None:  # a new touch: from the speed it still has
+                    began = t - self.speed(pair, t) / self.rate
+                    self._memory[pair] = [began, None, 0.0, points.normals[k].copy(), joint, local]
                 else:
-                    memory[3] = points.normals[k].copy()
+                    memory[3], memory[4], memory[5] = points.normals[k].copy(), joint, local
         for pair, memory in list(self._memory.items()):
             if pair not in touched and memory[1] is None:  # released now: keep the speed reached
                 memory[2] = tactile_speed(t - memory[0], None, 0.0, self.rate, self.cap, self.hold, self.decay)
                 memory[1] = t
         phi = np.zeros(nv)
-        largest = 0.0
         active = []
-        for k, pair in enumerate(points.pair_index.tolist()):
+        for pair, memory in list(self._memory.items()):
             v = self.speed(pair, t)
-            if v > 0.0:
-                active.append((k, pair, v))
-            elif pair in self._memory and self._memory[pair][1] is not None:
-                del self._memory[pair]  # decayed away
+            if v > 1e-9:
+                active.append((pair, v, memory))
+            elif memory[1] is not None:
+                del self._memory[pair]  # released and decayed away
         if not active:
             return TermOutput(phi, diagnostics={"max_avoid_speed": 0.0})
         J_inv = generalized_inverse(ctx.task.J, ctx.state.H_inv, self.inverse)
         N = np.eye(nv) - J_inv @ ctx.task.J
-        for k, pair, v in active:
-            xo_dot = -v * self._memory[pair][3]
-            phi_k, _ = mk_null_velocity(points.jacobians[k], N, J_inv, ctx.target.dx, xo_dot, self.damping)
+        J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)
+        robot = ctx.state.robot
+        for _pair, v, memory in active:
+            # J_F at the remembered point, fixed to its link (the pair may have left K_prox since the touch)
+            point = data.oMi[memory[4]].act(memory[5])
+            mask = robot.support_mask(memory[4]).astype(float)
+            J_F = point_jacobians(J_world, point[None], mask[None])[0]
+            phi_k, _ = mk_null_velocity(J_F, N, J_inv, ctx.target.dx, -v * memory[3], self.damping)
             phi += phi_k
-            largest = max(largest, v)
-        return TermOutput(phi, diagnostics={"max_avoid_speed": largest})
+        return TermOutput(phi, diagnostics={"max_avoid_speed": max(v for _, v, _ in active)})
 
 
 class TactileStrategy(Strategy):
@@ -113,6 +123,6 @@ class TactileStrategy(Strategy):
     doc = "tactile skin: ẋ_o of Eq. 5 growing with the contact's duration, held after it (section 3.1, ref. [12])"
 
     def terms(self, control: Mapping[str, Any], kinds: Sequence[int]) -> list[Term]:
-        options = (control["skin"], control["tactile_rate"], control["tactile_cap"], control["tactile_hold"],
+        options = (control["skin"], control["tactile_rate"], control["tactile_cap"], control["hold"],
                    control["tactile_decay"], control["damping"], control["inverse"])  # fmt: skip
         return [TactileVelocity(*options, kind=kind) for kind in (OBSTACLE, SELF) if kind in kinds]
