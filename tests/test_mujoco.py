@@ -196,3 +196,11 @@ def test_both_engines_find_a_soft_null_space_pushed_away_with_less_impulse():
     assert soft["max_joint_displacement_rad"] > 2 * stiff["max_joint_displacement_rad"]
     assert soft["max_tracking_error_m"] < stiff["max_tracking_error_m"]
     assert max(soft["max_penetration_m"], stiff["max_penetration_m"]) < 5e-3
+
+
+def test_a_point_cloud_is_refused_with_the_shapes_mujoco_takes():
+    from pinavoid.errors import ConfigError
+
+    scenario = load_scenario("point-cloud").with_overrides(sim={"engine": "mujoco", "contact": "compliant"})
+    with pytest.raises(ConfigError, match=r"obstacles\[0\]\.shape.*no point cloud.*allowed with MuJoCo: sphere"):
+        build_simulation(scenario)

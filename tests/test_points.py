@@ -30,6 +30,14 @@ def test_point_files_npy_xyz_ply(tmp_path):
     (tmp_path / "c.ply").write_text(header + "".join(f"{x} {y} {z}\n" for x, y, z in points))
     for name in ("c.npy", "c.xyz", "c.ply"):
         np.testing.assert_allclose(load_points(tmp_path / name, "f"), points, atol=1e-12)
+    # a PLY whose header and body disagree, or whose vertices do not begin with x y z, is refused, not truncated
+    (tmp_path / "short.ply").write_text(header + "".join(f"{x} {y} {z}\n" for x, y, z in points[:40]))
+    (tmp_path / "order.ply").write_text(header.replace("float x\nproperty float y", "float y\nproperty float x")
+                                        + "".join(f"{x} {y} {z}\n" for x, y, z in points))  # fmt: skip
+    with pytest.raises(ConfigError, match=r"f: .*announces 50 vertices .* holds 40 lines"):
+        load_points(tmp_path / "short.ply", "f")
+    with pytest.raises(ConfigError, match=r"f: .*must begin with x y z, got y x z"):
+        load_points(tmp_path / "order.ply", "f")
 
 
 @pytest.mark.parametrize("moving", [False, True])

@@ -74,3 +74,18 @@ def test_obstacles_sensed_once_do_not_stay_where_they_were_sensed():
     assert not controller.last.terms["obstacle_forces"].value.any()
     np.testing.assert_allclose(controller.step(0.0, sim.q0, zero), before, rtol=1e-12, atol=1e-12)
     assert controller.last.terms["obstacle_forces"].value.any()
+
+
+def test_a_reset_controller_starts_again():
+    """The tactile skin remembers its touches; after reset() the same inputs give the first run's torques."""
+    scenario = load_scenario("contact-start")
+    sim = build_simulation(scenario, "tactile")
+    controller = AvoidanceController.from_scenario(scenario, "tactile")
+    q, dq = sim.q0.copy(), np.zeros(sim.state.nv)
+    first = [controller.step(k * sim.dt, q, dq).copy() for k in range(50)]
+    assert not np.allclose(first[0], first[-1])  # the speed grew with the touch
+    assert controller.step(50 * sim.dt, q, dq) is not None and controller.last is not None
+    controller.reset()
+    assert controller.last is None
+    again = [controller.step(k * sim.dt, q, dq).copy() for k in range(50)]
+    np.testing.assert_allclose(again, first, rtol=1e-12, atol=1e-12)

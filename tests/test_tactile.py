@@ -42,3 +42,11 @@ def test_a_touched_arm_gets_out_and_stays_out():
     near = build_simulation(scenario_from_dict(document), "tactile").run()
     assert near.metrics()["proximity_steps"] > 0 and np.all(near.max_avoid_speed == 0.0)
     assert np.all(near.arrays["phi_dot_tactile"] == 0.0)
+
+
+def test_a_skin_thicker_than_kprox_is_refused():
+    from pinavoid.errors import ConfigError
+
+    scenario = load_scenario("contact-start").with_overrides(control={"skin": 0.5, "Kprox": 0.2})
+    with pytest.raises(ConfigError, match=r"control\.skin: must be below control\.Kprox \(0\.2 m\)"):
+        build_simulation(scenario, "tactile")

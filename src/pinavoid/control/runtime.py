@@ -63,6 +63,13 @@ class AvoidanceController:
         own = Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs, d.Kprox_self)
         return cls(sim.controller, own)
 
+    def reset(self) -> None:
+        """Start again: forget what the terms remember over time (the tactile skin's touches) and the distance
+        queries' warm starts, as a new run of the simulator does."""
+        self.controller.reset()
+        self.distances.reset()
+        self.last = None
+
     def step(self, t: float, q: np.ndarray, dq: np.ndarray,
              obstacles: Sequence[ObstacleState | pin.SE3 | np.ndarray] | None = None) -> np.ndarray:  # fmt: skip
         """Joint torques τ [N m], shape (nv,), at time ``t`` [s] for the measured (q [rad], q̇ [rad/s]).

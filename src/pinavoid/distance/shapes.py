@@ -359,9 +359,23 @@ def load_points(path: str | Path, field: str) -> np.ndarray:
             lines = file.read_text().splitlines()
             if not lines or lines[0].strip() != "ply" or "format ascii" not in "\n".join(lines[:3]):
                 raise ValueError("not an ASCII PLY file")
-            count = next(int(line.split()[2]) for line in lines if line.startswith("element vertex"))
             start = next(i for i, line in enumerate(lines) if line.strip() == "end_header") + 1
-            points = np.array([[float(v) for v in line.split()[:3]] for line in lines[start : start + count]])
+            header = [line.split() for line in lines[: start - 1]]
+            first = next(i for i, words in enumerate(header) if words[:2] == ["element", "vertex"])
+            if any(words[0] == "element" for words in header[:first]):
+                raise ValueError("the vertices must be the first element")
+            count = int(header[first][2])
+            names = []
+            for words in header[first + 1 :]:
+                if words[0] != "property":
+                    break
+                names.append(words[-1])
+            if names[:3] != ["x", "y", "z"]:
+                raise ValueError(f"the vertex properties must begin with x y z, got {' '.join(names) or 'none'}")
+            rows = [line.split() for line in lines[start : start + count]]
+            if len(rows) != count or any(len(row) < 3 for row in rows):
+                raise ValueError(f"the header announces {count} vertices of x y z, the file holds {len(rows)} lines")
+            points = np.array([[float(v) for v in row[:3]] for row in rows]).reshape(-1, 3)
         elif file.suffix.lower() in (".xyz", ".txt"):
             points = np.loadtxt(file, ndmin=2)[:, :3] if file.read_text().strip() else np.zeros((0, 3))
         else:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..distance import Distances, Obstacle
+from ..distance import Distances, Obstacle, Proximity
 from ..model import Robot
 
 #: contact models of the plant (``sim.contact``)
@@ -90,6 +90,8 @@ class PlantWorld:
         #: normal force [N] of every pair and the deepest penetration [m] at the last evaluation
         self.normal_forces = np.zeros(n_pairs)
         self.penetration = 0.0
+        #: the penetrating pairs of the last evaluation (points, normals), for a viewer; None before it
+        self.last_contacts: Proximity | None = None
 
     @property
     def active(self) -> bool:
@@ -129,7 +131,6 @@ class PlantWorld:
     def _contact(self, distances: Distances, p: ContactParameters, data: pin.Data, dq: np.ndarray,
                  t: float) -> np.ndarray:  # fmt: skip
         prox = distances.compute(data, t)
-        #: the penetrating pairs of the last evaluation (points, normals), for a viewer
         self.last_contacts = prox
         self.normal_forces[:] = 0.0
         self.penetration = max(0.0, -float(prox.distances.min())) if prox.distances.size else 0.0

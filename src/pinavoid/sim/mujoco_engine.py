@@ -54,7 +54,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from ..distance import Halfspace, Obstacle
+from ..distance import Halfspace, Obstacle, Points
 from ..errors import ConfigError, RobotModelError
 from ..model import Robot
 from ..model.geometry import mesh_vertices
@@ -238,6 +238,10 @@ def scene_mjcf(
         if obstacle.name in taken:
             raise ConfigError(f"obstacles[{i}].name", f"{obstacle.name!r} is also a link or a link geometry of "
                               f"{robot.name}: MuJoCo needs distinct names")  # fmt: skip
+        if isinstance(obstacle, Points):  # one contact pair per point and link: not what MuJoCo is for here
+            raise ConfigError(f"obstacles[{i}].shape", f"{obstacle.name}: sim.engine = 'mujoco' takes no point "
+                              "cloud ('points'); allowed with MuJoCo: sphere, box, cylinder, capsule, mesh, "
+                              "halfspace (or use sim.engine = 'pinocchio')")  # fmt: skip
         if obstacle.motion is None:
             _obstacle_geom(world, obstacle, obstacle.placement(), assets)
         else:

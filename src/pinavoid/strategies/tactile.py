@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..distance import OBSTACLE, SELF, point_jacobians
+from ..errors import ConfigError
 from ..terms import NullSpaceTerm, StepContext, Term, TermOutput
 from .base import Strategy
 from .velocity import generalized_inverse, mk_null_velocity
@@ -123,6 +124,10 @@ class TactileStrategy(Strategy):
     doc = "tactile skin: ẋ_o of Eq. 5 growing with the contact's duration, held after it (section 3.1, ref. [12])"
 
     def terms(self, control: Mapping[str, Any], kinds: Sequence[int]) -> list[Term]:
+        for kind, field in ((OBSTACLE, "Kprox"), (SELF, "Kprox_self")):
+            if kind in kinds and not control["skin"] < control[field]:
+                raise ConfigError("control.skin", f"must be below control.{field} ({control[field]:g} m), the "
+                                  f"distance its points are found within, got {control['skin']:g} m")  # fmt: skip
         options = (control["skin"], control["tactile_rate"], control["tactile_cap"], control["hold"],
                    control["tactile_decay"], control["damping"], control["inverse"])  # fmt: skip
         return [TactileVelocity(*options, kind=kind) for kind in (OBSTACLE, SELF) if kind in kinds]

@@ -378,9 +378,10 @@ class SceneViewer:
         if self._world is not None:  # the plant's contact at this instant: (pair, point, force [N])
             self._world.torque(state.q, state.dq, t)
             touching = self._world.last_contacts
-            for k, pair in enumerate(touching.pair_index.tolist()):
-                f_n = self._world.normal_forces[pair]
-                self._contact_arrows.append((pair, touching.p_robot[k], -f_n * touching.normals[k]))
+            if touching is not None:  # None: the plant feels pushes only, no contact
+                for k, pair in enumerate(touching.pair_index.tolist()):
+                    f_n = self._world.normal_forces[pair]
+                    self._contact_arrows.append((pair, touching.p_robot[k], -f_n * touching.normals[k]))
         return target, proximity, forces
 
     def _frame(self, target: Target, proximity: Proximity, forces: np.ndarray) -> dict[str, np.ndarray]:
