@@ -12,6 +12,7 @@ from conftest import context
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
 from pinavoid.cli import main
 from pinavoid.distance import Circle, Distances, Linear, Sphere, Waypoints
+from pinavoid.errors import ConfigError
 from pinavoid.scenarios.loader import BUILTIN_DIR
 from pinavoid.state import RobotState
 from pinavoid.strategies import ArtificialForces
@@ -47,9 +48,11 @@ def test_circle_and_waypoints_go_where_they_say():
     circle = Circle([1.0, 0.0, 0.0], [0.0, 0.0, 1.0], np.pi, origin=origin)
     half = circle.state(1.0, origin, np.eye(3)).position  # half a turn about (1, 0) in the x-y plane
     np.testing.assert_allclose(half, [0.0, -0.5, 0.0], atol=1e-12)
-    path = Waypoints([[5.0, 5.0, 5.0], [6.0, 5.0, 5.0], [6.0, 7.0, 5.0]], [0.0, 1.0, 3.0], origin=origin)
-    np.testing.assert_allclose(path.state(1.0, origin, np.eye(3)).position, origin + [1.0, 0.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(path.state(3.0, origin, np.eye(3)).position, origin + [1.0, 2.0, 0.0], atol=1e-12)
+    path = Waypoints([[2.0, 0.5, 0.0], [3.0, 0.5, 0.0], [3.0, 2.5, 0.0]], [0.0, 1.0, 3.0], origin=origin)
+    np.testing.assert_allclose(path.state(1.0, origin, np.eye(3)).position, [3.0, 0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(path.state(3.0, origin, np.eye(3)).position, [3.0, 2.5, 0.0], atol=1e-12)
+    with pytest.raises(ConfigError, match=r"motion\.points: the first point is where the obstacle starts"):
+        Waypoints([[5.0, 5.0, 5.0], [6.0, 5.0, 5.0]], [0.0, 1.0], origin=origin)  # not where the obstacle is
 
 
 def test_distances_follow_the_obstacle_and_give_its_point_velocity(robot):

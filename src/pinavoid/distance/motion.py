@@ -103,7 +103,8 @@ class Circle(Motion):
 
 
 class Waypoints(Motion):
-    """The centre through ``points`` at ``times`` (relative to ``start``) on a clamped cubic spline."""
+    """The centre through ``points`` [m] (world frame, the first the obstacle's position ``origin``) at ``times`` [s]
+    (from ``start``) on a clamped cubic spline."""
 
     kind = "waypoints"
 
@@ -118,6 +119,9 @@ class Waypoints(Motion):
         if times[0] != 0.0 or not np.all(np.diff(times) > 0.0):
             raise ConfigError("motion.times", f"must start at 0 and increase [s], got {times.tolist()}")
         self.origin = np.asarray(origin, dtype=float)
+        if not np.allclose(points[0], self.origin, rtol=0.0, atol=1e-9):
+            raise ConfigError("motion.points", f"the first point is where the obstacle starts: its position "
+                              f"{self.origin.tolist()}, got {points[0].tolist()}")  # fmt: skip
         self.end = float(times[-1])
         self._spline = CubicSpline(times, points - points[0], bc_type="clamped", axis=0)
 
@@ -137,7 +141,7 @@ MOTION_FIELDS: dict[str, tuple[str, str, str]] = {
     "center": ("vector", "m", "circle: a point of the axis"),
     "axis": ("vector", "-", "circle: direction of the axis (right-handed)"),
     "angular_speed": ("number", "rad/s", "circle: speed about the axis"),
-    "points": ("matrix", "m", "waypoints: the centre's points, the first where it starts"),
+    "points": ("matrix", "m", "waypoints: the centre's points (world), the first its position"),
     "times": ("vector", "s", "waypoints: a time per point, from 0, increasing"),
     "start": ("number", "s", "time the motion starts"),
     "stop": ("number", "s", "time the motion stops (the obstacle then holds its pose)"),

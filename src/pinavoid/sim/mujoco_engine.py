@@ -14,7 +14,9 @@ The world: the robot's collision geometries become geoms of their bodies (capsul
 ellipsoids; convex hulls and meshes as mesh geoms of their vertices, whose convex hull MuJoCo collides), the
 obstacles geoms of the world (a half-space a plane with its normal and offset), the moving ones mocap bodies set to
 their pose at the start of every substep (held over the substep, where pinavoid's contact moves them at every
-stage).
+stage). A mocap body has no velocity in MuJoCo's contact (its damping sees the link's speed alone; pinavoid's uses
+the relative speed), so against a moving obstacle the two engines differ by the damping of its approach. Point
+clouds (``shape = "points"``) are refused: one contact pair per point and link.
 
 Contact (``sim.contact = "compliant"``): MuJoCo resolves it (soft constraints, Newton solver, elliptic friction cones)
 on exactly pinavoid's pairs (explicit ``<pair>`` elements: link–obstacle and the self-collision pairs; every geom

@@ -2,7 +2,8 @@
 obstacle, turned into a null-space velocity φ̇ (Eq. 5 or Eq. 7), summed over the points (Eq. 14) and tracked by the
 null-space controller of Eq. 13; at the kinematic level the same φ̇ enters q̇ = J#ẋ_e + N φ̇ (Eq. 3, 6, 8).
 Robot–robot critical points are treated alike, with their relative Jacobian J_F = J(p₁) − J(p₂). A moving
-obstacle's approach speed along n is added to ẋ_o (``control.obstacle_velocity``).
+obstacle's approach speed along n is added to ẋ_o (``control.obstacle_velocity``; φ̇, and so this speed too, is
+scaled by α_h below).
 
 Desired critical-point velocity (after Maciejewski & Klein, the paper's ref. [7]): with the signed distance d and
 the unit normal n from the link to the obstacle, and s(d) = clip((K_prox − d)/K_prox, 0, 1),
@@ -117,8 +118,8 @@ class AvoidanceVelocity(NullSpaceTerm):
         speed, alpha = avoidance_speed(points.point_distances, points.kprox, self.v_max)
         xo_dot = -speed[:, None] * points.normals
         if self.obstacle_velocity and points.other_velocities is not None and k:
-            # a moving obstacle's approach speed along n (as NEO's velocity damper adds n̂ᵀv_obs): the point moves
-            # away at least as fast as the obstacle comes
+            # a moving obstacle's approach speed along n (as NEO's velocity damper adds n̂ᵀv_obs), scaled with the
+            # rest of φ̇ by α_h: in full only at contact (α_h = 0.5 at half K_prox, 0 at K_prox)
             approach = np.minimum(np.einsum("ki,ki->k", points.normals, points.other_velocities), 0.0)
             xo_dot = xo_dot + approach[:, None] * points.normals
         phi = np.zeros((k, nv))
