@@ -390,7 +390,8 @@ class _CloudPairs:
     closer than K_prox to the link is among them, so the critical points are exact. Their distances are then exact:
     closed form for capsules and spheres, coal (a sphere of radius r against the geometry) otherwise. A pair with no
     candidate is beyond K_prox; its logged distance is the lower bound |c − p| − R_g − r from the point p nearest the
-    centre c.
+    centre c (so a clearance beyond K_prox, when the cloud is the nearest obstacle, is a lower bound too: the exact
+    distances are those below K_prox).
     """
 
     def __init__(self, gm: pin.GeometryModel, links: list[int], clouds: Sequence[tuple[int, Points]],
