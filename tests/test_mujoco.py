@@ -204,3 +204,24 @@ def test_a_point_cloud_is_refused_with_the_shapes_mujoco_takes():
     scenario = load_scenario("point-cloud").with_overrides(sim={"engine": "mujoco", "contact": "compliant"})
     with pytest.raises(ConfigError, match=r"obstacles\[0\]\.shape.*no point cloud.*allowed with MuJoCo: sphere"):
         build_simulation(scenario)
+
+
+def test_the_mujoco_engines_run_is_a_loop_of_avoidance_controller_steps():
+    """Simulation with sim.engine = "mujoco" is what a user's loop of AvoidanceController.step around MuJoCo gives,
+    step by step, through a contact (pushed-away: the pole pushes link 6 from 0.2 s)."""
+    from pinavoid import build_simulation, load_scenario
+    from pinavoid.control import AvoidanceController
+
+    scenario = load_scenario("pushed-away").with_overrides(sim={"engine": "mujoco"})
+    sim = build_simulation(scenario)
+    sim.steps = 600
+    reference = sim.run()
+    assert reference.metrics()["max_contact_force_N"] > 0.0
+    controller = AvoidanceController.from_scenario(scenario)
+    q, dq = sim.q0.copy(), np.zeros(sim.state.nv)
+    for k in range(600):
+        t = k * sim.dt
+        np.testing.assert_allclose(q, reference.q[k], rtol=0.0, atol=1e-9)
+        tau = controller.step(t, q, dq)
+        np.testing.assert_allclose(tau, reference.tau[k], rtol=1e-9, atol=1e-6)
+        q, dq = sim.plant.step(q, dq, tau, sim.dt, t)
