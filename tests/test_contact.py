@@ -180,3 +180,37 @@ def test_the_viewer_draws_the_plants_contact_forces():
     pressed = np.flatnonzero(result.contact_force[touching] > 0.0)
     assert len(shown) == len(pressed) > 0  # one arrow per pressing pair
     assert not arrows(0)  # none before the arm touches
+
+    def glowing(k):  # the touched links' highlights: shown at the link's collision placement
+        frame = viewer._frame(*viewer._instant(result.q[k], k * sim.dt, result.dq[k]))
+        return {p: T for p, T in frame.items() if p.startswith("touched/") and abs(np.linalg.det(T[:3, :3])) > 1e-12}
+
+    links = {sim.distances.pairs[i][0] for i in pressed}
+    lit = glowing(touching)
+    assert set(lit) == {f"touched/{name}" for name in links}
+    for name in links:
+        gid = sim.state.robot.collision_model.getGeometryId(name)
+        np.testing.assert_allclose(lit[f"touched/{name}"], viewer._collision_data.oMg[gid].homogeneous, atol=1e-12)
+    movable = [o for o in sim.state.robot.collision_model.geometryObjects if o.parentJoint != 0]
+    assert not glowing(0) and len(viewer._touched_nodes) == len(movable) == 10  # every link of the 10-R arm
+
+
+def test_a_touched_links_highlight_wraps_its_shape():
+    """The highlight is the hull of the link's collision shape grown by the margin, whatever the shape."""
+    import coal
+
+    from pinavoid.viz.scene import _hull_mesh
+
+    margin = 0.01
+    shapes = [
+        (coal.Capsule(0.05, 0.4), [0.06, 0.06, 0.26]),
+        (coal.Sphere(0.1), [0.11, 0.11, 0.11]),
+        (coal.Cylinder(0.05, 0.4), [0.06, 0.06, 0.21]),
+        (coal.Box(0.2, 0.4, 0.6), [0.11, 0.21, 0.31]),
+    ]
+    for shape, extent in shapes:
+        mesh = _hull_mesh(shape, margin)
+        vertices = np.asarray(mesh.vertices, dtype=float)
+        np.testing.assert_allclose(np.abs(vertices).max(axis=0), extent, rtol=0.02)
+        assert np.asarray(mesh.faces).shape[1] == 3 and np.asarray(mesh.faces).max() < len(vertices)
+    assert _hull_mesh(coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0), margin) is None  # unbounded: not drawn

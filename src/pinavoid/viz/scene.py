@@ -113,6 +113,48 @@ def grid_cell(radius: float) -> float:
     return max(c * power for c in (1.0, 2.0, 5.0) if c * power <= target * (1 + 1e-9))
 
 
+def _hull_mesh(geometry: Any, margin: float) -> g.TriangularMeshGeometry | None:
+    """The convex hull of a coal shape grown by ``margin`` [m], as a meshcat mesh in the shape's frame (a capsule,
+    sphere, cylinder or box sampled, a mesh or convex polytope from its vertices); None for another shape."""
+    import coal
+    from scipy.spatial import ConvexHull, QhullError
+
+    from ..model.geometry import mesh_vertices
+
+    k = np.arange(48) + 0.5  # a Fibonacci sphere of unit directions
+    z = 1.0 - 2.0 * k / 48.0
+    ring = np.sqrt(1.0 - z**2)
+    dirs = np.column_stack(
+        [ring * np.cos(np.pi * (1.0 + 5.0**0.5) * k), ring * np.sin(np.pi * (1.0 + 5.0**0.5) * k), z]
+    )
+    dirs = np.vstack([dirs, np.eye(3), -np.eye(3)])  # and the poles: the extents are the shape's
+    circle = np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 24, endpoint=False)),
+                              np.sin(np.linspace(0, 2 * np.pi, 24, endpoint=False)), np.zeros(24)])  # fmt: skip
+    if isinstance(geometry, coal.Capsule):
+        r, h = float(geometry.radius) + margin, float(geometry.halfLength)
+        points = np.vstack([r * dirs + [0.0, 0.0, h], r * dirs - [0.0, 0.0, h]])
+    elif isinstance(geometry, coal.Sphere):
+        points = (float(geometry.radius) + margin) * dirs
+    elif isinstance(geometry, coal.Cylinder):
+        r, h = float(geometry.radius) + margin, float(geometry.halfLength) + margin
+        points = np.vstack([r * circle + [0.0, 0.0, h], r * circle - [0.0, 0.0, h]])
+    elif isinstance(geometry, coal.Box):
+        half = np.asarray(geometry.halfSide, dtype=float) + margin
+        points = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    elif isinstance(geometry, (coal.BVHModelBase, coal.ConvexBase)):
+        vertices = mesh_vertices(geometry)
+        centre = vertices.mean(axis=0)
+        spread = np.linalg.norm(vertices - centre, axis=1).max()
+        points = centre + (vertices - centre) * (1.0 + margin / max(spread, 1e-9))
+    else:
+        return None
+    try:
+        hull = ConvexHull(points)
+    except QhullError:  # flat or degenerate: nothing to draw
+        return None
+    return g.TriangularMeshGeometry(points, hull.simplices)
+
+
 def _scaled(transform: np.ndarray, scale: np.ndarray) -> np.ndarray:
     """``transform`` with its rotation columns scaled by ``scale`` (a mesh's ``meshScale``), as Pinocchio does."""
     if np.all(scale == 1.0):
@@ -337,6 +379,17 @@ class SceneViewer:
                                  ("force", {0: FORCE_COLOR, 1: FORCE_COLOR}))
         }  # fmt: skip
         sphere, shaft, force = g.Sphere(u), g.Cylinder(1.0, 0.4 * u), g.Cylinder(1.0, 0.65 * u)
+        vis["touched"].delete()
+        self._touched_nodes: dict[int, str] = {}
+        if self._world is not None:  # a touched link glows: its collision shape's hull, grown by a marker's size
+            glow = g.MeshLambertMaterial(color=CONTACT_COLOR, opacity=0.45, transparent=True)
+            objects = self.robot.collision_model.geometryObjects
+            for gid in sorted(self._pair_geometries(range(len(self.pairs)))):
+                mesh = _hull_mesh(objects[gid].geometry, 0.3 * u)
+                if mesh is not None:
+                    self._touched_nodes[gid] = f"touched/{objects[gid].name}"
+                    vis[self._touched_nodes[gid]].set_object(mesh, glow)
+                    vis[self._touched_nodes[gid]].set_transform(_HIDDEN)
         if self._world is not None:  # the plant's contact force on each pair, an arrow at the contact point
             touch = g.MeshLambertMaterial(color=CONTACT_COLOR)
             for index in range(len(self.pairs)):
@@ -418,9 +471,26 @@ class SceneViewer:
         if self._world is not None:
             for index in range(len(self.pairs)):
                 transforms[self._node(index, "contact")] = _HIDDEN
-            for index, point, push in getattr(self, "_contact_arrows", []):
+            arrows = getattr(self, "_contact_arrows", [])
+            for index, point, push in arrows:
                 transforms[self._node(index, "contact")] = _arrow(point, self.force_scale * push)
+            touched = self._pair_geometries(index for index, _, _ in arrows)
+            for gid, node in getattr(self, "_touched_nodes", {}).items():
+                placement = self._collision_data.oMg[gid].homogeneous
+                transforms[node] = placement if gid in touched else _HIDDEN
         return transforms
+
+    def _pair_geometries(self, indices: Any) -> set[int]:
+        """The robot collision geometries (ids) of the pairs ``indices``: the link of a robot–obstacle pair, both
+        links of a robot–robot pair."""
+        model = self.robot.collision_model
+        out = set()
+        for index in indices:
+            first, second = self.pairs[index]
+            out.add(model.getGeometryId(first))
+            if self.kinds[index] == SELF:
+                out.add(model.getGeometryId(second))
+        return out
 
     def show(self, q: np.ndarray, t: float = 0.0, dq: np.ndarray | None = None) -> None:
         """Draw the scene at configuration ``q`` [rad] and time ``t`` [s] (critical points and forces recomputed, at
