@@ -2,6 +2,7 @@
 loop, the viewer, and bad point files."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from pinavoid import build_simulation, load_scenario
@@ -16,7 +17,7 @@ CLOUD = BUILTIN_DIR / "clouds" / "ball.npy"
 
 def segment_distances(a, b, points):
     ab = b - a
-    s = np.clip((points - a) @ ab / (ab @ ab), 0.0, 1.0)
+    s = np.clip((points - a) @ ab / (ab @ ab), 0.0, 1.0) if ab @ ab > 0.0 else np.zeros(len(points))
     return np.linalg.norm(points - (a + s[:, None] * ab), axis=1)
 
 
@@ -105,3 +106,52 @@ def test_bad_point_files_exit_2_with_one_line(tmp_path, capsys, label, make, mes
     assert len(err) == 1 and err[0].startswith("pinavoid: error: obstacles[0].file: ") and message in err[0], err
     with pytest.raises(ConfigError):
         load_points(tmp_path / name, "obstacles[0].file")
+
+
+def test_the_clustered_search_finds_the_brute_forces_nearest_point(rng):
+    """segments_cloud_nearest against every point: segments near, inside and far from a cloud, and points (a = b)."""
+    from pinavoid.distance._kernels import segments_cloud_nearest
+    from pinavoid.distance.proximity import cluster_points
+
+    cloud = np.vstack([rng.normal(size=(3000, 3)) * [0.5, 0.2, 0.1], rng.uniform(-1.0, 1.0, size=(1000, 3))])
+    clustered = cluster_points(cloud)
+    ordered, starts, ends, centres, radii = clustered[:5]
+    assert sorted(map(tuple, ordered)) == sorted(map(tuple, cloud)) and ends[-1] == len(cloud)
+    for lo, hi, c, r in zip(starts, ends, centres, radii, strict=True):  # each cluster within its radius
+        assert np.linalg.norm(ordered[lo:hi] - c, axis=1).max() <= r
+    A = rng.normal(size=(60, 3)) * rng.choice([0.1, 1.0, 5.0], size=(60, 1))
+    B = A + rng.normal(size=(60, 3)) * 0.3
+    B[::4] = A[::4]  # points
+    gaps, index, s = segments_cloud_nearest(A, B, *clustered)
+    for i in range(len(A)):
+        expected = segment_distances(A[i], B[i], ordered)
+        assert gaps[i] == pytest.approx(expected.min(), abs=1e-12)
+        closest = A[i] + s[i] * (B[i] - A[i])
+        assert np.linalg.norm(ordered[index[i]] - closest) == pytest.approx(gaps[i], abs=1e-12)
+
+
+def test_a_convex_link_to_cloud_distance_is_exact_within_Kprox(tmp_path, rng):
+    """The Panda's convex links (not capsules: culled with the k-d tree, then coal) against a brute force."""
+    import coal
+
+    panda = build_simulation(load_scenario("panda-pole")).distances.robot
+    np.save(tmp_path / "c.npy", rng.uniform(-0.25, 0.25, size=(300, 3)))
+    cloud = Points("cloud", position=(0.45, 0.0, 0.45), file=str(tmp_path / "c.npy"), radius=0.01)
+    field = Distances(panda, [cloud], Kprox=0.15)
+    checked = 0
+    for _ in range(4):
+        q = pin.randomConfiguration(panda.model)
+        state = RobotState(panda).update(q, np.zeros(panda.nv))
+        prox = field.compute(state.data, 0.0)
+        world = cloud.points + cloud.state(0.0).position
+        for k, pair in enumerate(prox.pair_index.tolist()):
+            link = field._clouds.links[pair]
+            M = field.geometry_data.oMg[link]
+            shape = field.geometry_model.geometryObjects[link].geometry
+            ball, request = coal.Sphere(0.01), coal.DistanceRequest()
+            placement = coal.Transform3s(M.rotation, M.translation)
+            brute = min(coal.distance(shape, placement, ball, coal.Transform3s(np.eye(3), p), request,
+                                      coal.DistanceResult()) for p in world)  # fmt: skip
+            assert prox.point_distances[k] == pytest.approx(brute, abs=1e-9)
+            checked += 1
+    assert checked > 0

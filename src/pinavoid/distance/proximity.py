@@ -29,6 +29,7 @@ import pinocchio as pin
 from ..errors import ConfigError
 from ..model import Robot
 from ._kernels import point_jacobians as _point_jacobians
+from ._kernels import segments_cloud_nearest
 from .motion import ObstacleState
 from .shapes import Obstacle, Points
 
@@ -367,6 +368,41 @@ class Distances:
                          t, self._pair_joints)  # fmt: skip
 
 
+def cluster_points(points: np.ndarray, size: int = 32, group: int = 16) -> tuple[np.ndarray, ...]:
+    """A cloud split into clusters of at most ``size`` points by median cuts along the widest axis, and the clusters
+    into groups of ``group`` consecutive ones (a subtree of the cuts): (the points reordered so each cluster is
+    contiguous (N, 3), starts (C,), ends (C,), centres (C, 3), radii (C,) [m], first and last-plus-one cluster of
+    each group (G,), the groups' centres (G, 3) and radii (G,) [m]). Every point of a cluster (a group) is within
+    its radius of its centre: the layout :func:`~pinavoid.distance._kernels.segments_cloud_nearest` searches."""
+    order = np.arange(len(points))
+    pending, leaves = [(0, len(points))], []
+    while pending:
+        lo, hi = pending.pop()
+        if hi - lo <= size:
+            leaves.append((lo, hi))
+            continue
+        chunk = points[order[lo:hi]]
+        axis = int(np.argmax(np.ptp(chunk, axis=0)))
+        half = (hi - lo) // 2
+        order[lo:hi] = order[lo:hi][np.argpartition(chunk[:, axis], half)]
+        pending += [(lo + half, hi), (lo, lo + half)]
+    leaves.sort()
+    ordered = np.ascontiguousarray(points[order], dtype=float)
+
+    def bound(lo: int, hi: int) -> tuple[np.ndarray, float]:
+        centre = ordered[lo:hi].mean(axis=0)
+        return centre, float(np.linalg.norm(ordered[lo:hi] - centre, axis=1).max()) * (1.0 + 1e-12) + 1e-15
+
+    starts = np.array([lo for lo, _ in leaves], dtype=np.int64)
+    ends = np.array([hi for _, hi in leaves], dtype=np.int64)
+    spheres = [bound(lo, hi) for lo, hi in leaves]
+    first = np.arange(0, len(leaves), group, dtype=np.int64)
+    last = np.minimum(first + group, len(leaves))
+    groups = [bound(int(starts[f]), int(ends[e - 1])) for f, e in zip(first, last, strict=True)]
+    return (ordered, starts, ends, np.array([c for c, _ in spheres]), np.array([r for _, r in spheres]), first, last,
+            np.array([c for c, _ in groups]), np.array([r for _, r in groups]))  # fmt: skip
+
+
 def _bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:
     """Centre (in the shape's frame) [m] and radius [m] of a sphere holding ``shape``."""
     if isinstance(shape, coal.Capsule):
@@ -385,13 +421,14 @@ def _bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:
 class _CloudPairs:
     """The link × point-cloud pairs: each link geometry's distance to its nearest point of each cloud.
 
-    Culling: a k-d tree of each cloud (in its own frame) is asked, for all links at once, for the points within
-    R_g + K_prox + r of each link's bounding-sphere centre (R_g the bounding radius, r the points' radius): any point
-    closer than K_prox to the link is among them, so the critical points are exact. Their distances are then exact:
-    closed form for capsules and spheres, coal (a sphere of radius r against the geometry) otherwise. A pair with no
-    candidate is beyond K_prox; its logged distance is the lower bound |c − p| − R_g − r from the point p nearest the
-    centre c (so a clearance beyond K_prox, when the cloud is the nearest obstacle, is a lower bound too: the exact
-    distances are those below K_prox).
+    A capsule's or a sphere's distance is exact at any distance: the point nearest its axis segment in the cloud
+    clustered twice by :func:`cluster_points`, by a compiled search that bounds the groups and clusters from below
+    and visits only those that may hold a nearer point. Another shape is culled: a k-d tree of each cloud (in its
+    own frame) gives, in one batched query, the point p nearest its bounding-sphere centre c, so |c − p| − R_g − r
+    (R_g the bounding radius, r the points' radius) bounds its distance from below; when that bound is not below
+    K_prox it is logged as the distance (no critical point; the clearance of such a link is a lower bound beyond
+    K_prox), otherwise coal (a sphere of radius r against the geometry) on the points within R_g + K_prox + r of c
+    gives it exactly.
     """
 
     def __init__(self, gm: pin.GeometryModel, links: list[int], clouds: Sequence[tuple[int, Points]],
@@ -402,6 +439,8 @@ class _CloudPairs:
         self.clouds = clouds
         self.Kprox = Kprox
         self.trees = [cKDTree(obstacle.points) for _, obstacle in clouds]
+        #: each cloud clustered for the capsule and sphere links' exact nearest point (:func:`cluster_points`)
+        self.clustered = [cluster_points(obstacle.points) for _, obstacle in clouds]
         self.radii = [float(obstacle.radius) for _, obstacle in clouds]
         self.shapes = [gm.geometryObjects[li].geometry for li in links]
         spheres = [_bounding_sphere(shape) for shape in self.shapes]  # in each geometry's frame
@@ -409,76 +448,68 @@ class _CloudPairs:
         self.bounds = np.array([bound for _, bound in spheres])
         self._ball = [coal.Sphere(r) for r in self.radii]
         self._far = (np.zeros(3), np.zeros(3), np.zeros(3))
-        #: spacing of the axis samples of a capsule [m]: the candidates lie within (nearest gap + spacing/2)
-        self.spacing = 0.05
+        #: the capsule and sphere links (their nearest point is found in the clustered cloud): their axis segments'
+        #: ends in the geometry's frame and their radii
+        self._axial_links = [g for g, shape in enumerate(self.shapes) if isinstance(shape, (coal.Capsule, coal.Sphere))]
+        self._axial_set = set(self._axial_links)
+        half = [float(getattr(self.shapes[g], "halfLength", 0.0)) for g in self._axial_links]
+        self._axis_a = [np.array([0.0, 0.0, -h]) for h in half]
+        self._axis_b = [np.array([0.0, 0.0, h]) for h in half]
+        self._axis_radius = np.array([float(self.shapes[g].radius) for g in self._axial_links])
 
     def compute(self, geometry_data: pin.GeometryData, poses: dict[int, ObstacleState]
                 ) -> tuple[list[float], list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:  # fmt: skip
         """Distances [m] of every (cloud, link) pair, cloud-major, and their (p_link, p_point, n)."""
         placements = [geometry_data.oMg[li] for li in self.links]
-        centres = np.array([M.act(c) for M, c in zip(placements, self.centres, strict=True)])
+        axial = self._axial_links
+        others = [g for g in range(len(self.links)) if g not in self._axial_set]
+        centres = np.array([placements[g].act(self.centres[g]) for g in others]).reshape(-1, 3)
+        # the capsule and sphere links' axis segments a–b, world frame (L, 3)
+        ends_a = np.array([placements[g].act(end) for g, end in zip(axial, self._axis_a, strict=True)]).reshape(-1, 3)
+        ends_b = np.array([placements[g].act(end) for g, end in zip(axial, self._axis_b, strict=True)]).reshape(-1, 3)
         values: list[float] = []
         points: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        for (j, _), tree, r in zip(self.clouds, self.trees, self.radii, strict=True):
+        for (j, _), tree, r, clustered in zip(self.clouds, self.trees, self.radii, self.clustered, strict=True):
             pose = poses[j]
-            local = (centres - pose.position) @ pose.rotation  # the centres in the cloud's frame
-            gaps, _ = tree.query(local)  # one batched query: the point nearest each link's centre
-            lower = (gaps - self.bounds - r).tolist()
+            R, p = pose.rotation, pose.position
+            found: dict[int, tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+            if axial:  # exact at any distance, all in one compiled call
+                gaps, index, s = segments_cloud_nearest((ends_a - p) @ R, (ends_b - p) @ R, *clustered)
+                closest = ends_a + s[:, None] * (ends_b - ends_a)
+                world = clustered[0][index] @ R.T + p
+                n = (world - closest) / np.maximum(gaps, 1e-12)[:, None]  # from the link to the point
+                on_link, on_point = closest + self._axis_radius[:, None] * n, world - r * n
+                for i, (g, value) in enumerate(zip(axial, (gaps - self._axis_radius - r).tolist(), strict=True)):
+                    found[g] = (value, (on_link[i], on_point[i], n[i]))
+            if others:  # one batched query: the point nearest each other link's centre, in the cloud's frame
+                near, _ = tree.query((centres - p) @ R)
+                for g, bound in zip(others, (near - self.bounds[others] - r).tolist(), strict=True):
+                    if bound >= self.Kprox:  # beyond K_prox: the lower bound is logged (it is no critical point)
+                        found[g] = (bound, self._far)
+                    else:
+                        candidates = self._candidates(g, placements[g], tree, pose, r)
+                        found[g] = self._nearest(g, placements[g], tree.data[candidates] @ R.T + p, r, j)
             for g in range(len(self.links)):
-                if lower[g] >= self.Kprox:  # beyond K_prox: the lower bound is logged (it is no critical point)
-                    values.append(lower[g])
-                    points.append(self._far)
-                    continue
-                found = self._candidates(g, placements[g], tree, pose, r)
-                world = tree.data[found] @ pose.rotation.T + pose.position
-                value, point = self._nearest(g, placements[g], world, r, j)
-                values.append(value)
-                points.append(point)
+                values.append(found[g][0])
+                points.append(found[g][1])
         return values, points
 
     def _candidates(self, g: int, placement: pin.SE3, tree: Any, pose: ObstacleState, r: float) -> list[int]:
-        """Indices of the points that may be the nearest to link ``g``: for a capsule (or a sphere), those within
-        U + h/2 of samples of its axis at spacing h, U the smallest sample-to-point distance (any point of the axis
-        is within h/2 of a sample, so the nearest point is among them); for another shape, those within R_g + K_prox +
-        r of its bounding sphere's centre."""
-        shape = self.shapes[g]
-        if isinstance(shape, (coal.Capsule, coal.Sphere)):
-            half = float(shape.halfLength) if isinstance(shape, coal.Capsule) else 0.0
-            count = max(2, int(np.ceil(2.0 * half / self.spacing)) + 1) if half > 0.0 else 1
-            step = 2.0 * half / (count - 1) if count > 1 else 0.0
-            axis = np.zeros((count, 3))
-            axis[:, 2] = np.linspace(-half, half, count)
-            samples = (axis @ placement.rotation.T + placement.translation - pose.position) @ pose.rotation
-            gaps, nearest = tree.query(samples)
-            reach = float(gaps.min()) + 0.5 * step + 1e-9
-            close = gaps <= reach  # the other samples have no point within reach
-            hits = tree.query_ball_point(samples[close], reach, return_sorted=False)
-            return np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hits] + [nearest[close]])).tolist()
+        """Indices of the points that may be the nearest to link ``g`` (not a capsule or a sphere): those within
+        R_g + K_prox + r of its bounding sphere's centre."""
         centre = (placement.act(self.centres[g]) - pose.position) @ pose.rotation
         return list(tree.query_ball_point(centre, self.bounds[g] + self.Kprox + r))
 
     def _nearest(self, g: int, placement: pin.SE3, world: np.ndarray, r: float,
                  cloud: int) -> tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray]]:  # fmt: skip
-        shape = self.shapes[g]
-        if isinstance(shape, (coal.Capsule, coal.Sphere)):
-            half = float(shape.halfLength) if isinstance(shape, coal.Capsule) else 0.0
-            a = placement.act(np.array([0.0, 0.0, -half]))
-            b = placement.act(np.array([0.0, 0.0, half]))
-            ab = b - a
-            s = np.clip((world - a) @ ab / max(ab @ ab, 1e-300), 0.0, 1.0) if half > 0.0 else np.zeros(len(world))
-            closest = a + s[:, None] * ab
-            gap = np.linalg.norm(world - closest, axis=1)
-            k = int(np.argmin(gap))
-            n = (world[k] - closest[k]) / max(gap[k], 1e-12)  # from the link to the point
-            rad = float(shape.radius)
-            return float(gap[k] - rad - r), (closest[k] + rad * n, world[k] - r * n, n)
+        """Link ``g``'s (not a capsule or a sphere) distance to the nearest of the ``world`` points, by coal."""
         best: tuple[float, Any] = (np.inf, None)
         request, result = coal.DistanceRequest(), coal.DistanceResult()
         link = coal.Transform3s(placement.rotation, placement.translation)
         ball = self._ball[[j for j, _ in self.clouds].index(cloud)]
         for p in world:
             result.clear()
-            d = coal.distance(shape, link, ball, coal.Transform3s(np.eye(3), p), request, result)
+            d = coal.distance(self.shapes[g], link, ball, coal.Transform3s(np.eye(3), p), request, result)
             if d < best[0]:
                 best = (d, (result.getNearestPoint1().copy(), result.getNearestPoint2().copy(), result.normal.copy()))
         return float(best[0]), best[1]
