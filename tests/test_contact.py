@@ -187,10 +187,11 @@ def test_the_viewer_draws_the_plants_contact_forces():
 
     links = {sim.distances.pairs[i][0] for i in pressed}
     lit = glowing(touching)
-    assert set(lit) == {f"touched/{name}" for name in links}
-    for name in links:
-        gid = sim.state.robot.collision_model.getGeometryId(name)
-        np.testing.assert_allclose(lit[f"touched/{name}"], viewer._collision_data.oMg[gid].homogeneous, atol=1e-12)
+    ids = {sim.state.robot.collision_model.getGeometryId(name) for name in links}
+    assert set(lit) == {viewer._touched_nodes[gid] for gid in ids}
+    for gid in ids:
+        np.testing.assert_allclose(lit[viewer._touched_nodes[gid]], viewer._collision_data.oMg[gid].homogeneous,
+                                   atol=1e-12)  # fmt: skip
     movable = [o for o in sim.state.robot.collision_model.geometryObjects if o.parentJoint != 0]
     assert not glowing(0) and len(viewer._touched_nodes) == len(movable) == 10  # every link of the 10-R arm
 

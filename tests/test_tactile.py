@@ -50,3 +50,16 @@ def test_a_skin_thicker_than_kprox_is_refused():
     scenario = load_scenario("contact-start").with_overrides(control={"skin": 0.5, "Kprox": 0.2})
     with pytest.raises(ConfigError, match=r"control\.skin: must be below control\.Kprox \(0\.2 m\)"):
         build_simulation(scenario, "tactile")
+
+
+def test_the_skin_feels_the_arm_touching_itself():
+    """panda-fold: the arm folds onto itself (13 mm into its own link without avoidance); the skin feels the
+    robot–robot touch, remembers both links' points and moves them apart with their relative Jacobian."""
+    without = build_simulation(load_scenario("panda-fold"), "none").run().metrics()
+    sim = build_simulation(load_scenario("panda-fold"), "tactile")
+    m = sim.run().metrics()
+    assert without["min_self_clearance_m"] < -0.01 and without["self_contact_steps"] > 0
+    assert m["status"] == "ok" and m["min_self_clearance_m"] > 0.0 and m["self_contact_steps"] == 0
+    assert m["max_tracking_error_m"] < 1e-3
+    term = next(t for t in sim.controller.null_terms if t.name == "tactile_self")
+    assert term._memory and all(memory[4][2] >= 0 for memory in term._memory.values())  # the second link's joint

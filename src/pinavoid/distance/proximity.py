@@ -85,7 +85,7 @@ class Proximity(NamedTuple):
         other_velocities: velocity of each point on the second body that its obstacle's motion gives [m/s], world
             frame, shape (k, 3) (zero for static obstacles and robot–robot points, whose motion is in J_F).
         t: the time the distances are for [s].
-        pair_joints: the joint of every pair's (first) link, shape (n_pairs,).
+        pair_joints: the joints of every pair's first and second link (−1 for an obstacle), shape (n_pairs, 2).
     """
 
     distances: np.ndarray
@@ -222,7 +222,9 @@ class Distances:
         self._other_masks = np.array([zero if b is None else robot.support_mask(gm.geometryObjects[b].parentJoint)
                                       for _, b in bodies], dtype=float).reshape(len(pairs), nv)  # fmt: skip
         self._relative = self.kinds == SELF
-        self._pair_joints = np.array([gm.geometryObjects[a].parentJoint for a, _ in bodies], dtype=np.int64)
+        joint_of = [int(go.parentJoint) for go in gm.geometryObjects]
+        self._pair_joints = np.array([(joint_of[a], -1 if b is None else joint_of[b]) for a, b in bodies],
+                                     dtype=np.int64).reshape(len(pairs), 2)  # fmt: skip
         self._pair_obstacle = np.array(pair_obstacles + [-1] * len(self_pairs), dtype=np.int64)
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
         self._no_velocity = np.zeros((0, 3))
@@ -374,6 +376,8 @@ def cluster_points(points: np.ndarray, size: int = 32, group: int = 16) -> tuple
     contiguous (N, 3), starts (C,), ends (C,), centres (C, 3), radii (C,) [m], first and last-plus-one cluster of
     each group (G,), the groups' centres (G, 3) and radii (G,) [m]). Every point of a cluster (a group) is within
     its radius of its centre: the layout :func:`~pinavoid.distance._kernels.segments_cloud_nearest` searches."""
+    if size < 1 or group < 1 or len(points) == 0:
+        raise ValueError(f"cluster_points needs points and sizes >= 1, got {len(points)} points, {size}, {group}")
     order = np.arange(len(points))
     pending, leaves = [(0, len(points))], []
     while pending:
@@ -428,7 +432,7 @@ class _CloudPairs:
     (R_g the bounding radius, r the points' radius) bounds its distance from below; when that bound is not below
     K_prox it is logged as the distance (no critical point; the clearance of such a link is a lower bound beyond
     K_prox), otherwise coal (a sphere of radius r against the geometry) on the points within R_g + K_prox + r of c
-    gives it exactly.
+    gives it exactly when it is below K_prox (and K_prox, a lower bound, is logged when it is not).
     """
 
     def __init__(self, gm: pin.GeometryModel, links: list[int], clouds: Sequence[tuple[int, Points]],
@@ -478,6 +482,10 @@ class _CloudPairs:
                 closest = ends_a + s[:, None] * (ends_b - ends_a)
                 world = clustered[0][index] @ R.T + p
                 n = (world - closest) / np.maximum(gaps, 1e-12)[:, None]  # from the link to the point
+                for flat in np.flatnonzero(gaps < 1e-12).tolist():  # a point on the axis: any direction across it
+                    axis = ends_b[flat] - ends_a[flat]
+                    across = np.cross(axis, np.eye(3)[int(np.argmin(np.abs(axis)))]) if axis @ axis > 0.0 else None
+                    n[flat] = [1.0, 0.0, 0.0] if across is None else across / np.linalg.norm(across)
                 on_link, on_point = closest + self._axis_radius[:, None] * n, world - r * n
                 for i, (g, value) in enumerate(zip(axial, (gaps - self._axis_radius - r).tolist(), strict=True)):
                     found[g] = (value, (on_link[i], on_point[i], n[i]))
@@ -488,7 +496,9 @@ class _CloudPairs:
                         found[g] = (bound, self._far)
                     else:
                         candidates = self._candidates(g, placements[g], tree, pose, r)
-                        found[g] = self._nearest(g, placements[g], tree.data[candidates] @ R.T + p, r, j)
+                        value, point = self._nearest(g, placements[g], tree.data[candidates] @ R.T + p, r, j)
+                        # a point outside the candidates' ball is farther than K_prox: beyond it, K_prox is the bound
+                        found[g] = (value, point) if value < self.Kprox else (self.Kprox, self._far)
             for g in range(len(self.links)):
                 values.append(found[g][0])
                 points.append(found[g][1])

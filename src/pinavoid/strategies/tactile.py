@@ -6,8 +6,8 @@ contact's duration at ``rate`` [m/s²] up to ``cap`` [m/s]; when the contact end
 ``hold`` [s], then decays exponentially with time constant ``decay`` [s] (:func:`tactile_speed`). A new touch
 during the hold or the decay starts from the speed the point still has. The term remembers each touched point,
 fixed to its link, and the normal it was last touched along, so the held speed acts wherever the link goes (the
-pair may leave K_prox); it is reset at the start of each run. (For a robot–robot pair only the first link's point
-is moved.)
+pair may leave K_prox); it is reset at the start of each run. For a robot–robot pair both links' points are
+remembered and J_F is their relative Jacobian, as for the distance's rate.
 """
 
 from __future__ import annotations
@@ -52,6 +52,9 @@ class TactileVelocity(NullSpaceTerm):
 
     def __init__(self, skin: float, rate: float, cap: float, hold: float, decay: float, damping: float = 0.05,
                  inverse: str = "consistent", kind: int = OBSTACLE) -> None:  # fmt: skip
+        if not (rate > 0.0 and cap > 0.0 and hold >= 0.0 and decay >= 0.0 and skin >= 0.0):
+            raise ConfigError("control.tactile_rate", f"the tactile law needs rate > 0, cap > 0 and skin, hold, decay "
+                              f">= 0, got rate {rate}, cap {cap}, skin {skin}, hold {hold}, decay {decay}")  # fmt: skip
         self.skin, self.rate, self.cap = float(skin), float(rate), float(cap)
         self.hold, self.decay, self.damping, self.inverse = float(hold), float(decay), float(damping), inverse
         self.kind = kind
@@ -60,7 +63,7 @@ class TactileVelocity(NullSpaceTerm):
 
     def reset(self) -> None:
         #: per pair: [contact start [s], release time [s] or None, speed at release [m/s], last normal (world),
-        #: joint of the touched link, the touched point in that joint's frame]
+        #: (joint of the touched link, the touched point in its frame, the same of the second link or (−1, None))]
         self._memory: dict[int, list[Any]] = {}
 
     def speed(self, pair: int, t: float) -> float:
@@ -81,14 +84,16 @@ class TactileVelocity(NullSpaceTerm):
         for k, pair in enumerate(points.pair_index.tolist()):
             if points.point_distances[k] < self.skin:
                 touched.add(pair)
-                joint = int(joints[pair]) if joints is not None else 0
-                local = data.oMi[joint].actInv(points.p_robot[k])  # the touched point, fixed to its link
+                joint, other = (int(j) for j in joints[pair]) if joints is not None else (0, -1)
+                # the touched point(s), fixed to their link: the first link's, and the second's for a robot–robot pair
+                fixed = (joint, data.oMi[joint].actInv(points.p_robot[k]),
+                         other, data.oMi[other].actInv(points.p_other[k]) if other >= 0 else None)  # fmt: skip
                 memory = self._memory.get(pair)
                 if memory is None or memory[1] is not None:  # a new touch: from the speed it still has
                     began = t - self.speed(pair, t) / self.rate
-                    self._memory[pair] = [began, None, 0.0, points.normals[k].copy(), joint, local]
+                    self._memory[pair] = [began, None, 0.0, points.normals[k].copy(), fixed]
                 else:
-                    memory[3], memory[4], memory[5] = points.normals[k].copy(), joint, local
+                    memory[3], memory[4] = points.normals[k].copy(), fixed
         for pair, memory in list(self._memory.items()):
             if pair not in touched and memory[1] is None:  # released now: keep the speed reached
                 memory[2] = tactile_speed(t - memory[0], None, 0.0, self.rate, self.cap, self.hold, self.decay)
@@ -108,10 +113,14 @@ class TactileVelocity(NullSpaceTerm):
         J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)
         robot = ctx.state.robot
         for _pair, v, memory in active:
-            # J_F at the remembered point, fixed to its link (the pair may have left K_prox since the touch)
-            point = data.oMi[memory[4]].act(memory[5])
-            mask = robot.support_mask(memory[4]).astype(float)
-            J_F = point_jacobians(J_world, point[None], mask[None])[0]
+            # J_F at the remembered point(s), fixed to their links (the pair may have left K_prox since the touch):
+            # J(p₁), or J(p₁) − J(p₂) for a robot–robot pair, as the distance's rate sees it
+            joint, local, other, other_local = memory[4]
+            point = data.oMi[joint].act(local)
+            J_F = point_jacobians(J_world, point[None], robot.support_mask(joint).astype(float)[None])[0]
+            if other >= 0:
+                second = data.oMi[other].act(other_local)
+                J_F = J_F - point_jacobians(J_world, second[None], robot.support_mask(other).astype(float)[None])[0]
             phi_k, _ = mk_null_velocity(J_F, N, J_inv, ctx.target.dx, -v * memory[3], self.damping)
             phi += phi_k
         return TermOutput(phi, diagnostics={"max_avoid_speed": max(v for _, v, _ in active)})

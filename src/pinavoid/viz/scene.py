@@ -119,6 +119,7 @@ def _hull_mesh(geometry: Any, margin: float) -> g.TriangularMeshGeometry | None:
     import coal
     from scipy.spatial import ConvexHull, QhullError
 
+    from ..errors import RobotModelError
     from ..model.geometry import mesh_vertices
 
     k = np.arange(48) + 0.5  # a Fibonacci sphere of unit directions
@@ -142,7 +143,10 @@ def _hull_mesh(geometry: Any, margin: float) -> g.TriangularMeshGeometry | None:
         half = np.asarray(geometry.halfSide, dtype=float) + margin
         points = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
     elif isinstance(geometry, (coal.BVHModelBase, coal.ConvexBase)):
-        vertices = mesh_vertices(geometry)
+        try:
+            vertices = mesh_vertices(geometry)
+        except RobotModelError:  # no vertex: nothing to draw
+            return None
         centre = vertices.mean(axis=0)
         spread = np.linalg.norm(vertices - centre, axis=1).max()
         points = centre + (vertices - centre) * (1.0 + margin / max(spread, 1e-9))
@@ -387,7 +391,7 @@ class SceneViewer:
             for gid in sorted(self._pair_geometries(range(len(self.pairs)))):
                 mesh = _hull_mesh(objects[gid].geometry, 0.3 * u)
                 if mesh is not None:
-                    self._touched_nodes[gid] = f"touched/{objects[gid].name}"
+                    self._touched_nodes[gid] = f"touched/{gid:03d}_{objects[gid].name.replace('/', '_')}"
                     vis[self._touched_nodes[gid]].set_object(mesh, glow)
                     vis[self._touched_nodes[gid]].set_transform(_HIDDEN)
         if self._world is not None:  # the plant's contact force on each pair, an arrow at the contact point
