@@ -155,3 +155,43 @@ def test_a_convex_link_to_cloud_distance_is_exact_within_Kprox(tmp_path, rng):
             assert prox.point_distances[k] == pytest.approx(brute, abs=1e-9)
             checked += 1
     assert checked > 0
+
+
+def test_a_sensed_cloud_is_noisy_point_by_point_and_measured_as_sensed(robot, rng):
+    """[sensor] noise on a cloud: one draw per point and sample, the pose untouched; the distances are those to the
+    noisy points (brute force), and a cloud given to AvoidanceController.step as an N×3 array is used as given."""
+    from pinavoid.control import AvoidanceController
+    from pinavoid.distance import Sensor
+
+    cloud = Points("cloud", position=(2.0, 1.5, 0.0), file=str(CLOUD), radius=0.01)
+    sensed = Sensor([cloud], noise=0.01, seed=4).measure(0.2)[0]
+    again = Sensor([cloud], noise=0.01, seed=4).measure(0.2)[0]
+    np.testing.assert_array_equal(sensed.points, again.points)  # reproducible
+    np.testing.assert_array_equal(sensed.position, cloud.state(0.2).position)  # the pose is not perturbed
+    assert np.std(sensed.points - cloud.points) == pytest.approx(0.01, rel=0.05)
+    field = Distances(robot, [cloud], Kprox=0.6)
+    q = np.full(robot.nv, 0.3)
+    q[0] = 0.8
+    state = RobotState(robot).update(q, np.zeros(robot.nv))
+    prox = field.compute(state.data, 0.2, [sensed])
+    world = sensed.points + sensed.position
+    assert prox.n_points > 0
+    for k, pair in enumerate(prox.pair_index.tolist()):
+        geom = field.geometry_model.geometryObjects[field._clouds.links[pair]]
+        M = field.geometry_data.oMg[field._clouds.links[pair]]
+        h, r = float(geom.geometry.halfLength), float(geom.geometry.radius)
+        a, b = M.act(np.array([0.0, 0.0, -h])), M.act(np.array([0.0, 0.0, h]))
+        assert prox.point_distances[k] == pytest.approx(segment_distances(a, b, world).min() - r - 0.01, abs=1e-12)
+    exact = field.compute(state.data, 0.2)  # and without the sensed cloud: the true one again
+    assert not np.allclose(exact.distances, prox.distances) and np.all(np.abs(exact.distances - prox.distances) < 0.05)
+    # the controller in a loop of one's own: the true cloud as an N×3 world array gives the scenario's own torques
+    scenario = load_scenario("point-cloud")
+    controller = AvoidanceController.from_scenario(scenario)
+    sim = build_simulation(scenario)
+    zero = np.zeros(sim.state.nv)
+    own = controller.step(0.0, sim.q0, zero).copy()
+    true = [o.points @ o.state(0.0).rotation.T + o.state(0.0).position if isinstance(o, Points) else o.state(0.0)
+            for o in controller.distances.obstacles]  # fmt: skip
+    np.testing.assert_allclose(controller.step(0.0, sim.q0, zero, true), own, rtol=1e-10, atol=1e-10)
+    with pytest.raises(ConfigError, match=r"obstacles\[0\]: .*for a point cloud, an N×3 array"):
+        controller.step(0.0, sim.q0, zero, [np.zeros((5, 2))] + true[1:])

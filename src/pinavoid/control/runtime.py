@@ -7,9 +7,11 @@
         send_torques(tau)
 
 ``obstacles`` holds one entry per obstacle of the scenario, in its order: an
-:class:`~pinavoid.distance.ObstacleState` (pose and twist), a ``pin.SE3`` or a 4×4 pose (at rest). The robot's
-state, the distances and every term are recomputed from (t, q, q̇) at each call; :attr:`last` keeps the step's
-:class:`~pinavoid.control.ControlOutput`.
+:class:`~pinavoid.distance.ObstacleState` (pose and twist), a ``pin.SE3`` or a 4×4 pose (at rest), or for a point
+cloud (``shape = "points"``) its points as sensed, an (N, 3) array in the world frame [m] (a fresh cloud each call
+is clustered anew, ~15 ms for 10,000 points; pass the same array object again while the camera has no new frame).
+The robot's state, the distances and every term are recomputed from (t, q, q̇) at each call; :attr:`last` keeps the
+step's :class:`~pinavoid.control.ControlOutput`.
 """
 
 from __future__ import annotations
@@ -20,21 +22,29 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..distance import Distances, ObstacleState
+from ..distance import Distances, ObstacleState, Points
 from ..errors import ConfigError
 from ..state import RobotState
 from .controller import ControlOutput, PriorityController
 
 
-def _state(entry: Any, where: str) -> ObstacleState:
+def _state(entry: Any, where: str, obstacle: Any = None) -> ObstacleState:
     if isinstance(entry, ObstacleState):
         return entry
+    if isinstance(obstacle, Points) and not isinstance(entry, pin.SE3):
+        points = np.asarray(entry, dtype=float)
+        if points.ndim == 2 and points.shape[1] == 3:  # the cloud as sensed, world frame
+            if len(points) == 0 or not np.all(np.isfinite(points)):
+                raise ConfigError(where, f"a sensed cloud must hold finite points, got {len(points)} points")
+            return ObstacleState(np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3), points)
     if isinstance(entry, pin.SE3):
         return ObstacleState(entry.translation.copy(), entry.rotation.copy(), np.zeros(3), np.zeros(3))
     pose = np.asarray(entry, dtype=float)
     if pose.shape == (4, 4):
         return ObstacleState(pose[:3, 3].copy(), pose[:3, :3].copy(), np.zeros(3), np.zeros(3))
-    raise ConfigError(where, f"expected an ObstacleState, a pin.SE3 or a 4x4 pose, got {type(entry).__name__}")
+    cloud = " or, for a point cloud, an N×3 array of its points" if isinstance(obstacle, Points) else ""
+    raise ConfigError(where, f"expected an ObstacleState, a pin.SE3 or a 4x4 pose{cloud}, got {type(entry).__name__} "
+                      f"of shape {np.shape(entry)}")  # fmt: skip
 
 
 class AvoidanceController:
@@ -81,7 +91,11 @@ class AvoidanceController:
         if q.shape != (self.nv,) or dq.shape != (self.nv,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise ConfigError("q, dq", f"expected {self.nv} finite joint positions and velocities each, got shapes "
                               f"{q.shape} and {dq.shape}")  # fmt: skip
-        sensed = None if obstacles is None else [_state(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)]
+        if obstacles is not None and len(obstacles) != len(self.distances.obstacles):
+            raise ConfigError("obstacles", f"expected {len(self.distances.obstacles)} obstacle states, got "
+                              f"{len(obstacles)}")  # fmt: skip
+        sensed = None if obstacles is None else [_state(o, f"obstacles[{i}]", self.distances.obstacles[i])
+                                                 for i, o in enumerate(obstacles)]  # fmt: skip
         state = self.state.update(q, dq)
         proximity = self.distances.compute(state.data, t, sensed)
         self.last = self.controller.compute(t, state, proximity)

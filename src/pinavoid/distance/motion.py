@@ -33,12 +33,15 @@ class ObstacleState(NamedTuple):
         rotation: orientation, shape (3, 3).
         velocity: the centre's velocity [m/s], shape (3,).
         angular_velocity: [rad/s], shape (3,).
+        points: a point cloud's points as sensed, in its frame (position, rotation) [m], shape (N, 3); None: the
+            obstacle's own points (and for every other shape).
     """
 
     position: np.ndarray
     rotation: np.ndarray
     velocity: np.ndarray
     angular_velocity: np.ndarray
+    points: np.ndarray | None = None
 
     def point_velocity(self, points: np.ndarray) -> np.ndarray:
         """Velocity of world points fixed to the obstacle [m/s], shape (k, 3): v + ω × (p − c)."""

@@ -452,6 +452,7 @@ class _CloudPairs:
         self.bounds = np.array([bound for _, bound in spheres])
         self._ball = [coal.Sphere(r) for r in self.radii]
         self._far = (np.zeros(3), np.zeros(3), np.zeros(3))
+        self._sensed_cache: dict[int, tuple[np.ndarray, Any, tuple[np.ndarray, ...]]] = {}
         #: the capsule and sphere links (their nearest point is found in the clustered cloud): their axis segments'
         #: ends in the geometry's frame and their radii
         self._axial_links = [g for g, shape in enumerate(self.shapes) if isinstance(shape, (coal.Capsule, coal.Sphere))]
@@ -475,6 +476,8 @@ class _CloudPairs:
         points: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         for (j, _), tree, r, clustered in zip(self.clouds, self.trees, self.radii, self.clustered, strict=True):
             pose = poses[j]
+            if pose.points is not None:  # the points as sensed: their own clusters and tree
+                tree, clustered = self._sensed(pose.points)
             R, p = pose.rotation, pose.position
             found: dict[int, tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
             if axial:  # exact at any distance, all in one compiled call
@@ -503,6 +506,22 @@ class _CloudPairs:
                 values.append(found[g][0])
                 points.append(found[g][1])
         return values, points
+
+    def _sensed(self, points: np.ndarray) -> tuple[Any, tuple[np.ndarray, ...]]:
+        """The k-d tree and the clusters of a sensed cloud (built once per sample: ~15 ms for 10,000 points)."""
+        from scipy.spatial import cKDTree
+
+        key = id(points)
+        cached = self._sensed_cache.get(key)
+        if cached is None or cached[0] is not points:
+            if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0 or not np.all(np.isfinite(points)):
+                raise ConfigError("obstacles", f"sensed points must be a finite N×3 array (N ≥ 1), got shape "
+                                  f"{points.shape}")  # fmt: skip
+            cached = (points, cKDTree(points), cluster_points(points))
+            if len(self._sensed_cache) >= 2 * len(self.clouds):
+                self._sensed_cache.clear()
+            self._sensed_cache[key] = cached
+        return cached[1], cached[2]
 
     def _candidates(self, g: int, placement: pin.SE3, tree: Any, pose: ObstacleState, r: float) -> list[int]:
         """Indices of the points that may be the nearest to link ``g`` (not a capsule or a sphere): those within

@@ -2,8 +2,10 @@
 
 A :class:`Sensor` samples the obstacles' poses and twists at ``rate`` [Hz], delivers each sample ``latency`` [s]
 later and adds Gaussian noise of standard deviation ``noise`` [m] to the positions (one draw per sample and obstacle,
-from a seeded generator, so a run is reproducible). The plant and the metrics use the true world. A perfect sensor
-(rate 0 = every step, no latency, no noise) gives the true states.
+from a seeded generator, so a run is reproducible) and, for a point cloud, to each of its points instead (one draw
+per sample and point, as a depth camera's pixels; the cloud's pose is then not perturbed; each new sample of a cloud
+is clustered anew, ~15 ms for 10,000 points, so a noisy cloud wants a camera-like ``rate``). The plant and the
+metrics use the true world. A perfect sensor (rate 0 = every step, no latency, no noise) gives the true states.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .motion import ObstacleState
-from .shapes import Obstacle
+from .shapes import Obstacle, Points
 
 
 class Sensor:
@@ -58,6 +60,8 @@ class Sensor:
         states = [obstacle.state(when) for obstacle in self.obstacles]
         if self.noise > 0.0:
             rng = np.random.default_rng([self.seed, key])  # the same sample gets the same noise, whatever the order
-            states = [s._replace(position=s.position + rng.normal(0.0, self.noise, 3)) for s in states]
+            states = [s._replace(points=o.points + rng.normal(0.0, self.noise, o.points.shape)) if isinstance(o, Points)
+                      else s._replace(position=s.position + rng.normal(0.0, self.noise, 3))
+                      for o, s in zip(self.obstacles, states, strict=True)]  # fmt: skip
         self._cache = {key: states}
         return states
