@@ -207,13 +207,15 @@ def test_a_point_cloud_is_refused_with_the_shapes_mujoco_takes():
 
 
 def test_the_mujoco_engines_run_is_a_loop_of_avoidance_controller_steps():
-    """Simulation with sim.engine = "mujoco" is what a user's loop of AvoidanceController.step around MuJoCo gives,
-    step by step, through a contact (pushed-away: the pole pushes link 6 from 0.2 s)."""
+    """Simulation with sim.engine = "mujoco" drives the controller only through AvoidanceController.step (its
+    runtime): a user's loop of that step around MuJoCo gives the same run, step by step, through a contact
+    (pushed-away: the pole pushes link 6 from 0.2 s)."""
     from pinavoid import build_simulation, load_scenario
     from pinavoid.control import AvoidanceController
 
     scenario = load_scenario("pushed-away").with_overrides(sim={"engine": "mujoco"})
     sim = build_simulation(scenario)
+    assert sim.runtime is not None and build_simulation(load_scenario("pushed-away")).runtime is None
     sim.steps = 600
     reference = sim.run()
     assert reference.metrics()["max_contact_force_N"] > 0.0

@@ -22,9 +22,10 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..distance import Distances, ObstacleState, Points
+from ..distance import Distances, ObstacleState, Points, Proximity
 from ..errors import ConfigError
 from ..state import RobotState
+from ..tasks import Target
 from .controller import ControlOutput, PriorityController
 
 
@@ -53,15 +54,17 @@ class AvoidanceController:
     Args:
         controller: the Eq. 15 controller (its task and terms).
         distances: the collision pairs it watches.
+        state: the robot state it updates (default: its own).
     """
 
-    def __init__(self, controller: PriorityController, distances: Distances) -> None:
+    def __init__(self, controller: PriorityController, distances: Distances, state: RobotState | None = None) -> None:
         self.controller = controller
         self.distances = distances
-        self.state = RobotState(distances.robot)
+        self.state = state if state is not None else RobotState(distances.robot)
         self.nv = self.state.nv
-        #: the last step's output (every term), or None before the first call
+        #: the last step's output (every term) and distances as the controller saw them, or None before the first call
         self.last: ControlOutput | None = None
+        self.proximity: Proximity | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Any, strategy: str | None = None) -> AvoidanceController:
@@ -78,11 +81,15 @@ class AvoidanceController:
         queries' warm starts, as a new run of the simulator does."""
         self.controller.reset()
         self.distances.reset()
-        self.last = None
+        self.last = self.proximity = None
 
     def step(self, t: float, q: np.ndarray, dq: np.ndarray,
-             obstacles: Sequence[ObstacleState | pin.SE3 | np.ndarray] | None = None) -> np.ndarray:  # fmt: skip
+             obstacles: Sequence[ObstacleState | pin.SE3 | np.ndarray] | None = None, *, target: Target | None = None,
+             out: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
         """Joint torques τ [N m], shape (nv,), at time ``t`` [s] for the measured (q [rad], q̇ [rad/s]).
+
+        ``target`` is the task's reference at ``t`` (default: the scenario's path at ``t``); ``out`` a (6, nv) array
+        for the controller's rows (:meth:`PriorityController.compute`).
 
         Raises:
             ConfigError: ``q``/``dq`` of the wrong size or not finite, or ``obstacles`` not one per obstacle.
@@ -97,6 +104,6 @@ class AvoidanceController:
         sensed = None if obstacles is None else [_state(o, f"obstacles[{i}]", self.distances.obstacles[i])
                                                  for i, o in enumerate(obstacles)]  # fmt: skip
         state = self.state.update(q, dq)
-        proximity = self.distances.compute(state.data, t, sensed)
-        self.last = self.controller.compute(t, state, proximity)
+        proximity = self.proximity = self.distances.compute(state.data, t, sensed)
+        self.last = self.controller.compute(t, state, proximity, target, out)
         return self.last.tau

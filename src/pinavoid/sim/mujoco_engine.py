@@ -287,6 +287,8 @@ class MujocoPlant(Plant):
         pairs: (first, second) geometry names of the C pairs of :attr:`normal_forces`.
     """
 
+    external = True
+
     def __init__(
         self, robot: Robot, friction: float | np.ndarray = 0.0, integrator: str = "rk4", substeps: int = 1,
         effort_limit: np.ndarray | None = None, world: PlantWorld | None = None, *, dt: float,

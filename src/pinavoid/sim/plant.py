@@ -32,6 +32,10 @@ class Plant:
             integration stage; None: the robot alone.
     """
 
+    #: an engine of its own (MuJoCo): the simulator then drives the controller only through the public
+    #: :meth:`~pinavoid.control.AvoidanceController.step`, as a user's loop around that engine would
+    external: bool = False
+
     def __init__(
         self, robot: Robot, friction: float | np.ndarray = 0.0, integrator: str = "rk4", substeps: int = 1,
         effort_limit: np.ndarray | None = None, world: PlantWorld | None = None,

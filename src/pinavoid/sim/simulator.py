@@ -5,13 +5,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from .._jit import warm_up
-from ..control import PriorityController
-from ..distance import PAIR_KINDS, Distances, Sensor
+from ..control import AvoidanceController, ControlOutput, PriorityController
+from ..distance import PAIR_KINDS, Distances, Proximity, Sensor
 from ..errors import SimulationDiverged
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
@@ -75,6 +75,8 @@ class Simulation:
                                                                          d.Kprox_self)  # fmt: skip
         #: the steps completed before an interrupted :meth:`run` (``status = "interrupted"``), else None
         self.partial_result: Result | None = None
+        #: an external engine's loop drives the controller through its public step (None: pinavoid's own plant)
+        self.runtime = AvoidanceController(controller, distances, state) if plant.external else None
 
     @property
     def task(self) -> Any:
@@ -137,7 +139,7 @@ class Simulation:
         q = self.q0.copy()
         dq = np.zeros(nv)
         state, dt, controller = self.state, self.dt, self.controller
-        sensor, true_distances = self.sensor, self.true_distances
+        sensor, true_distances, runtime = self.sensor, self.true_distances, self.runtime
         if true_distances is not None:
             true_distances.reset()
         k = 0
@@ -161,14 +163,20 @@ class Simulation:
                         f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
                         k,
                     )
-                if sensor is None:
-                    proximity = true = self.distances.compute(state.data, t)
-                else:
-                    proximity = self.distances.compute(state.data, t, sensor.measure(t))
-                    true = true_distances.compute(state.data, t)  # type: ignore[union-attr]
                 target = Target(xd[k], xd_dot[k], xd_ddot[k], None if Rd is None else Rd[k])
                 try:
-                    out = controller.compute(t, state, proximity, target, terms[k])
+                    if runtime is not None:  # as a user's loop around an engine: only the controller's public step
+                        runtime.step(t, q, dq, None if sensor is None else sensor.measure(t), target=target,
+                                     out=terms[k])  # fmt: skip
+                        out, proximity = cast(ControlOutput, runtime.last), cast(Proximity, runtime.proximity)
+                        true = proximity if true_distances is None else true_distances.compute(state.data, t)
+                    else:
+                        if sensor is None:
+                            proximity = true = self.distances.compute(state.data, t)
+                        else:
+                            proximity = self.distances.compute(state.data, t, sensor.measure(t))
+                            true = true_distances.compute(state.data, t)  # type: ignore[union-attr]
+                        out = controller.compute(t, state, proximity, target, terms[k])
                 except np.linalg.LinAlgError:
                     raise SimulationDiverged(
                         f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k
