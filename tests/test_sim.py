@@ -101,3 +101,19 @@ def test_interrupted_run_keeps_completed_steps():
     assert partial is not None and partial.meta["status"] == "interrupted"
     assert partial.steps == 299  # rows 0..298 complete when step 299's progress call raised
     assert np.all(np.isfinite(partial.tau))
+
+
+def test_a_run_whose_log_cannot_fit_in_memory_is_refused_up_front(tmp_path, capsys):
+    """sim.duration = 1e7 s at 1 ms: 1e10 steps, ~17 TiB of log: exit 2 and one line, nothing allocated."""
+    from pinavoid.cli import main
+    from pinavoid.scenarios.loader import BUILTIN_DIR
+
+    text = (BUILTIN_DIR / "paper-fig2.toml").read_text()
+    assert "duration = 9.0" in text
+    scene = tmp_path / "long.toml"
+    scene.write_text(text.replace("duration = 9.0", "duration = 1e7", 1))
+    assert main(["run", str(scene), "--quiet", "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sim.duration" in err[0] and "GiB of memory" in err[0], err
+    sim = build_simulation(load_scenario("paper-fig2"))
+    assert sim.log_bytes(1000) == 1000 * sim.log_bytes(1) and sim.log_bytes() == sim.steps * sim.log_bytes(1)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from typing import Any, cast
@@ -12,7 +13,7 @@ import numpy as np
 from .._jit import warm_up
 from ..control import AvoidanceController, ControlOutput, PriorityController
 from ..distance import PAIR_KINDS, Distances, Proximity, Sensor
-from ..errors import SimulationDiverged
+from ..errors import ConfigError, SimulationDiverged
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
 from .plant import Plant
@@ -83,6 +84,17 @@ class Simulation:
         """The controller's main task."""
         return self.controller.task
 
+    def log_bytes(self, n: int | None = None) -> int:
+        """Bytes of the in-memory log of a run of ``n`` steps (default: :attr:`steps`): every array of
+        :meth:`_allocate` and the controller's rows, 8 bytes a value."""
+        n = self.steps if n is None else n
+        task, nv = self.task, self.state.nv
+        sizes = {"(nv,)": nv, "(m,)": task.m, "(p,)": task.p, "(o,)": task.m - task.p, "(P,)": self.distances.n_pairs,
+                 "(C,)": self.plant.normal_forces.size, "()": 1}  # fmt: skip
+        per_step = sum(sizes[shape] for shape, _unit in ARRAYS.values()) + 6 * nv + len(_SCALARS)
+        per_step += nv * (len(self.controller.null_terms) + len(self.controller.torque_terms))
+        return 8 * n * per_step
+
     def _allocate(self, n: int) -> dict[str, np.ndarray]:
         task = self.task
         nv, m, p, P = self.state.nv, task.m, task.p, self.distances.n_pairs
@@ -115,6 +127,11 @@ class Simulation:
             KeyboardInterrupt: passed through; :attr:`partial_result` then holds the steps completed before.
         """
         n, nv = self.steps, self.state.nv
+        needed, available = self.log_bytes(n), _available_memory()
+        if available is not None and needed > 0.8 * available:  # refused up front, never a MemoryError mid-way
+            raise ConfigError("sim.duration", f"{n * self.dt:g} s at dt = {self.dt:g} s is {n} steps, whose log needs "
+                              f"{needed / 2**30:.3g} GiB of memory; {available / 2**30:.3g} GiB are available: shorten "
+                              "the run or raise control.dt")  # fmt: skip
         arrays = self._allocate(n)
         # the controller writes its torque terms and ė_n straight into these rows
         terms = np.full((n, 6, nv), np.nan)
@@ -234,3 +251,19 @@ class Simulation:
             terms=self.controller.term_names,
         )
         return Result(arrays, meta)
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux ``MemAvailable``; else the physical memory), or None
+    when the system does not say."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return None
