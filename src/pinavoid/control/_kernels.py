@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._jit import group_scale, matmul_bt, matTvec, matvec, singular_factor, spd_inverse, warms_up
+from .._jit import group_scale, matmul, matmul_bt, matTvec, matvec, singular_factor, spd_inverse, warms_up
 
 
 @njit(cache=True)
@@ -44,20 +44,8 @@ def priority_torques(
     """
     m, n = J.shape
     # B = H⁻¹ Jᵀ (n, m); Λ⁻¹ = J B
-    B = np.zeros((n, m))
-    for i in range(n):
-        for r in range(m):
-            s = 0.0
-            for j in range(n):
-                s += H_inv[i, j] * J[r, j]
-            B[i, r] = s
-    L = np.zeros((m, m))
-    for r in range(m):
-        for t in range(m):
-            s = 0.0
-            for j in range(n):
-                s += J[r, j] * B[j, t]
-            L[r, t] = s
+    B = matmul_bt(H_inv, J)
+    L = matmul(J, B)
     Lam, det = spd_inverse(L)
     status = 1
     if m > 1 and singular > 0.0:

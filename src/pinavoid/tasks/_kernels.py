@@ -54,25 +54,13 @@ def manipulability_gradient(J: np.ndarray, G: np.ndarray, rows: np.ndarray, Km: 
         Km: criterion scale.
     """
     m, n = J.shape
-    A = np.zeros((m, m))
-    for r in range(m):
-        for t in range(m):
-            s = 0.0
-            for c in range(n):
-                s += J[r, c] * J[t, c]
-            A[r, t] = s
+    A = matmul_bt(J, J)
     A_inv, det = spd_inverse(A)
     grad = np.zeros(n)
     if not det > 0.0:
         return 0.0, grad
     p = Km * np.sqrt(det)
-    M = np.zeros((m, n))  # A⁻¹J
-    for i in range(m):
-        for c in range(n):
-            s = 0.0
-            for t in range(m):
-                s += A_inv[i, t] * J[t, c]
-            M[i, c] = s
+    M = matmul(A_inv, J)  # A⁻¹J
     for k in range(n):
         s = 0.0
         for i in range(m):
