@@ -452,11 +452,13 @@ class _CloudPairs:
         self.bounds = np.array([bound for _, bound in spheres])
         self._ball = [coal.Sphere(r) for r in self.radii]
         self._far = (np.zeros(3), np.zeros(3), np.zeros(3))
-        self._sensed_cache: dict[int, tuple[np.ndarray, Any, tuple[np.ndarray, ...]]] = {}
+        #: per cloud (obstacle index): the last sensed points, their k-d tree and clusters
+        self._sensed_last: dict[int, tuple[np.ndarray, Any, tuple[np.ndarray, ...]]] = {}
         #: the capsule and sphere links (their nearest point is found in the clustered cloud): their axis segments'
         #: ends in the geometry's frame and their radii
         self._axial_links = [g for g, shape in enumerate(self.shapes) if isinstance(shape, (coal.Capsule, coal.Sphere))]
-        self._axial_set = set(self._axial_links)
+        self._other_links = sorted(set(range(len(links))) - set(self._axial_links))
+        self._other_bounds = self.bounds[self._other_links]
         half = [float(getattr(self.shapes[g], "halfLength", 0.0)) for g in self._axial_links]
         self._axis_a = [np.array([0.0, 0.0, -h]) for h in half]
         self._axis_b = [np.array([0.0, 0.0, h]) for h in half]
@@ -466,8 +468,7 @@ class _CloudPairs:
                 ) -> tuple[list[float], list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:  # fmt: skip
         """Distances [m] of every (cloud, link) pair, cloud-major, and their (p_link, p_point, n)."""
         placements = [geometry_data.oMg[li] for li in self.links]
-        axial = self._axial_links
-        others = [g for g in range(len(self.links)) if g not in self._axial_set]
+        axial, others = self._axial_links, self._other_links
         centres = np.array([placements[g].act(self.centres[g]) for g in others]).reshape(-1, 3)
         # the capsule and sphere links' axis segments a–b, world frame (L, 3)
         ends_a = np.array([placements[g].act(end) for g, end in zip(axial, self._axis_a, strict=True)]).reshape(-1, 3)
@@ -477,7 +478,7 @@ class _CloudPairs:
         for (j, _), tree, r, clustered in zip(self.clouds, self.trees, self.radii, self.clustered, strict=True):
             pose = poses[j]
             if pose.points is not None:  # the points as sensed: their own clusters and tree
-                tree, clustered = self._sensed(pose.points)
+                tree, clustered = self._sensed(j, pose.points)
             R, p = pose.rotation, pose.position
             found: dict[int, tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
             if axial:  # exact at any distance, all in one compiled call
@@ -494,7 +495,7 @@ class _CloudPairs:
                     found[g] = (value, (on_link[i], on_point[i], n[i]))
             if others:  # one batched query: the point nearest each other link's centre, in the cloud's frame
                 near, _ = tree.query((centres - p) @ R)
-                for g, bound in zip(others, (near - self.bounds[others] - r).tolist(), strict=True):
+                for g, bound in zip(others, (near - self._other_bounds - r).tolist(), strict=True):
                     if bound >= self.Kprox:  # beyond K_prox: the lower bound is logged (it is no critical point)
                         found[g] = (bound, self._far)
                     else:
@@ -507,21 +508,18 @@ class _CloudPairs:
                 points.append(found[g][1])
         return values, points
 
-    def _sensed(self, points: np.ndarray) -> tuple[Any, tuple[np.ndarray, ...]]:
-        """The k-d tree and the clusters of a sensed cloud (built once per sample: ~15 ms for 10,000 points)."""
+    def _sensed(self, cloud: int, points: np.ndarray) -> tuple[Any, tuple[np.ndarray, ...]]:
+        """The k-d tree and the clusters of obstacle ``cloud`` sensed as ``points``, built when a new sample (a new
+        array) arrives (~15 ms for 10,000 points) and kept while the same array comes again."""
         from scipy.spatial import cKDTree
 
-        key = id(points)
-        cached = self._sensed_cache.get(key)
-        if cached is None or cached[0] is not points:
+        last = self._sensed_last.get(cloud)
+        if last is None or last[0] is not points:
             if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0 or not np.all(np.isfinite(points)):
                 raise ConfigError("obstacles", f"sensed points must be a finite N×3 array (N ≥ 1), got shape "
                                   f"{points.shape}")  # fmt: skip
-            cached = (points, cKDTree(points), cluster_points(points))
-            if len(self._sensed_cache) >= 2 * len(self.clouds):
-                self._sensed_cache.clear()
-            self._sensed_cache[key] = cached
-        return cached[1], cached[2]
+            last = self._sensed_last[cloud] = (points, cKDTree(points), cluster_points(points))
+        return last[1], last[2]
 
     def _candidates(self, g: int, placement: pin.SE3, tree: Any, pose: ObstacleState, r: float) -> list[int]:
         """Indices of the points that may be the nearest to link ``g`` (not a capsule or a sphere): those within
