@@ -22,7 +22,7 @@ def phase_costs(sim: Simulation, steps: int) -> dict[str, float]:
         t0 = clock()
         state.update(q, dq)
         t1 = clock()
-        proximity = distances.compute(state.data)
+        proximity = distances.compute(state.data, k * dt, q=q)
         t2 = clock()
         out = controller.compute(k * dt, state, proximity, target)
         t3 = clock()

@@ -338,13 +338,14 @@ def test_effort_limits_saturate_the_plant_and_are_counted():
 
 
 def test_a_simulation_run_twice_gives_the_same_result():
-    """coal's GJK warm-starts from the previous query: each run starts from fresh coal data."""
+    """A run does not depend on the queries before it (no GJK warm start, no culling bound carried over)."""
     document = tomllib.loads(scene_text("panda-fold").replace("duration = 0.05", "duration = 0.5"))
     sim = build_simulation(scenario_from_dict(document))
     first = sim.run()
-    sim.distances.compute(RobotState(sim.state.robot).update(sim.q0 + 0.3, np.zeros(7)).data)  # other queries between
+    state = RobotState(sim.state.robot).update(sim.q0 + 0.3, np.zeros(7))
+    sim.distances.compute(state.data, q=state.q)  # other queries between
     second = sim.run()
-    for name in ("q", "tau", "distances", "self_clearance"):
+    for name in ("q", "tau", "critical_pairs", "critical_distances", "self_clearance"):
         np.testing.assert_array_equal(first.arrays[name], second.arrays[name])
 
 

@@ -97,8 +97,10 @@ def test_contact_in_a_scenario_blocks_what_avoidance_does_not():
     assert 0.0 < m["max_penetration_m"] < 5e-3 and m["max_contact_force_N"] > 100.0 and m["contact_impulse_Ns"] > 10.0
     assert result.contact_force.shape == (9000, 30) and np.all(result.contact_force >= 0.0)
     # the contact log is the plant's view: a pair presses only while it penetrates
-    pressed = result.contact_force > 0.0
-    assert np.all(result.distances[pressed] < 1e-3)
+    steps, pairs = np.nonzero(result.contact_force > 0.0)
+    logged = result.critical_pairs[steps] == pairs[:, None]  # each pressing pair is among its step's critical points
+    assert steps.size and np.all(logged.sum(axis=1) == 1)
+    assert np.all(result.critical_distances[steps][logged] < 1e-3)
     assert build_simulation(load_scenario("paper-fig2"), "none").run().metrics()["max_contact_force_N"] == 0.0
 
 

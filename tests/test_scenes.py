@@ -44,8 +44,10 @@ def test_narrow_passage_is_narrower_than_two_Kprox(runs):
         m = r[name].metrics()
         assert m["min_clearance_m"] > 0.0 and m["max_tracking_error_m"] < 0.01
         # both obstacles act at once somewhere in the passage
-        both = (r[name].distances < scenario.config["control"]["Kprox"]).reshape(r[name].steps, 10, 2).any(axis=1)
-        assert np.any(both.all(axis=1))
+        # pairs are link-major (link × obstacle): a critical pair's obstacle is its index mod 2
+        pairs = r[name].critical_pairs
+        both = np.any(pairs % 2 == 0, axis=1, where=pairs >= 0) & np.any(pairs % 2 == 1, axis=1, where=pairs >= 0)
+        assert np.any(both)
 
 
 @pytest.mark.parametrize("name", ["force", "velocity-mk", "velocity-pinv"])

@@ -84,7 +84,12 @@ def test_trajectory_rows_are_consistent(paper_runs):
     a = r.arrays
     np.testing.assert_allclose(a["tau"], a["tau_task"] + a["tau_null"] + a["tau_obstacle"] + a["tau_bias"], atol=1e-8)
     np.testing.assert_allclose(np.diff(a["t"]), 1e-3)
-    np.testing.assert_allclose(a["clearance"], a["distances"].min(axis=1))
+    # every pair within K_prox is logged: below K_prox the clearance is the smallest logged critical distance
+    logged = np.where(a["critical_pairs"] >= 0, a["critical_distances"], np.inf).min(axis=1)
+    near = a["clearance"] < r.meta["Kprox_m"]
+    assert near.any() and not near.all()
+    np.testing.assert_array_equal(a["clearance"][near], logged[near])
+    assert np.all(np.isinf(logged[~near])) and np.all(a["n_critical"] == (a["critical_pairs"] >= 0).sum(axis=1))
     assert a["xd"][0] == pytest.approx(a["x"][0])  # the path starts at the task frame at q0
 
 

@@ -104,6 +104,6 @@ class AvoidanceController:
         sensed = None if obstacles is None else [_state(o, f"obstacles[{i}]", self.distances.obstacles[i])
                                                  for i, o in enumerate(obstacles)]  # fmt: skip
         state = self.state.update(q, dq)
-        proximity = self.proximity = self.distances.compute(state.data, t, sensed)
+        proximity = self.proximity = self.distances.compute(state.data, t, sensed, q)
         self.last = self.controller.compute(t, state, proximity, target, out)
         return self.last.tau

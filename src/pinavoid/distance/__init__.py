@@ -7,7 +7,7 @@ than its K_prox, a critical point (d, p₁, p₂, unit normal n, J_F). Obstacles
 """
 
 from .motion import MOTION_FIELDS, MOTIONS, Circle, Linear, Motion, ObstacleState, Waypoints, make_motion
-from .proximity import OBSTACLE, PAIR_KINDS, SELF, CriticalPoint, Distances, Proximity, point_jacobians
+from .proximity import OBSTACLE, PAIR_KINDS, SELF, CriticalPoint, Distances, Proximity, point_jacobians, reach_matrix
 from .sensor import Sensor
 from .shapes import (
     SHAPES,
@@ -53,4 +53,5 @@ __all__ = [
     "make_motion",
     "make_obstacle",
     "point_jacobians",
+    "reach_matrix",
 ]

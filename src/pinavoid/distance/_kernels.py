@@ -1,6 +1,7 @@
 """Compiled kernels of the critical points' Jacobians J_F (its NumPy oracle is
-:func:`pinavoid.distance.point_jacobians`) and of a segment's nearest point in a clustered point cloud (its oracle
-is a brute force over every point, tests/test_points.py)."""
+:func:`pinavoid.distance.point_jacobians`), of a segment's nearest point in a clustered point cloud (its oracle
+is a brute force over every point, tests/test_points.py) and of the pair culling's lower bounds (its oracle is
+every pair computed, tests/test_culling.py)."""
 
 from __future__ import annotations
 
@@ -48,6 +49,166 @@ def point_jacobians(
                     out[i, 1, c] -= m * (J_world[1, c] + wz * qx - wx * qz)
                     out[i, 2, c] -= m * (J_world[2, c] + wx * qy - wy * qx)
     return out
+
+
+#: rows of the culling's per-pair float table (``table``, shape (5, P)) and per-row table (``rows``, shape (2, R))
+KEY, THRESHOLD, LOWER, KPROX, DISTANCE = 0, 1, 2, 3, 4
+WAKE, ROW_KEY = 0, 1
+
+
+@njit(cache=True)
+def cull_select(
+    q: np.ndarray,
+    q_last: np.ndarray,
+    reach: np.ndarray,
+    travel: np.ndarray,
+    links: np.ndarray,
+    pairs: np.ndarray,
+    table: np.ndarray,
+    rows: np.ndarray,
+    sticky: np.ndarray,
+    bounded: bool,
+    need: np.ndarray,
+) -> np.ndarray:
+    """The pairs to compute at ``q`` (``need``, and their indices), from lower bounds of their distances [m].
+
+    No point of geometry g moves by more than Σ_j ``reach[g, j]`` |q_j − q'_j| between two configurations
+    (``reach`` (G, n)). ``travel[g]`` [m] sums that bound over the configurations of every call, from ``q_last`` to
+    ``q`` in this one, for the robot's geometries ``links`` (both updated here; the obstacles do not move here, their
+    travel stays 0). A pair (``pairs[:, i]``: its two geometries) computed as d' when their travels summed to T' is
+    at least d' − (T − T') now: its KEY is d' + T' (−inf: never computed), and
+
+        LOWER = KEY − travel[first] − travel[second].
+
+    A pair is needed where LOWER < THRESHOLD (K_prox plus a margin; +inf: always), and the pairs in ``sticky``;
+    every pair when not ``bounded`` (no configuration given). The robot–obstacle pairs are the first R × C (R =
+    ``rows.shape[1]``, C = ``pairs[2, 0]``), a row of C obstacles per link geometry; a row's WAKE is at most
+    min(KEY − THRESHOLD) over it, so no pair of a row whose link's travel is below it can be needed: such a row is
+    not visited (its LOWER entries are then stale) and the others are, WAKE made exact.
+    """
+    count, columns = table.shape[1], pairs[2, 0]
+    key, threshold, lower = table[KEY], table[THRESHOLD], table[LOWER]
+    first, second = pairs[0], pairs[1]
+    need[:] = not bounded
+    if bounded:
+        for g in links:
+            step = 0.0
+            for j in range(q.shape[0]):
+                if reach[g, j] != 0.0:
+                    step += reach[g, j] * abs(q[j] - q_last[j])
+            travel[g] += step
+        q_last[:] = q
+        wakes = rows[WAKE]
+        for r in range(wakes.shape[0]):
+            lo = r * columns
+            moved = travel[first[lo]]
+            if moved < wakes[r]:
+                continue
+            wake = np.inf
+            for i in range(lo, lo + columns):
+                bound = key[i] - moved
+                lower[i] = bound
+                need[i] = bound < threshold[i]
+                wake = min(wake, key[i] - threshold[i])
+            wakes[r] = wake
+        for i in range(wakes.shape[0] * columns, count):
+            bound = key[i] - travel[first[i]] - travel[second[i]]
+            lower[i] = bound
+            need[i] = bound < threshold[i]
+    for i in sticky:
+        need[i] = True
+    size = 0
+    for i in range(count):
+        size += need[i]
+    index = np.empty(size, dtype=np.int64)
+    size = 0
+    for i in range(count):
+        if need[i]:
+            index[size] = i
+            size += 1
+    return index
+
+
+@njit(cache=True)
+def cull_commit(
+    values: np.ndarray,
+    index: np.ndarray,
+    bounded: bool,
+    travel: np.ndarray,
+    pairs: np.ndarray,
+    table: np.ndarray,
+    rows: np.ndarray,
+    need: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """After the computed pairs ``index`` gave ``values`` [m]: remember them with their geometries' travel (KEY, when
+    ``bounded``; see :func:`cull_select`) and fill the DISTANCE row (the computed values, THRESHOLD elsewhere: a
+    lower bound of a culled pair's distance).
+
+    Returns (the culled pairs that may be nearer than every computed one of their kind, in increasing lower bound,
+    robot–obstacle ones first (kind split at ``pairs[2, 1]``): computing them in that order until the next bound is
+    not below the smallest distance found, and committing them too, makes each kind's minimum exact — when not
+    empty, the rest is to be ignored; the critical pairs (closer than their KPROX), increasing; each kind's nearest
+    pair, computed again at the next call; the smallest robot–obstacle and robot–robot distances [m], inf for a
+    kind without pairs).
+    """
+    key, threshold, kprox, distances = table[KEY], table[THRESHOLD], table[KPROX], table[DISTANCE]
+    first, second, columns, split = pairs[0], pairs[1], pairs[2, 0], pairs[2, 1]
+    wakes, row_keys = rows[WAKE], rows[ROW_KEY]
+    nearest = np.full(2, -1, dtype=np.int64)
+    best = np.full(2, np.inf)
+    size = 0
+    for k in range(index.shape[0]):
+        i, v = index[k], values[k]
+        need[i] = True
+        size += v < kprox[i]
+        kind = 0 if i < split else 1
+        if v < best[kind] or nearest[kind] < 0:
+            best[kind], nearest[kind] = v, i
+    empty = np.empty(0, dtype=np.int64)
+    if bounded:  # the culled pairs whose bound is below their kind's smallest computed distance
+        candidates, bounds = [0], [0.0]
+        candidates.pop()
+        bounds.pop()
+        for r in range(row_keys.shape[0]):
+            lo = r * columns
+            moved = travel[first[lo]]
+            if row_keys[r] - moved >= best[0]:
+                continue
+            smallest = np.inf
+            for i in range(lo, lo + columns):
+                smallest = min(smallest, key[i])
+                if not need[i] and key[i] - moved < best[0]:
+                    candidates.append(i)
+                    bounds.append(key[i] - moved)
+            row_keys[r] = smallest
+        n_obstacle = len(candidates)
+        for i in range(row_keys.shape[0] * columns, key.shape[0]):
+            bound = key[i] - travel[first[i]] - travel[second[i]]
+            if not need[i] and bound < best[1]:
+                candidates.append(i)
+                bounds.append(bound)
+        if candidates:
+            found, lows = np.array(candidates, dtype=np.int64), np.array(bounds)
+            order = np.concatenate((np.argsort(lows[:n_obstacle]), np.argsort(lows[n_obstacle:]) + n_obstacle))
+            return found[order], empty, empty, np.inf, np.inf
+    distances[:] = threshold
+    for k in range(index.shape[0]):
+        i = index[k]
+        distances[i] = values[k]
+        if bounded:
+            key[i] = values[k] + travel[first[i]] + travel[second[i]]
+            if i < split:
+                r = i // columns
+                row_keys[r] = min(row_keys[r], key[i])
+                wakes[r] = min(wakes[r], key[i] - threshold[i])
+    near = np.empty(size, dtype=np.int64)
+    size = 0
+    for k in range(index.shape[0]):
+        if values[k] < kprox[index[k]]:
+            near[size] = index[k]
+            size += 1
+    near.sort()
+    return empty, near, nearest[nearest >= 0], best[0], best[1]
 
 
 @njit(cache=True, inline="always")
@@ -120,6 +281,11 @@ def _warm() -> None:
     J6 = np.asfortranarray(np.vstack([np.eye(3), np.eye(3)]))  # data.J is Fortran-ordered
     points, masks = np.zeros((1, 3)), np.ones((1, n))
     point_jacobians(J6, points, points, masks, masks, np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.int64))
+    flags, index = np.zeros(2, dtype=np.bool_), np.arange(2, dtype=np.int64)
+    pairs, table, rows = np.array([[0, 0], [1, 2], [1, 1]], dtype=np.int64), np.zeros((5, 2)), np.zeros((2, 1))
+    cull_select(np.zeros(n), np.zeros(n), np.zeros((3, n)), np.zeros(3), index[:1], pairs, table, rows, index[:1], True,
+                flags)  # fmt: skip
+    cull_commit(np.zeros(2), index, True, np.zeros(3), pairs, table, rows, flags)
     cloud, one = np.zeros((2, 3)), np.zeros(1, dtype=np.int64)
     segments_cloud_nearest(np.zeros((1, 3)), np.ones((1, 3)), cloud, one, one + 2, cloud[:1], np.zeros(1), one,
                            one + 1, cloud[:1], np.zeros(1))  # fmt: skip

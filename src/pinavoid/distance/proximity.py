@@ -19,6 +19,7 @@ and beyond.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -28,8 +29,8 @@ import pinocchio as pin
 
 from ..errors import ConfigError
 from ..model import Robot
+from ._kernels import DISTANCE, KEY, KPROX, THRESHOLD, WAKE, cull_commit, cull_select, segments_cloud_nearest
 from ._kernels import point_jacobians as _point_jacobians
-from ._kernels import segments_cloud_nearest
 from .motion import ObstacleState
 from .shapes import Obstacle, Points
 
@@ -68,8 +69,9 @@ class Proximity(NamedTuple):
     """The distances of one step: every pair's distance and the k critical points, stacked.
 
     Attributes:
-        distances: signed distance of every pair [m], shape (n_pairs,).
-        clearance: the minimum over the robot–obstacle pairs [m] (``inf`` without obstacles).
+        distances: signed distance of every pair [m], shape (n_pairs,): exact below its K_prox; a pair culled as far
+            (:class:`Distances`) holds a lower bound instead, K_prox plus the culling's margin.
+        clearance: the minimum over the robot–obstacle pairs [m] (``inf`` without obstacles), exact.
         self_clearance: the minimum over the robot–robot pairs [m] (``inf`` without self-collision pairs).
         pair_index: pair of each critical point (the pairs closer than their K_prox), shape (k,).
         point_distances: signed distance of each critical point [m], shape (k,).
@@ -153,16 +155,32 @@ class Distances:
     every (link geometry, obstacle) but those of geometries fixed to the world (the base, which no joint moves,
     may stand on a table), then the given robot–robot ``self_pairs``.
 
+    **Culling** (``cull``, when :meth:`compute` is given q): a pair far from its K_prox is not asked of coal. No
+    point of a link moves by more than Σ_j ρ_j |q_j − q'_j| between two configurations, ρ_j a bound of the
+    distance from joint j's axis to the link's geometry fixed by the model (:func:`reach_matrix`), so a pair
+    computed as d' at q' is at least d' − Σ_j ρ_j |q_j − q'_j| (both links' sums for a robot–robot pair) at q.
+    Pairs whose bound is below K_prox + ``cull_margin``, those of moving or sensed obstacles and each kind's
+    nearest pair of the last call are computed, and then the culled pairs whose bound is below the smallest
+    distance of their kind, until that minimum is exact. The critical points and both clearances are therefore
+    those of every pair computed (exact as long as coal's own error is below ``cull_margin``); a culled pair's
+    entry in :attr:`Proximity.distances` is its lower bound (≥ K_prox). Every query starts GJK from the same guess
+    (no warm start from a pair's previous query), so a pair's distance does not depend on when it was last
+    computed. Robots with joints other than 1-dof revolute and prismatic ones (or unbounded prismatic joints)
+    compute every pair.
+
     Args:
         robot: the robot.
         obstacles: the obstacles.
         Kprox: critical distance K_prox of robot–obstacle pairs [m].
         self_pairs: robot–robot pairs as indices (a, b) into ``robot.collision_model.geometryObjects``.
         Kprox_self: critical distance of robot–robot pairs [m] (default ``Kprox``).
+        cull: cull the pairs far from their K_prox (the result is the same; False computes every pair).
+        cull_margin: pairs whose lower bound is below K_prox + this [m] are computed.
     """
 
     def __init__(self, robot: Robot, obstacles: Sequence[Obstacle], Kprox: float,
-                 self_pairs: Sequence[tuple[int, int]] = (), Kprox_self: float | None = None) -> None:  # fmt: skip
+                 self_pairs: Sequence[tuple[int, int]] = (), Kprox_self: float | None = None, *, cull: bool = True,
+                 cull_margin: float = 1e-4) -> None:  # fmt: skip
         self.robot = robot
         self.obstacles = tuple(obstacles)
         self.Kprox = float(Kprox)
@@ -209,7 +227,6 @@ class Distances:
             pairs.append((names[link_ids[a]], names[link_ids[b]]))
             bodies.append((link_ids[a], link_ids[b]))
         self.geometry_model = gm
-        self.reset()
         #: (first, second) names of every pair, in evaluation order: robot–obstacle pairs, then robot–robot
         self.pairs: tuple[tuple[str, str], ...] = tuple(pairs)
         #: kind of every pair (0 robot–obstacle, 1 robot–robot), shape (n_pairs,)
@@ -227,15 +244,99 @@ class Distances:
                                      dtype=np.int64).reshape(len(pairs), 2)  # fmt: skip
         self._pair_obstacle = np.array(pair_obstacles + [-1] * len(self_pairs), dtype=np.int64)
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
+        # the coal pairs (geometry_model.collisionPairs: robot–obstacle, then robot–robot) for the culling
+        coal_pairs = list(gm.collisionPairs)
+        moving_ids = {oi for _, oi in self._moving}
+        self._kprox_coal = np.concatenate([self._kprox[: self._n_coal], self._kprox[self.n_obstacle_pairs :]])
+        self._threshold = self._kprox_coal + float(cull_margin)
+        # the robot–obstacle coal pairs are link-major: a row of obstacles per link geometry
+        n_coal_obstacles = sum(1 for oi in obstacle_ids if oi is not None)
+        self._n_rows = len(movable) if n_coal_obstacles else 0
+        self._links = np.array(movable, dtype=np.int64)
+        # first and second geometry of every coal pair; row 2 starts with (obstacles per row, robot–obstacle pairs)
+        self._pairs = np.zeros((3, max(len(coal_pairs), 2)), dtype=np.int64)
+        self._pairs[0, : len(coal_pairs)] = [cp.first for cp in coal_pairs]
+        self._pairs[1, : len(coal_pairs)] = [cp.second for cp in coal_pairs]
+        self._pairs[2, :2] = max(n_coal_obstacles, 1), self._n_coal
+        self._threshold[[k for k, cp in enumerate(coal_pairs) if cp.second in moving_ids]] = np.inf
+        #: ρ per geometry and joint [m] (None: every pair is computed)
+        self.reach = reach_matrix(robot, gm) if cull else None
+        self.cull_margin = float(cull_margin)
+        self.reset()
         self._no_velocity = np.zeros((0, 3))
         self._empty = (np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                        np.zeros((0, 3, nv)), np.zeros(0), np.zeros(0, dtype=np.int64))  # fmt: skip
 
     def reset(self) -> None:
-        """Fresh coal data: GJK warm-starts from the previous query of each pair, so a run that must not depend
-        on what was computed before (:meth:`pinavoid.sim.Simulation.run`) starts from here."""
+        """Fresh coal data and no culling bound carried over: a run that must not depend on what was computed
+        before (:meth:`pinavoid.sim.Simulation.run`) starts from here."""
         self.geometry_data = pin.GeometryData(self.geometry_model)
+        with (
+            warnings.catch_warnings()
+        ):  # coal deprecates the flag but still starts from the cached guess while it is set
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for request in self.geometry_data.distanceRequests:  # every query from the same guess: no history
+                request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+                request.enable_cached_gjk_guess = False
         self._results = list(self.geometry_data.distanceResults)
+        count, nv = len(self.geometry_model.collisionPairs), self.robot.nv
+        # the culling's state (_kernels.cull_select): per pair KEY (−inf: never computed), THRESHOLD, LOWER, KPROX,
+        # DISTANCE; per row of robot–obstacle pairs WAKE and ROW_KEY; each geometry's travel
+        self._table = np.zeros((5, count))
+        self._table[KEY] = -np.inf
+        self._table[THRESHOLD] = self._threshold
+        self._table[KPROX] = self._kprox_coal
+        self._rows = np.full((2, self._n_rows), -np.inf)
+        self._travel = np.zeros(len(self.geometry_model.geometryObjects))
+        self._q_last: np.ndarray | None = None
+        self._need = np.ones(count, dtype=np.bool_)
+        self._sticky = np.zeros(0, dtype=np.int64)
+        self._zero_q = np.zeros(nv)
+        self._reach = np.zeros((len(self.geometry_model.geometryObjects), nv)) if self.reach is None else self.reach
+        self._all = np.arange(count, dtype=np.int64)
+        #: coal pairs computed by the last :meth:`compute` (the rest were culled)
+        self.computed_pairs = count
+
+    def _coal_pairs(self, q: np.ndarray | None, invalidate_obstacles: bool) -> tuple[np.ndarray, np.ndarray, float,
+                                                                                     float]:  # fmt: skip
+        """(every coal pair's distance [m] (``geometry_model.collisionPairs`` order), exact where computed, K_prox +
+        the margin (a lower bound) where culled; the critical pairs; the smallest robot–obstacle and robot–robot
+        distances [m], exact): see the class notes. The geometry placements are up to date."""
+        gm, gd, need, table = self.geometry_model, self.geometry_data, self._need, self._table
+        if invalidate_obstacles:
+            table[KEY, : self._n_coal] = -np.inf
+            self._rows[WAKE] = -np.inf
+        bounded = q is not None and self.reach is not None
+        if bounded and self._q_last is None:
+            self._q_last = np.array(q, dtype=float)  # the first configuration: every pair is computed at it
+        index = cull_select(self._zero_q if q is None else q, self._zero_q if self._q_last is None else self._q_last,
+                            self._reach, self._travel, self._links, self._pairs, table, self._rows, self._sticky,
+                            bounded, need)  # fmt: skip
+        if 4 * index.size > need.size:  # most pairs: all of them in one call (coal's loop costs ~3 ns a pair)
+            pin.computeDistances(gm, gd)
+            index = self._all
+            values = np.array([res.min_distance for res in self._results])
+        else:  # a few: one call each (~0.3 µs)
+            values = np.array([pin.computeDistance(gm, gd, i).min_distance for i in index.tolist()])
+        commit = (values, index, bounded, self._travel, self._pairs, table, self._rows, need)
+        candidates, near, self._sticky, clearance, self_clearance = cull_commit(*commit)
+        if candidates.size:  # each kind's minimum exact: the culled pairs whose bound is below the smallest distance
+            extra_pairs, extra_values = [], []
+            best = [values[index < self._n_coal].min(initial=np.inf), values[index >= self._n_coal].min(initial=np.inf)]
+            count = need.size
+            lower = table[KEY] - self._travel[self._pairs[0, :count]] - self._travel[self._pairs[1, :count]]
+            for i in candidates.tolist():
+                kind = int(i >= self._n_coal)
+                if lower[i] < best[kind]:
+                    value = pin.computeDistance(gm, gd, i).min_distance
+                    best[kind] = min(best[kind], value)
+                    extra_pairs.append(i)
+                    extra_values.append(value)
+            index = np.concatenate((index, np.array(extra_pairs, dtype=np.int64)))
+            values = np.concatenate((values, extra_values))
+            candidates, near, self._sticky, clearance, self_clearance = cull_commit(values, index, *commit[2:])
+        self.computed_pairs = index.size
+        return table[DISTANCE].copy(), near, clearance, self_clearance
 
     @property
     def n_pairs(self) -> int:
@@ -254,13 +355,15 @@ class Distances:
         """Pose and twist of every obstacle at time ``t`` [s], in :attr:`obstacles` order."""
         return [obstacle.state(t) for obstacle in self.obstacles]
 
-    def compute(self, data: pin.Data, t: float = 0.0, sensed: Sequence[ObstacleState] | None = None) -> Proximity:
+    def compute(self, data: pin.Data, t: float = 0.0, sensed: Sequence[ObstacleState] | None = None,
+                q: np.ndarray | None = None) -> Proximity:  # fmt: skip
         """Distances and critical points at the configuration whose kinematics ``data`` holds, at time ``t`` [s]
         (the moving obstacles' poses and twists then), or among the obstacles as ``sensed`` (one state per obstacle,
         in :attr:`obstacles` order: what a sensor measured).
 
         ``data`` must hold the joint placements and the joint Jacobians in the WORLD convention (``data.J`` from
-        ``computeJointJacobians`` or ``computeJointJacobiansTimeVariation``).
+        ``computeJointJacobians`` or ``computeJointJacobiansTimeVariation``); ``q`` [rad] is that configuration
+        (given, the pairs far from their K_prox are culled: the same result, see the class notes).
         """
         model = self.robot.model
         states: dict[int, ObstacleState] = {}
@@ -271,6 +374,7 @@ class Distances:
                 state = states[j] = sensed[j]
                 if oi is not None:
                     self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
+        moved = sensed is not None or self._displaced
         if sensed is not None:
             self._displaced = True
         elif self._displaced:  # obstacles placed as sensed go back to where the scenario puts them
@@ -282,30 +386,16 @@ class Distances:
             state = states[j] = self.obstacles[j].state(t)
             self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
         pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)
-        pin.computeDistances(self.geometry_model, self.geometry_data)
+        d, near, clearance, self_clearance = self._coal_pairs(q, moved)
         if self._clouds is not None:
-            return self._compute_with_clouds(self._clouds, data, t, states)
+            return self._compute_with_clouds(self._clouds, data, t, states, d, clearance, self_clearance)
         results = self._results
-        values = [res.min_distance for res in results]  # plain lists: cheaper than NumPy at these sizes
-        d = np.array(values)
         n_obs = self.n_obstacle_pairs
-        if n_obs == len(values):
-            clearance = min(values) if values else float("inf")
-            self_clearance = float("inf")
-            kprox = self.Kprox
-            near_list = [i for i, v in enumerate(values) if v < kprox]
-        else:
-            first, second = values[:n_obs], values[n_obs:]
-            clearance = min(first) if n_obs else float("inf")
-            self_clearance = min(second)
-            kprox, kself = self.Kprox, self.Kprox_self
-            near_list = [i for i, v in enumerate(first) if v < kprox]
-            n_first = len(near_list)
-            near_list += [n_obs + i for i, v in enumerate(second) if v < kself]
+        near_list = near.tolist()
+        n_first = int(np.searchsorted(near, n_obs))
         if not near_list:
             return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0,
                              self._no_velocity, t, self._pair_joints)  # fmt: skip
-        near = np.array(near_list)
         picked = [results[i] for i in near_list]
         # one concatenation, laid out (3, k, 3) so each of the three blocks is contiguous
         flat = [res.getNearestPoint1() for res in picked]
@@ -314,7 +404,6 @@ class Distances:
         p_robot, p_other, normal = np.concatenate(flat).reshape(3, -1, 3)
         J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)  # eigenpy gives a 1-joint robot's as (6,)
         jacobians = _point_jacobians(J_world, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
-        n_first = len(near_list) if n_obs == len(values) else n_first
         velocities = np.zeros((len(near_list), 3))
         if states:  # the obstacle's point velocity v + ω × (p − c) at each point on a moving obstacle
             for k, i in enumerate(near_list):
@@ -325,19 +414,19 @@ class Distances:
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
                          t, self._pair_joints)  # fmt: skip
 
-    def _compute_with_clouds(self, clouds: _CloudPairs, data: pin.Data, t: float,
-                             states: dict[int, ObstacleState]) -> Proximity:  # fmt: skip
+    def _compute_with_clouds(self, clouds: _CloudPairs, data: pin.Data, t: float, states: dict[int, ObstacleState],
+                             coal_distances: np.ndarray, coal_clearance: float, self_clearance: float
+                             ) -> Proximity:  # fmt: skip
         """:meth:`compute` for a scene with point clouds: the coal pairs, then each link × cloud pair's nearest
         point (:class:`_CloudPairs`), then the robot–robot pairs."""
         results, n_coal = self._results, self._n_coal
-        coal_values = [res.min_distance for res in results]
+        coal_values = coal_distances.tolist()
         poses = {j: states[j] if j in states else self.obstacles[j].state(t) for j, _ in clouds.clouds}
         cloud_values, cloud_points = clouds.compute(self.geometry_data, poses)
         values = coal_values[:n_coal] + cloud_values + coal_values[n_coal:]
         d = np.array(values)
         n_obs = self.n_obstacle_pairs
-        clearance = min(values[:n_obs]) if n_obs else float("inf")
-        self_clearance = min(values[n_obs:]) if len(values) > n_obs else float("inf")
+        clearance = min(coal_clearance, *cloud_values)
         near_list = [i for i, v in enumerate(values) if v < self._kprox[i]]
         n_first = sum(1 for i in near_list if i < n_obs)
         if not near_list:
@@ -405,6 +494,60 @@ def cluster_points(points: np.ndarray, size: int = 32, group: int = 16) -> tuple
     groups = [bound(int(starts[f]), int(ends[e - 1])) for f, e in zip(first, last, strict=True)]
     return (ordered, starts, ends, np.array([c for c, _ in spheres]), np.array([r for _, r in spheres]), first, last,
             np.array([c for c, _ in groups]), np.array([r for _, r in groups]))  # fmt: skip
+
+
+def reach_matrix(robot: Robot, geometry_model: pin.GeometryModel) -> np.ndarray | None:
+    """ρ[g, j] [m per unit of q_j]: no point of geometry g moves by more than Σ_j ρ[g, j] |q_j − q'_j| between two
+    configurations q and q' (zero rows for geometries fixed to the world); None when the model has a joint other
+    than a 1-dof revolute or prismatic one, or a prismatic joint without finite limits.
+
+    Moving the joints one at a time from q' to q, a revolute joint j turns the point about its axis by
+    |q_j − q'_j|, a chord no longer than that arc times the point's distance to the axis, itself at most the sum of
+    the joint placements' offsets from joint j to the geometry's joint (each prismatic joint among them adding its
+    largest extension), the geometry's offset and its radius about its frame's origin; a prismatic joint j moves the
+    point by |q_j − q'_j|.
+    """
+    model = robot.model
+    if model.nq != model.nv:
+        return None
+    revolute, prismatic = set(), set()
+    for j in range(1, model.njoints):
+        name, joint = model.joints[j].shortname(), model.joints[j]
+        if joint.nq != 1 or joint.nv != 1:
+            return None
+        if name.startswith(("JointModelRevolute", "JointModelR")) and "Unbounded" not in name and "RUB" not in name:
+            revolute.add(j)
+        elif name.startswith(("JointModelPrismatic", "JointModelP")) and "Planar" not in name:
+            prismatic.add(j)
+        else:
+            return None
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    extension = {}
+    for j in prismatic:
+        k = model.joints[j].idx_q
+        extension[j] = max(abs(float(lower[k])), abs(float(upper[k])))
+        if not np.isfinite(extension[j]):
+            return None
+    reach = np.zeros((len(geometry_model.geometryObjects), model.nv))
+    for g, go in enumerate(geometry_model.geometryObjects):
+        joint = int(go.parentJoint)
+        if joint == 0:
+            continue
+        try:
+            centre, radius = _bounding_sphere(go.geometry)
+        except AttributeError:  # a shape without a known bound: every pair is computed
+            return None
+        tail = float(np.linalg.norm(go.placement.act(centre))) + radius  # the farthest point from the joint's origin
+        path = []  # the joints from the geometry's up to the root
+        while joint != 0:
+            path.append(joint)
+            joint = int(model.parents[joint])
+        offset = tail
+        for k in path:  # from the geometry's joint towards the root: offset = farthest reach from joint k's origin
+            v = model.joints[k].idx_v
+            reach[g, v] = 1.0 if k in prismatic else offset
+            offset += float(np.linalg.norm(model.jointPlacements[k].translation)) + extension.get(k, 0.0)
+    return reach
 
 
 def _bounding_sphere(shape: coal.CollisionGeometry) -> tuple[np.ndarray, float]:

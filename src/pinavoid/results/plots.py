@@ -269,21 +269,25 @@ def plot_orientation_error(result: Result, path: Path) -> None:
 
 
 def plot_self_clearance(result: Result, path: Path, kprox_self: float | None = None, pairs: int = 6) -> None:
-    """The smallest robot–robot distance [m] over time, and the ``pairs`` robot–robot pairs that come closest
-    (those within ``kprox_self`` [m] when given), with K_prox,self and contact as reference lines."""
+    """The smallest robot–robot distance [m] over time, and the ``pairs`` robot–robot pairs that come closest among
+    those that were critical (the log holds each step's critical points: a pair's curve is drawn while it is within
+    K_prox,self), with K_prox,self and contact as reference lines."""
     a, meta = result.arrays, result.meta
     t = a["t"]
     kinds = list(meta.get("pair_kinds", ()))
     names = list(meta.get("pairs", ()))
-    self_index = [i for i, kind in enumerate(kinds) if kind == "self"]
     curves = [(t, a["self_clearance"], "min link–link distance")]
-    if self_index and t.size:
-        d = a["distances"][:, self_index]
-        closest = np.argsort(np.min(d, axis=0))[:pairs]
-        for c in closest:
-            if kprox_self is None or np.min(d[:, c]) < kprox_self:
-                first, second = names[self_index[c]]
-                curves.append((t, d[:, c], f"{first} – {second}"))
+    logged, distances = a.get("critical_pairs"), a.get("critical_distances")
+    if logged is not None and distances is not None and t.size:
+        self_pairs = sorted({int(i) for i in np.unique(logged) if i >= 0 and kinds[int(i)] == "self"})
+        series = {}
+        for i in self_pairs:  # each pair's distance at the steps it was critical (once a step at most), NaN elsewhere
+            steps, columns = np.nonzero(logged == i)
+            series[i] = np.full(t.size, np.nan)
+            series[i][steps] = distances[steps, columns]
+        for i in sorted(series, key=lambda i: np.nanmin(series[i]))[:pairs]:
+            first, second = names[i]
+            curves.append((t, series[i], f"{first} – {second}"))
     references = ((kprox_self, "K_prox,self"), (0.0, "contact")) if kprox_self else ((0.0, "contact"),)
     fig = Figure(figsize=(7.5, 3.8))
     ax = fig.subplots()

@@ -110,7 +110,7 @@ class PlantWorld:
         if self.distances is None or self.contact is None:
             return 0.0
         pin.computeJointJacobians(self.model, self.data, q)
-        depth = np.maximum(-self.distances.compute(self.data, t).distances, 0.0)
+        depth = np.maximum(-self.distances.compute(self.data, t, q=q).distances, 0.0)
         e = self.contact.exponent
         return float(self.contact.stiffness * np.sum(depth ** (e + 1.0)) / (e + 1.0))
 
@@ -120,7 +120,7 @@ class PlantWorld:
         pin.computeJointJacobians(model, data, q)
         tau = np.zeros(model.nv)
         if self.distances is not None and self.contact is not None:
-            tau += self._contact(self.distances, self.contact, data, dq, t)
+            tau += self._contact(self.distances, self.contact, data, q, dq, t)
         for push in self.disturbances:
             if push.start <= t < push.stop:
                 pin.updateFramePlacement(model, data, push.frame_id)
@@ -128,9 +128,9 @@ class PlantWorld:
                 tau += J.T @ np.concatenate([push.force, push.torque])
         return tau
 
-    def _contact(self, distances: Distances, p: ContactParameters, data: pin.Data, dq: np.ndarray,
+    def _contact(self, distances: Distances, p: ContactParameters, data: pin.Data, q: np.ndarray, dq: np.ndarray,
                  t: float) -> np.ndarray:  # fmt: skip
-        prox = distances.compute(data, t)
+        prox = distances.compute(data, t, q=q)
         self.last_contacts = prox
         self.normal_forces[:] = 0.0
         self.penetration = max(0.0, -float(prox.distances.min())) if prox.distances.size else 0.0

@@ -9,9 +9,11 @@ from typing import Any
 import numpy as np
 
 #: arrays of a :class:`Result`, their per-row shape and unit; nv joints, m task rows, p position rows of the task,
-#: o = 3 orientation rows (pose tasks; 0 otherwise), P pairs (robot–obstacle, then robot–robot), C the plant's contact
-#: pairs (0 without contact: ``contact_force`` is each one's normal force, ``penetration`` the deepest, at each step's
-#: start). Besides these,
+#: o = 3 orientation rows (pose tasks; 0 otherwise), K the most critical points of a step (the log of a step's
+#: critical points: ``critical_pairs`` their pairs' indices in ``meta["pairs"]``, −1 past the step's k, and
+#: ``critical_distances`` their distances, NaN past k; it does not grow with the number of pairs), C the plant's
+#: contact pairs (0 without contact: ``contact_force`` is each one's normal force, ``penetration`` the deepest, at each
+#: step's start). Besides these,
 #: each controller term has its own array: ``tau_o_<name>`` (nv,) [N m] for a torque term (before N̄ᵀ) and
 #: ``phi_dot_<name>`` (nv,) [rad/s] for a null-space term (:data:`TERM_ARRAYS`).
 ARRAYS: dict[str, tuple[str, str]] = {
@@ -30,7 +32,8 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "orientation_error": ("(o,)", "rad"),
     "clearance": ("()", "m"),
     "self_clearance": ("()", "m"),
-    "distances": ("(P,)", "m"),
+    "critical_pairs": ("(K,)", "-"),
+    "critical_distances": ("(K,)", "m"),
     "manipulability": ("()", "-"),
     "n_critical": ("()", "-"),  # robot–obstacle critical points
     "n_self_critical": ("()", "-"),

@@ -89,18 +89,24 @@ class Simulation:
         :meth:`_allocate` and the controller's rows, 8 bytes a value."""
         n = self.steps if n is None else n
         task, nv = self.task, self.state.nv
-        sizes = {"(nv,)": nv, "(m,)": task.m, "(p,)": task.p, "(o,)": task.m - task.p, "(P,)": self.distances.n_pairs,
+        sizes = {"(nv,)": nv, "(m,)": task.m, "(p,)": task.p, "(o,)": task.m - task.p, "(K,)": self._critical_columns,
                  "(C,)": self.plant.normal_forces.size, "()": 1}  # fmt: skip
         per_step = sum(sizes[shape] for shape, _unit in ARRAYS.values()) + 6 * nv + len(_SCALARS)
         per_step += nv * (len(self.controller.null_terms) + len(self.controller.torque_terms))
         return 8 * n * per_step
 
+    @property
+    def _critical_columns(self) -> int:
+        """Columns of the critical-point log at the start (it widens when a step has more)."""
+        return min(self.distances.n_pairs, 8)
+
     def _allocate(self, n: int) -> dict[str, np.ndarray]:
         task = self.task
-        nv, m, p, P = self.state.nv, task.m, task.p, self.distances.n_pairs
+        nv, m, p, K = self.state.nv, task.m, task.p, self._critical_columns
         C = self.plant.normal_forces.size
-        shapes = {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(P,)": (P,), "(C,)": (C,), "()": ()}
+        shapes = {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(K,)": (K,), "(C,)": (C,), "()": ()}
         arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
+        arrays["critical_pairs"] = np.full((n, K), -1, dtype=np.int64)
         if not C:
             arrays["penetration"][:] = 0.0
         for term in self.controller.null_terms:
@@ -148,7 +154,7 @@ class Simulation:
         term_logs = [(name, arrays[f"phi_dot_{name}"]) for name in (t.name for t in self.controller.null_terms)]
         term_logs += [(name, arrays[f"tau_o_{name}"]) for name in (t.name for t in self.controller.torque_terms)]
         a_q, a_dq, a_x, a_oe = arrays["q"], arrays["dq"], arrays["x"], arrays["orientation_error"]
-        a_dist, a_phi = arrays["distances"], arrays["phi_dot"]
+        a_pairs, a_critical, a_phi = arrays["critical_pairs"], arrays["critical_distances"], arrays["phi_dot"]
         a_contact, a_depth = arrays["contact_force"], arrays["penetration"]
         contact = self.plant.normal_forces.size > 0
         nan = math.nan
@@ -186,20 +192,26 @@ class Simulation:
                         runtime.step(t, q, dq, None if sensor is None else sensor.measure(t), target=target,
                                      out=terms[k])  # fmt: skip
                         out, proximity = cast(ControlOutput, runtime.last), cast(Proximity, runtime.proximity)
-                        true = proximity if true_distances is None else true_distances.compute(state.data, t)
+                        true = proximity if true_distances is None else true_distances.compute(state.data, t, q=q)
                     else:
                         if sensor is None:
-                            proximity = true = self.distances.compute(state.data, t)
+                            proximity = true = self.distances.compute(state.data, t, q=q)
                         else:
-                            proximity = self.distances.compute(state.data, t, sensor.measure(t))
-                            true = true_distances.compute(state.data, t)  # type: ignore[union-attr]
+                            proximity = self.distances.compute(state.data, t, sensor.measure(t), q)
+                            true = true_distances.compute(state.data, t, q=q)  # type: ignore[union-attr]
                         out = controller.compute(t, state, proximity, target, terms[k])
                 except np.linalg.LinAlgError:
                     raise SimulationDiverged(
                         f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k
                     ) from None
                 diagnostics = out.diagnostics
-                a_q[k], a_dq[k], a_x[k], a_dist[k], a_phi[k] = q, dq, out.task.x, true.distances, out.phi_dot
+                a_q[k], a_dq[k], a_x[k], a_phi[k] = q, dq, out.task.x, out.phi_dot
+                critical = true.pair_index.size
+                if critical:
+                    if critical > a_pairs.shape[1]:  # more critical points than ever before: a wider log
+                        a_pairs = _widen(arrays, "critical_pairs", critical)
+                        a_critical = _widen(arrays, "critical_distances", critical)
+                    a_pairs[k, :critical], a_critical[k, :critical] = true.pair_index, true.point_distances
                 if p < out.task.e.size:
                     a_oe[k] = out.task.e[p:]
                 n_obs = proximity.n_obstacle_points
@@ -251,6 +263,16 @@ class Simulation:
             terms=self.controller.term_names,
         )
         return Result(arrays, meta)
+
+
+def _widen(arrays: dict[str, np.ndarray], name: str, columns: int) -> np.ndarray:
+    """Replace ``arrays[name]`` (n, K) by a copy with at least ``columns`` columns (doubling), padded as it was."""
+    old = arrays[name]
+    wide = np.full((old.shape[0], max(columns, 2 * old.shape[1])), -1 if old.dtype.kind == "i" else np.nan,
+                   dtype=old.dtype)  # fmt: skip
+    wide[:, : old.shape[1]] = old
+    arrays[name] = wide
+    return wide
 
 
 def _available_memory() -> int | None:

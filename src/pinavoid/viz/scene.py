@@ -424,7 +424,7 @@ class SceneViewer:
         """Reference, distances and artificial forces [N] (k, 3) at (q, q̇ = ``dq`` or 0, t); the robot state is
         updated for the drawing."""
         state = self._state.update(np.asarray(q, dtype=float), self._zero if dq is None else np.asarray(dq, float))
-        proximity = self.distances.compute(state.data, t)
+        proximity = self.distances.compute(state.data, t, q=state.q)
         self._t = t
         target = self.sim.path(t)
         try:

@@ -1,0 +1,198 @@
+"""Culling far pairs is exact: the same critical points, clearances and trajectories as every pair computed.
+
+`Distances.compute(..., q=q)` skips the pairs whose lower bound (the distance when last computed minus how far
+their links can have moved since, `reach_matrix`) is not below K_prox; `Distances.reach = None` computes every pair,
+the reference here.
+"""
+
+from __future__ import annotations
+
+import types
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pinavoid import build_simulation, load_scenario, scenario_from_dict
+from pinavoid.distance import Distances, reach_matrix
+from pinavoid.model import load_example_robot
+from pinavoid.state import RobotState
+
+PROXIMITY_FIELDS = ("pair_index", "point_distances", "p_robot", "p_other", "normals", "jacobians", "kprox", "kinds")
+
+
+def recorded(sim, cull: bool):
+    """Run ``sim`` with the culling on or off; (result, every Proximity the controller saw, coal pairs computed)."""
+    distances = sim.distances
+    if not cull:
+        distances.reach = None
+    seen, computed = [], []
+    compute = distances.compute
+
+    def record(*args, **kwargs):
+        proximity = compute(*args, **kwargs)
+        seen.append(proximity)
+        computed.append(distances.computed_pairs)
+        return proximity
+
+    distances.compute = record
+    return sim.run(), seen, np.array(computed)
+
+
+def assert_same_runs(scenario, strategy=None):
+    """The two runs agree bit for bit; returns (coal pairs computed per step with culling, pairs, the Proximity list)."""
+    culled, seen, computed = recorded(build_simulation(scenario, strategy), True)
+    full, reference, _ = recorded(build_simulation(scenario, strategy), False)
+    assert culled.metrics()["status"] == "ok" and len(seen) == len(reference) == culled.steps
+    for name in ("q", "dq", "tau", "clearance", "self_clearance", "critical_pairs", "critical_distances"):
+        np.testing.assert_array_equal(culled.arrays[name], full.arrays[name], err_msg=name)
+    for a, b in zip(seen, reference, strict=True):
+        assert a.clearance == b.clearance and a.self_clearance == b.self_clearance
+        for name in PROXIMITY_FIELDS:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        # a culled pair's entry is a lower bound of its distance, at least its K_prox
+        culled_pairs = a.distances != b.distances
+        assert np.all(a.distances[culled_pairs] < b.distances[culled_pairs])
+        kprox = np.where(a.pair_kinds == 0, culled.meta["Kprox_m"], culled.meta["Kprox_self_m"])
+        assert np.all(a.distances[culled_pairs] >= kprox[culled_pairs])
+    return computed, len(reference[0].distances), reference
+
+
+def entering_and_leaving(reference) -> int:
+    """How many times a pair entered or left K_prox over the run."""
+    critical = np.zeros((len(reference), len(reference[0].distances)), dtype=bool)
+    for k, proximity in enumerate(reference):
+        critical[k, proximity.pair_index] = True
+    return int(np.count_nonzero(np.diff(critical.astype(int), axis=0)))
+
+
+def test_culling_is_exact_on_the_paper_scene():
+    computed, pairs, reference = assert_same_runs(load_scenario("paper-fig2"))
+    assert entering_and_leaving(reference) >= 10  # pairs come within K_prox and go again
+    assert computed[0] == pairs and computed[1:].mean() < 0.2 * pairs  # most pairs culled after the first step
+
+
+def many_spheres(count: int, duration: float = 6.0):
+    """paper-fig2 with ``count`` more spheres scattered over the arm's workspace (some overlap it): many pairs enter
+    and leave K_prox."""
+    base = load_scenario("paper-fig2")
+    rng = np.random.default_rng(7)
+    extra = []
+    for i in range(count):
+        angle, radius = rng.uniform(0.0, 2 * np.pi), rng.uniform(3.0, 12.0)
+        extra.append({"name": f"s{i}", "shape": "sphere", "radius": float(rng.uniform(0.05, 0.3)),
+                      "position": [radius * np.cos(angle), radius * np.sin(angle), 0.0]})  # fmt: skip
+    document = {**base.config, "obstacles": list(base.config["obstacles"]) + extra,
+                "sim": {**base.config["sim"], "duration": duration}}  # fmt: skip
+    return scenario_from_dict(document, base_dir=base.base_dir)
+
+
+@pytest.mark.parametrize("strategy", ["force", "velocity-mk"])
+def test_culling_is_exact_among_many_obstacles(strategy):
+    computed, pairs, reference = assert_same_runs(many_spheres(60), strategy)
+    assert entering_and_leaving(reference) >= 15
+    assert computed[1:].mean() < 0.1 * pairs
+
+
+def test_culling_is_exact_for_convex_links_and_self_collision():
+    """The Panda folding onto itself: convex hulls (GJK) and robot–robot pairs, whose bound sums both links."""
+    computed, pairs, reference = assert_same_runs(load_scenario("panda-fold"))
+    assert entering_and_leaving(reference) >= 4
+    assert any(p.n_points - p.n_obstacle_points for p in reference)  # self pairs were critical
+    assert computed[1:].mean() < 0.5 * pairs
+
+
+def test_culling_is_exact_with_contact_in_the_plant():
+    """The plant's contact pairs (K_prox = 0) are culled at every RK4 stage too."""
+    scenario = load_scenario("paper-fig2").with_overrides(sim={"contact": "compliant", "duration": 3.0})
+    culled = build_simulation(scenario, "none").run()
+    sim = build_simulation(scenario, "none")
+    sim.plant.world.distances.reach = None
+    sim.distances.reach = None
+    full = sim.run()
+    assert culled.metrics()["max_contact_force_N"] > 100.0
+    for name in ("q", "tau", "contact_force", "penetration", "clearance"):
+        np.testing.assert_array_equal(culled.arrays[name], full.arrays[name], err_msg=name)
+
+
+def test_sensed_obstacles_are_never_culled_from_stale_bounds():
+    """Obstacles placed where a sensor saw them (then back) invalidate their pairs' bounds."""
+    sim = build_simulation(load_scenario("paper-fig2"))
+    culled = sim.distances
+    full = Distances(culled.robot, culled.obstacles, culled.Kprox)
+    full.reach = None
+    state = RobotState(culled.robot)
+    states = culled.obstacle_states(0.0)
+    shifted = [s._replace(position=s.position + [0.4, -0.3, 0.0]) for s in states]
+    for k, q in enumerate(np.linspace(sim.q0, sim.q0 + 0.4, 40)):
+        state.update(q, np.zeros(state.nv))
+        sensed = shifted if k % 3 == 1 else None
+        a = culled.compute(state.data, 0.0, sensed, q)
+        b = full.compute(state.data, 0.0, sensed)
+        assert a.clearance == b.clearance
+        np.testing.assert_array_equal(a.pair_index, b.pair_index)
+        np.testing.assert_array_equal(a.p_robot, b.p_robot)
+
+
+def surface_points(geometry: coal.CollisionGeometry, rng: np.random.Generator, count: int = 40) -> np.ndarray:
+    """Points of a link geometry in its frame: a capsule's or a sphere's surface, a box's corners, a convex hull's
+    vertices."""
+    if isinstance(geometry, (coal.Capsule, coal.Sphere)):
+        axis = rng.uniform(-1.0, 1.0, count) * getattr(geometry, "halfLength", 0.0)
+        directions = rng.standard_normal((count, 3))
+        directions /= np.linalg.norm(directions, axis=1)[:, None]
+        return np.c_[np.zeros((count, 2)), axis] + geometry.radius * directions
+    if isinstance(geometry, coal.Box):
+        return np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * geometry.halfSide
+    return np.asarray(geometry.points(), dtype=float)
+
+
+@pytest.mark.parametrize("name", ["planar10", "panda", "ur5"])
+def test_no_point_of_a_link_moves_farther_than_its_reach_bound(name, robot, rng):
+    """|p(q) − p(q')| ≤ Σ_j ρ[g, j] |q_j − q'_j| for points of every link geometry, random configurations."""
+    model_robot = robot if name == "planar10" else load_example_robot(name)
+    gm = model_robot.collision_model
+    reach = reach_matrix(model_robot, gm)
+    assert reach is not None and reach.shape == (len(gm.geometryObjects), model_robot.nv)
+    model, data = model_robot.model, model_robot.model.createData()
+    lower = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
+    upper = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+    tight = 0.0
+    for _ in range(25):
+        q1, q2 = rng.uniform(lower, upper), rng.uniform(lower, upper)
+        placements = []
+        for q in (q1, q2):
+            pin.forwardKinematics(model, data, q)
+            pin.updateGeometryPlacements(model, data, gm, gd := pin.GeometryData(gm))
+            placements.append([gd.oMg[g].copy() for g in range(len(gm.geometryObjects))])
+        for g, go in enumerate(gm.geometryObjects):
+            if go.parentJoint == 0:
+                continue
+            points = surface_points(go.geometry, rng)
+            moved = np.linalg.norm([placements[0][g].act(p) - placements[1][g].act(p) for p in points], axis=1)
+            bound = reach[g] @ np.abs(q1 - q2)
+            assert np.all(moved <= bound + 1e-12)
+            tight = max(tight, float(moved.max() / bound))
+    assert tight > 0.3  # the bound is not vacuous
+
+
+def test_reach_is_none_for_joints_it_does_not_bound():
+    """A spherical or free-flyer joint (or an unbounded prismatic one): every pair is computed."""
+    for joint in (pin.JointModelSpherical(), pin.JointModelFreeFlyer(), pin.JointModelPX()):
+        model = pin.Model()
+        j = model.addJoint(0, joint, pin.SE3.Identity(), "j")
+        if isinstance(joint, pin.JointModelPX):
+            model.lowerPositionLimit[:] = -np.inf
+            model.upperPositionLimit[:] = np.inf
+        gm = pin.GeometryModel()
+        gm.addGeometryObject(pin.GeometryObject("ball", j, j, pin.SE3.Identity(), coal.Sphere(0.1)))
+        assert reach_matrix(types.SimpleNamespace(model=model), gm) is None
+
+
+def test_the_log_does_not_grow_with_the_pairs():
+    """The per-step log holds the critical points, not every pair's distance: 5 or 1000 obstacles, the same bytes."""
+    few, many = build_simulation(many_spheres(2, 0.1)), build_simulation(many_spheres(100, 0.1))
+    assert many.distances.n_pairs == 10 * 103 and few.log_bytes() == many.log_bytes()
+    result = many.run()
+    assert result.critical_pairs.shape == result.critical_distances.shape == (result.steps, 8)
