@@ -41,7 +41,7 @@ def recorded(sim, cull: bool):
 
 
 def assert_same_runs(scenario, strategy=None):
-    """The two runs agree bit for bit; returns (coal pairs computed per step with culling, pairs, the Proximity list)."""
+    """Both runs agree bit for bit; returns (coal pairs computed per step with culling, pairs, the Proximity list)."""
     culled, seen, computed = recorded(build_simulation(scenario, strategy), True)
     full, reference, _ = recorded(build_simulation(scenario, strategy), False)
     assert culled.metrics()["status"] == "ok" and len(seen) == len(reference) == culled.steps
