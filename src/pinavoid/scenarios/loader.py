@@ -13,7 +13,7 @@ import pinocchio as pin
 
 from ..control import PriorityController
 from ..distance import OBSTACLE, SELF, Distances, Obstacle, Sensor, make_obstacle
-from ..errors import ConfigError
+from ..errors import ConfigError, FrameNotFound
 from ..limits import JointLimitTorque
 from ..model import Robot, get_example_robot, load_example_robot, resolve_urdf
 from ..sim import ContactParameters, Disturbance, Plant, PlantWorld, Simulation
@@ -190,6 +190,23 @@ def _check_consistency(config: dict[str, Any], base_dir: Path) -> None:
         make_obstacle(obstacle, base_dir, where)
 
 
+class UnknownFrame(ConfigError, FrameNotFound):
+    """A frame a scenario field names is not in the robot model: a :class:`ConfigError` naming that field (``field``)
+    that is still a :class:`FrameNotFound` (``name``, ``available``), with the same message."""
+
+    def __init__(self, exc: FrameNotFound, field: str) -> None:
+        self.field, self.name, self.available = field, exc.name, exc.available
+        Exception.__init__(self, str(exc))
+
+
+def _frame_id(robot: Robot, name: str, field: str) -> int:
+    """``robot.frame_id``, an unknown name raising :class:`UnknownFrame` on ``field``."""
+    try:
+        return robot.frame_id(name, field)
+    except FrameNotFound as exc:
+        raise UnknownFrame(exc, field) from None
+
+
 def _per_joint(value: float | list[float], nv: int, field: str) -> np.ndarray:
     if isinstance(value, list):
         if len(value) != nv:
@@ -263,6 +280,7 @@ def build_task(scenario: Scenario, robot: Robot, control: dict[str, Any]) -> Tas
     """The main task of ``robot.task`` on ``robot.task_frame`` (a model's default frame when not given)."""
     cfg = scenario.config["robot"]
     frame = cfg["task_frame"] or get_example_robot(cfg["model"]).task_frame
+    _frame_id(robot, frame, "robot.task_frame")
     task = TASKS.get(scenario.task, PositionTask)
     if task is PoseTask:
         if robot.nv < 6:
@@ -322,7 +340,7 @@ def build_world(scenario: Scenario, robot: Robot, obstacles: tuple[Obstacle, ...
         if push["start"] >= sim["duration"]:
             raise ConfigError(f"{where}.start", f"must be within the run (sim.duration = {sim['duration']:g} s), got "
                               f"{push['start']:g} s")  # fmt: skip
-        pushes.append(Disturbance(robot.frame_id(push["frame"], f"{where}.frame"), tuple(push["force"]),
+        pushes.append(Disturbance(_frame_id(robot, push["frame"], f"{where}.frame"), tuple(push["force"]),
                                   tuple(push["torque"]), push["start"], push["stop"]))  # fmt: skip
     return PlantWorld(robot, obstacles, contact, self_pairs, pushes)
 
@@ -337,6 +355,11 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     q0 = initial_configuration(scenario, robot)
     state = RobotState(robot)
     friction = _per_joint(robot_cfg["friction"], nv, "robot.friction")
+    tables = [("control", cfg["control"])] + [(f"tuning.{n}", t) for n, t in cfg["tuning"].items()]
+    for where, table in tables:  # every strategy's per-joint values, so a [tuning] table is checked by any run
+        for key in ("Kn", "K_posture"):
+            if key in table:
+                _per_joint(table[key], nv, f"{where}.{key}")
     Kn = _per_joint(control["Kn"], nv, "control.Kn")
     if robot.collision_model.ngeoms == 0 and (cfg["obstacles"] or robot_cfg["self_collision"]):
         raise ConfigError("robot.urdf", f"{robot.name} has no collision geometry, so no distance to obstacles")

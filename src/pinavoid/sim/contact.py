@@ -17,6 +17,7 @@ time window, τ_d = J_frameᵀ [F; M] (LOCAL_WORLD_ALIGNED).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -115,8 +116,11 @@ class PlantWorld:
         return float(self.contact.stiffness * np.sum(depth ** (e + 1.0)) / (e + 1.0))
 
     def torque(self, q: np.ndarray, dq: np.ndarray, t: float) -> np.ndarray:
-        """τ_c + τ_d [N m] at (q, q̇, t), shape (nv,); updates :attr:`normal_forces` and :attr:`penetration`."""
+        """τ_c + τ_d [N m] at (q, q̇, t), shape (nv,); updates :attr:`normal_forces` and :attr:`penetration`.
+        A non-finite state (an integration stage that blew up) gives a non-finite torque: the run stops as diverged."""
         model, data = self.model, self.data
+        if not math.isfinite(q.sum() + dq.sum()):
+            return np.full(model.nv, np.nan)
         pin.computeJointJacobians(model, data, q)
         tau = np.zeros(model.nv)
         if self.distances is not None and self.contact is not None:
