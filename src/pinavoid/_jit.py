@@ -40,7 +40,7 @@ def warm_up() -> None:
         function()
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def spd_inverse(A: np.ndarray) -> tuple[np.ndarray, float]:
     """Inverse and determinant of a small symmetric positive-definite matrix (Gauss–Jordan, no pivoting needed).
 
@@ -69,7 +69,7 @@ def spd_inverse(A: np.ndarray) -> tuple[np.ndarray, float]:
     return inv, det
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """A @ B with plain loops (no BLAS call: cheaper at these sizes)."""
     r, k = A.shape
@@ -83,7 +83,7 @@ def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def matmul_bt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """A @ Bᵀ with plain loops."""
     r, k = A.shape
@@ -98,7 +98,7 @@ def matmul_bt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """A @ x with plain loops."""
     r, c = A.shape
@@ -111,7 +111,7 @@ def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def matTvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Aᵀ @ x with plain loops."""
     r, c = A.shape
@@ -123,7 +123,7 @@ def matTvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def group_scale(A: np.ndarray, p: int) -> np.ndarray:
     """The mean diagonal of a symmetric m × m ``A``'s first ``p`` rows (linear, [m]-based) on those rows and the
     mean of the others (angular) on the others, shape (m,): D^(-1/2) A D^(-1/2) is then unit-free."""
@@ -140,7 +140,7 @@ def group_scale(A: np.ndarray, p: int) -> np.ndarray:
     return scale
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def singular_factor(A: np.ndarray, det: float, p: int, singular: float) -> float:
     """μ ∈ [0, 1] of a damped inverse near a singularity, from a symmetric positive semi-definite A = JJᵀ (m × m).
 

@@ -63,20 +63,43 @@ def priority_torques(
         return 0
     # task term: JᵀΛ(xc − J̇q̇)
     tau_task = matTvec(J, matvec(Lam, a))
+    # (explicit loops for the element-wise steps, in the order of the formulas: array expressions cost seconds of
+    # compilation)
     # null-space law: φ = φ̈ + Kn N̄(φ̇ − q̇), N̄u = u − BΛJu
-    u = phi_dot - dq
-    Nu = u - matvec(B, matvec(Lam, matvec(J, u)))
+    u = np.empty(n)
+    for k in range(n):
+        u[k] = phi_dot[k] - dq[k]
+    Nu = matvec(B, matvec(Lam, matvec(J, u)))
+    for k in range(n):
+        Nu[k] = u[k] - Nu[k]
     # J̄̇ẋ = Ḃy + BΛ̇ẋ, y = Λẋ
     y = matvec(Lam, dx)
     By = matvec(B, y)
-    w = matTvec(dJ, y) - matvec(C, By) - matTvec(C, By)  # (J̇ᵀ − Ḣ B) y
+    w = matTvec(dJ, y)  # (J̇ᵀ − Ḣ B) y
+    CBy, CtBy = matvec(C, By), matTvec(C, By)
+    for k in range(n):
+        w[k] = w[k] - CBy[k] - CtBy[k]
     dBy = matvec(H_inv, w)
-    dLam_dx = -matvec(Lam, matvec(dJ, By) + matvec(J, dBy))
-    z = phi_ddot + Kn * Nu + dBy + matvec(B, dLam_dx)
+    s = matvec(dJ, By)
+    JdBy = matvec(J, dBy)
+    for r in range(m):
+        s[r] = s[r] + JdBy[r]
+    dLam_dx = matvec(Lam, s)
+    for r in range(m):
+        dLam_dx[r] = -dLam_dx[r]
+    BdL = matvec(B, dLam_dx)
+    z = np.empty(n)
+    for k in range(n):
+        z[k] = phi_ddot[k] + Kn[k] * Nu[k] + dBy[k] + BdL[k]
     # null term: H N̄ z = H z − JᵀΛJz
-    tau_null = matvec(H, z) - matTvec(J, matvec(Lam, matvec(J, z)))
+    tau_null = matvec(H, z)
+    JLJz = matTvec(J, matvec(Lam, matvec(J, z)))
+    for k in range(n):
+        tau_null[k] = tau_null[k] - JLJz[k]
     # obstacle term: N̄ᵀτ_o = τ_o − JᵀΛBᵀτ_o
-    tau_obs = tau_o - matTvec(J, matvec(Lam, matTvec(B, tau_o)))
+    tau_obs = matTvec(J, matvec(Lam, matTvec(B, tau_o)))
+    for k in range(n):
+        tau_obs[k] = tau_o[k] - tau_obs[k]
     for k in range(n):
         bias = nle[k] + friction[k] * dq[k]
         terms[1, k] = tau_task[k]

@@ -89,7 +89,8 @@ def cull_select(
     count, columns = table.shape[1], pairs[2, 0]
     key, threshold, lower = table[KEY], table[THRESHOLD], table[LOWER]
     first, second = pairs[0], pairs[1]
-    need[:] = not bounded
+    for i in range(count):  # explicit loops throughout: slice assignments cost seconds of compilation
+        need[i] = not bounded
     if bounded:
         for g in links:
             step = 0.0
@@ -97,7 +98,8 @@ def cull_select(
                 if reach[g, j] != 0.0:
                     step += reach[g, j] * abs(q[j] - q_last[j])
             travel[g] += step
-        q_last[:] = q
+        for j in range(q.shape[0]):
+            q_last[j] = q[j]
         wakes = rows[WAKE]
         for r in range(wakes.shape[0]):
             lo = r * columns
@@ -144,54 +146,60 @@ def cull_commit(
     ``bounded``; see :func:`cull_select`) and fill the DISTANCE row (the computed values, THRESHOLD elsewhere: a
     lower bound of a culled pair's distance).
 
-    Returns (the culled pairs that may be nearer than every computed one of their kind, in increasing lower bound,
-    robot–obstacle ones first (kind split at ``pairs[2, 1]``): computing them in that order until the next bound is
-    not below the smallest distance found, and committing them too, makes each kind's minimum exact — when not
-    empty, the rest is to be ignored; the critical pairs (closer than their KPROX), increasing; each kind's nearest
+    Returns (the culled pairs that may be nearer than every computed one of their kind (kind split at
+    ``pairs[2, 1]``): computing them in increasing lower bound until the next bound is not below the smallest
+    distance found, and committing them too, makes each kind's minimum exact — when not empty, the rest is to be
+    ignored; the critical pairs (closer than their KPROX), increasing; each kind's nearest
     pair, computed again at the next call; the smallest robot–obstacle and robot–robot distances [m], inf for a
     kind without pairs).
     """
     key, threshold, kprox, distances = table[KEY], table[THRESHOLD], table[KPROX], table[DISTANCE]
     first, second, columns, split = pairs[0], pairs[1], pairs[2, 0], pairs[2, 1]
     wakes, row_keys = rows[WAKE], rows[ROW_KEY]
-    nearest = np.full(2, -1, dtype=np.int64)
-    best = np.full(2, np.inf)
-    size = 0
+    count = key.shape[0]
+    nearest = np.empty(2, dtype=np.int64)
+    nearest[0], nearest[1] = -1, -1
+    best = np.empty(2)
+    best[0], best[1] = np.inf, np.inf
+    critical = 0
     for k in range(index.shape[0]):
         i, v = index[k], values[k]
         need[i] = True
-        size += v < kprox[i]
+        if v < kprox[i]:
+            critical += 1
         kind = 0 if i < split else 1
         if v < best[kind] or nearest[kind] < 0:
             best[kind], nearest[kind] = v, i
     empty = np.empty(0, dtype=np.int64)
-    if bounded:  # the culled pairs whose bound is below their kind's smallest computed distance
-        candidates, bounds = [0], [0.0]
-        candidates.pop()
-        bounds.pop()
-        for r in range(row_keys.shape[0]):
-            lo = r * columns
-            moved = travel[first[lo]]
-            if row_keys[r] - moved >= best[0]:
-                continue
-            smallest = np.inf
-            for i in range(lo, lo + columns):
-                smallest = min(smallest, key[i])
-                if not need[i] and key[i] - moved < best[0]:
-                    candidates.append(i)
-                    bounds.append(key[i] - moved)
-            row_keys[r] = smallest
-        n_obstacle = len(candidates)
-        for i in range(row_keys.shape[0] * columns, key.shape[0]):
-            bound = key[i] - travel[first[i]] - travel[second[i]]
-            if not need[i] and bound < best[1]:
-                candidates.append(i)
-                bounds.append(bound)
-        if candidates:
-            found, lows = np.array(candidates, dtype=np.int64), np.array(bounds)
-            order = np.concatenate((np.argsort(lows[:n_obstacle]), np.argsort(lows[n_obstacle:]) + n_obstacle))
-            return found[order], empty, empty, np.inf, np.inf
-    distances[:] = threshold
+    if bounded:  # the culled pairs whose bound is below their kind's smallest computed distance: count, then list
+        found = 0
+        for sweep in range(2):
+            candidates = np.empty(found, dtype=np.int64)
+            found = 0
+            for r in range(row_keys.shape[0]):
+                lo = r * columns
+                moved = travel[first[lo]]
+                if row_keys[r] - moved >= best[0]:
+                    continue
+                smallest = np.inf
+                for i in range(lo, lo + columns):
+                    smallest = min(smallest, key[i])
+                    if not need[i] and key[i] - moved < best[0]:
+                        if sweep:
+                            candidates[found] = i
+                        found += 1
+                row_keys[r] = smallest
+            for i in range(row_keys.shape[0] * columns, count):
+                if not need[i] and key[i] - travel[first[i]] - travel[second[i]] < best[1]:
+                    if sweep:
+                        candidates[found] = i
+                    found += 1
+            if found == 0:
+                break
+        if found:
+            return candidates, empty, empty, np.inf, np.inf
+    for i in range(count):
+        distances[i] = threshold[i]
     for k in range(index.shape[0]):
         i = index[k]
         distances[i] = values[k]
@@ -201,14 +209,23 @@ def cull_commit(
                 r = i // columns
                 row_keys[r] = min(row_keys[r], key[i])
                 wakes[r] = min(wakes[r], key[i] - threshold[i])
-    near = np.empty(size, dtype=np.int64)
-    size = 0
+    near = np.empty(critical, dtype=np.int64)
+    critical = 0
     for k in range(index.shape[0]):
         if values[k] < kprox[index[k]]:
-            near[size] = index[k]
+            i = critical  # insertion in increasing order (``index`` is nearly sorted already; no numba sort to compile)
+            while i > 0 and near[i - 1] > index[k]:
+                near[i] = near[i - 1]
+                i -= 1
+            near[i] = index[k]
+            critical += 1
+    sticky = np.empty((nearest[0] >= 0) + (nearest[1] >= 0), dtype=np.int64)
+    size = 0
+    for kind in range(2):
+        if nearest[kind] >= 0:
+            sticky[size] = nearest[kind]
             size += 1
-    near.sort()
-    return empty, near, nearest[nearest >= 0], best[0], best[1]
+    return empty, near, sticky, best[0], best[1]
 
 
 @njit(cache=True, inline="always")
@@ -286,6 +303,11 @@ def _warm() -> None:
     cull_select(np.zeros(n), np.zeros(n), np.zeros((3, n)), np.zeros(3), index[:1], pairs, table, rows, index[:1], True,
                 flags)  # fmt: skip
     cull_commit(np.zeros(2), index, True, np.zeros(3), pairs, table, rows, flags)
+
+
+def warm_cloud_search() -> None:
+    """Load (or compile) :func:`segments_cloud_nearest`: only scenes with a point cloud need it, so it is not in the
+    warm-up registry (its compilation is ~1.4 s of a cold start)."""
     cloud, one = np.zeros((2, 3)), np.zeros(1, dtype=np.int64)
     segments_cloud_nearest(np.zeros((1, 3)), np.ones((1, 3)), cloud, one, one + 2, cloud[:1], np.zeros(1), one,
                            one + 1, cloud[:1], np.zeros(1))  # fmt: skip

@@ -29,7 +29,17 @@ import pinocchio as pin
 
 from ..errors import ConfigError
 from ..model import Robot
-from ._kernels import DISTANCE, KEY, KPROX, THRESHOLD, WAKE, cull_commit, cull_select, segments_cloud_nearest
+from ._kernels import (
+    DISTANCE,
+    KEY,
+    KPROX,
+    THRESHOLD,
+    WAKE,
+    cull_commit,
+    cull_select,
+    segments_cloud_nearest,
+    warm_cloud_search,
+)
 from ._kernels import point_jacobians as _point_jacobians
 from .motion import ObstacleState
 from .shapes import Obstacle, Points
@@ -325,7 +335,7 @@ class Distances:
             best = [values[index < self._n_coal].min(initial=np.inf), values[index >= self._n_coal].min(initial=np.inf)]
             count = need.size
             lower = table[KEY] - self._travel[self._pairs[0, :count]] - self._travel[self._pairs[1, :count]]
-            for i in candidates.tolist():
+            for i in sorted(candidates.tolist(), key=lambda i: (i >= self._n_coal, lower[i])):  # nearest first
                 kind = int(i >= self._n_coal)
                 if lower[i] < best[kind]:
                     value = pin.computeDistance(gm, gd, i).min_distance
@@ -582,6 +592,7 @@ class _CloudPairs:
                  Kprox: float) -> None:  # fmt: skip
         from scipy.spatial import cKDTree
 
+        warm_cloud_search()
         self.links = links
         self.clouds = clouds
         self.Kprox = Kprox

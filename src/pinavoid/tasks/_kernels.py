@@ -71,7 +71,7 @@ def manipulability_gradient(J: np.ndarray, G: np.ndarray, rows: np.ndarray, Km: 
     return p, grad
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _jacobian_derivative(J6: np.ndarray, before: np.ndarray, c: int, k: int, out: np.ndarray) -> None:
     """∂J6[:, c]/∂q_k of a frame Jacobian (LOCAL_WORLD_ALIGNED, rows v then ω) of a chain of 1-DoF joints.
 
@@ -159,8 +159,14 @@ def manipulability_terms(
     p = Km * np.sqrt(det)
     M = matmul(A_inv, J)
     dA = matmul_bt(dJ, J)
-    dA += dA.T.copy()
-    dM = matmul(A_inv, dJ - matmul(dA, M))
+    for i in range(m):  # Ȧ = J̇Jᵀ + JJ̇ᵀ (explicit loops: array expressions cost seconds of compilation)
+        for j in range(i, m):
+            dA[i, j] = dA[j, i] = dA[i, j] + dA[j, i]
+    dAM = matmul(dA, M)
+    for i in range(m):
+        for c in range(n):
+            dAM[i, c] = dJ[i, c] - dAM[i, c]
+    dM = matmul(A_inv, dAM)
     D = np.empty(6)
     Da = np.empty(6)
     Db = np.empty(6)
@@ -188,7 +194,7 @@ def manipulability_terms(
     return p, grad, rate
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _mixed_derivative(
     J6: np.ndarray, dJ6: np.ndarray, before: np.ndarray, c: int, k: int, Da: np.ndarray, Db: np.ndarray
 ) -> None:
