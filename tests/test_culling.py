@@ -103,6 +103,22 @@ def test_culling_is_exact_for_convex_links_and_self_collision():
     assert computed[1:].mean() < 0.5 * pairs
 
 
+def test_culling_is_exact_among_moving_and_spinning_obstacles():
+    """A moving obstacle's pairs are culled too: its travel (‖Δp‖ + ‖ΔR‖_F ρ) adds to its pairs' bound."""
+    computed, pairs, reference = assert_same_runs(load_scenario("moving-obstacle"))
+    assert entering_and_leaving(reference) >= 4 and computed[1:].mean() < 0.5 * pairs
+    base = load_scenario("paper-fig2")
+    spinning = [{"name": "bar", "shape": "box", "size": [2.0, 0.2, 0.2], "position": [3.0, 3.5, 0.0],
+                 "motion": {"kind": "circle", "center": [3.0, 2.5, 0.0], "axis": [0.0, 0.0, 1.0], "angular_speed": 0.8,
+                            "angular_velocity": [0.0, 0.0, 1.5], "start": 0.0, "stop": 9.0}},
+                {"name": "plate", "shape": "box", "size": [0.3, 0.3, 0.3], "position": [-2.0, 4.0, 0.0],
+                 "motion": {"kind": "linear", "velocity": [0.6, -0.4, 0.0], "start": 0.5, "stop": 6.0}}]  # fmt: skip
+    document = {**base.config, "obstacles": list(base.config["obstacles"]) + spinning,
+                "sim": {**base.config["sim"], "duration": 6.0}}  # fmt: skip
+    computed, pairs, reference = assert_same_runs(scenario_from_dict(document, base_dir=base.base_dir))
+    assert entering_and_leaving(reference) >= 4 and computed[1:].mean() < 0.5 * pairs
+
+
 def test_culling_is_exact_with_contact_in_the_plant():
     """The plant's contact pairs (K_prox = 0) are culled at every RK4 stage too."""
     scenario = load_scenario("paper-fig2").with_overrides(sim={"contact": "compliant", "duration": 3.0})

@@ -66,6 +66,7 @@ def cull_select(
     pairs: np.ndarray,
     table: np.ndarray,
     rows: np.ndarray,
+    shift: float,
     sticky: np.ndarray,
     bounded: bool,
     need: np.ndarray,
@@ -74,17 +75,17 @@ def cull_select(
 
     No point of geometry g moves by more than Σ_j ``reach[g, j]`` |q_j − q'_j| between two configurations
     (``reach`` (G, n)). ``travel[g]`` [m] sums that bound over the configurations of every call, from ``q_last`` to
-    ``q`` in this one, for the robot's geometries ``links`` (both updated here; the obstacles do not move here, their
-    travel stays 0). A pair (``pairs[:, i]``: its two geometries) computed as d' when their travels summed to T' is
-    at least d' − (T − T') now: its KEY is d' + T' (−inf: never computed), and
+    ``q`` in this one, for the robot's geometries ``links`` (both updated here; an obstacle geometry's travel is its
+    own motion's bound, the largest of them ``shift``). A pair (``pairs[:, i]``: its two geometries) computed as d'
+    when their travels summed to T' is at least d' − (T − T') now: its KEY is d' + T' (−inf: never computed), and
 
         LOWER = KEY − travel[first] − travel[second].
 
     A pair is needed where LOWER < THRESHOLD (K_prox plus a margin; +inf: always), and the pairs in ``sticky``;
     every pair when not ``bounded`` (no configuration given). The robot–obstacle pairs are the first R × C (R =
     ``rows.shape[1]``, C = ``pairs[2, 0]``), a row of C obstacles per link geometry; a row's WAKE is at most
-    min(KEY − THRESHOLD) over it, so no pair of a row whose link's travel is below it can be needed: such a row is
-    not visited (its LOWER entries are then stale) and the others are, WAKE made exact.
+    min(KEY − THRESHOLD) over it, so no pair of a row whose link's travel plus ``shift`` is below it can be needed:
+    such a row is not visited (its LOWER entries are then stale) and the others are, WAKE made exact.
     """
     count, columns = table.shape[1], pairs[2, 0]
     key, threshold, lower = table[KEY], table[THRESHOLD], table[LOWER]
@@ -104,11 +105,11 @@ def cull_select(
         for r in range(wakes.shape[0]):
             lo = r * columns
             moved = travel[first[lo]]
-            if moved < wakes[r]:
+            if moved + shift < wakes[r]:
                 continue
             wake = np.inf
             for i in range(lo, lo + columns):
-                bound = key[i] - moved
+                bound = key[i] - moved - travel[second[i]]
                 lower[i] = bound
                 need[i] = bound < threshold[i]
                 wake = min(wake, key[i] - threshold[i])
@@ -140,6 +141,7 @@ def cull_commit(
     pairs: np.ndarray,
     table: np.ndarray,
     rows: np.ndarray,
+    shift: float,
     need: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """After the computed pairs ``index`` gave ``values`` [m]: remember them with their geometries' travel (KEY, when
@@ -179,12 +181,12 @@ def cull_commit(
             for r in range(row_keys.shape[0]):
                 lo = r * columns
                 moved = travel[first[lo]]
-                if row_keys[r] - moved >= best[0]:
+                if row_keys[r] - moved - shift >= best[0]:
                     continue
                 smallest = np.inf
                 for i in range(lo, lo + columns):
                     smallest = min(smallest, key[i])
-                    if not need[i] and key[i] - moved < best[0]:
+                    if not need[i] and key[i] - moved - travel[second[i]] < best[0]:
                         if sweep:
                             candidates[found] = i
                         found += 1
@@ -226,6 +228,19 @@ def cull_commit(
             sticky[size] = nearest[kind]
             size += 1
     return empty, near, sticky, best[0], best[1]
+
+
+@njit(cache=True)
+def rigid_point_velocities(
+    v: np.ndarray, w: np.ndarray, c: np.ndarray, points: np.ndarray, rows: np.ndarray, out: np.ndarray
+) -> None:
+    """out[k] = v + w × (points[k] − c) for k in ``rows``: the velocity of points fixed to a body moving with the
+    twist (v, w) of its point c [m/s] (the oracle: :meth:`pinavoid.distance.ObstacleState.point_velocity`)."""
+    for k in rows:
+        dx, dy, dz = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
+        out[k, 0] = v[0] + (w[1] * dz - w[2] * dy)
+        out[k, 1] = v[1] + (w[2] * dx - w[0] * dz)
+        out[k, 2] = v[2] + (w[0] * dy - w[1] * dx)
 
 
 @njit(cache=True, inline="always")
@@ -300,9 +315,10 @@ def _warm() -> None:
     point_jacobians(J6, points, points, masks, masks, np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.int64))
     flags, index = np.zeros(2, dtype=np.bool_), np.arange(2, dtype=np.int64)
     pairs, table, rows = np.array([[0, 0], [1, 2], [1, 1]], dtype=np.int64), np.zeros((5, 2)), np.zeros((2, 1))
-    cull_select(np.zeros(n), np.zeros(n), np.zeros((3, n)), np.zeros(3), index[:1], pairs, table, rows, index[:1], True,
-                flags)  # fmt: skip
-    cull_commit(np.zeros(2), index, True, np.zeros(3), pairs, table, rows, flags)
+    cull_select(np.zeros(n), np.zeros(n), np.zeros((3, n)), np.zeros(3), index[:1], pairs, table, rows, 0.0, index[:1],
+                True, flags)  # fmt: skip
+    cull_commit(np.zeros(2), index, True, np.zeros(3), pairs, table, rows, 0.0, flags)
+    rigid_point_velocities(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((1, 3)), index[:1], np.zeros((1, 3)))
 
 
 def warm_cloud_search() -> None:

@@ -44,8 +44,12 @@ class ObstacleState(NamedTuple):
     points: np.ndarray | None = None
 
     def point_velocity(self, points: np.ndarray) -> np.ndarray:
-        """Velocity of world points fixed to the obstacle [m/s], shape (k, 3): v + ω × (p − c)."""
-        return self.velocity + np.cross(self.angular_velocity, np.asarray(points) - self.position)
+        """Velocity of world points fixed to the obstacle [m/s], shape (k, 3) (or (3,) for one point):
+        v + ω × (p − c)."""
+        d = np.asarray(points, dtype=float) - self.position
+        wx, wy, wz = self.angular_velocity.tolist()
+        x, y, z = d[..., 0], d[..., 1], d[..., 2]
+        return self.velocity + np.stack((wy * z - wz * y, wz * x - wx * z, wx * y - wy * x), axis=-1)
 
 
 class Motion(ABC):

@@ -19,6 +19,7 @@ and beyond.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -37,6 +38,7 @@ from ._kernels import (
     WAKE,
     cull_commit,
     cull_select,
+    rigid_point_velocities,
     segments_cloud_nearest,
     warm_cloud_search,
 )
@@ -168,12 +170,14 @@ class Distances:
     **Culling** (``cull``, when :meth:`compute` is given q): a pair far from its K_prox is not asked of coal. No
     point of a link moves by more than Σ_j ρ_j |q_j − q'_j| between two configurations, ρ_j a bound of the
     distance from joint j's axis to the link's geometry fixed by the model (:func:`reach_matrix`), so a pair
-    computed as d' at q' is at least d' − Σ_j ρ_j |q_j − q'_j| (both links' sums for a robot–robot pair) at q.
-    Pairs whose bound is below K_prox + ``cull_margin``, those of moving or sensed obstacles and each kind's
-    nearest pair of the last call are computed, and then the culled pairs whose bound is below the smallest
-    distance of their kind, until that minimum is exact. The critical points and both clearances are therefore
-    those of every pair computed (exact as long as coal's own error is below ``cull_margin``); a culled pair's
-    entry in :attr:`Proximity.distances` is its lower bound (≥ K_prox). Every query starts GJK from the same guess
+    computed as d' at q' is at least d' − Σ_j ρ_j |q_j − q'_j| (both links' sums for a robot–robot pair) at q,
+    less how far the obstacle moved meanwhile (a moving or sensed obstacle: ‖Δp‖ + ‖ΔR‖_F ρ_o, ρ_o its radius;
+    these bounds add up over the calls, :func:`~pinavoid.distance._kernels.cull_select`). Pairs whose bound is
+    below K_prox + ``cull_margin`` and each kind's nearest pair of the last call are computed, and then the culled
+    pairs whose bound is below the smallest distance of their kind, until that minimum is exact. The critical
+    points and both clearances are therefore those of every pair computed (exact as long as coal's own error is
+    below ``cull_margin``); a culled pair's entry in :attr:`Proximity.distances` is a lower bound, K_prox + the
+    margin. Every query starts GJK from the same guess
     (no warm start from a pair's previous query), so a pair's distance does not depend on when it was last
     computed. Robots with joints other than 1-dof revolute and prismatic ones (or unbounded prismatic joints)
     compute every pair.
@@ -253,10 +257,10 @@ class Distances:
         self._pair_joints = np.array([(joint_of[a], -1 if b is None else joint_of[b]) for a, b in bodies],
                                      dtype=np.int64).reshape(len(pairs), 2)  # fmt: skip
         self._pair_obstacle = np.array(pair_obstacles + [-1] * len(self_pairs), dtype=np.int64)
+        self._obstacle_of = self._pair_obstacle.tolist()
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
         # the coal pairs (geometry_model.collisionPairs: robot–obstacle, then robot–robot) for the culling
         coal_pairs = list(gm.collisionPairs)
-        moving_ids = {oi for _, oi in self._moving}
         self._kprox_coal = np.concatenate([self._kprox[: self._n_coal], self._kprox[self.n_obstacle_pairs :]])
         self._threshold = self._kprox_coal + float(cull_margin)
         # the robot–obstacle coal pairs are link-major: a row of obstacles per link geometry
@@ -268,7 +272,20 @@ class Distances:
         self._pairs[0, : len(coal_pairs)] = [cp.first for cp in coal_pairs]
         self._pairs[1, : len(coal_pairs)] = [cp.second for cp in coal_pairs]
         self._pairs[2, :2] = max(n_coal_obstacles, 1), self._n_coal
-        self._threshold[[k for k, cp in enumerate(coal_pairs) if cp.second in moving_ids]] = np.inf
+        # each obstacle geometry's radius about its origin [m] (inf: unbounded) and last placement (_place)
+        self._radius: dict[int, float] = {}
+        for oi in obstacle_ids:
+            if oi is not None:
+                try:
+                    centre, radius = _bounding_sphere(gm.geometryObjects[oi].geometry)
+                    self._radius[oi] = float(np.linalg.norm(centre)) + radius
+                except AttributeError:
+                    self._radius[oi] = np.inf
+        self._placed: dict[int, tuple[list, list]] = {}
+        for oi, obstacle in zip(obstacle_ids, self.obstacles, strict=True):
+            if oi is not None:
+                placement = obstacle.placement()
+                self._placed[oi] = (placement.translation.tolist(), placement.rotation.ravel().tolist())
         #: ρ per geometry and joint [m] (None: every pair is computed)
         self.reach = reach_matrix(robot, gm) if cull else None
         self.cull_margin = float(cull_margin)
@@ -298,6 +315,7 @@ class Distances:
         self._table[KPROX] = self._kprox_coal
         self._rows = np.full((2, self._n_rows), -np.inf)
         self._travel = np.zeros(len(self.geometry_model.geometryObjects))
+        self._shift = 0.0  # the largest travel of an obstacle geometry
         self._q_last: np.ndarray | None = None
         self._need = np.ones(count, dtype=np.bool_)
         self._sticky = np.zeros(0, dtype=np.int64)
@@ -307,28 +325,51 @@ class Distances:
         #: coal pairs computed by the last :meth:`compute` (the rest were culled)
         self.computed_pairs = count
 
-    def _coal_pairs(self, q: np.ndarray | None, invalidate_obstacles: bool) -> tuple[np.ndarray, np.ndarray, float,
-                                                                                     float]:  # fmt: skip
+    def _place(self, oi: int, rotation: np.ndarray, position: np.ndarray) -> None:
+        """Place the obstacle geometry ``oi`` (world frame); its travel grows by a bound of how far any of its points
+        moved, ‖Δp‖ + ‖ΔR‖_F ρ (ρ its radius about its origin), or, for an unbounded shape that turned, its pairs'
+        bounds are forgotten."""
+        p, R = position.tolist(), rotation.ravel().tolist()  # plain floats: cheaper than NumPy at this size
+        last = self._placed.get(oi)
+        if last is not None and last[0] == p and last[1] == R:
+            return
+        self.geometry_model.geometryObjects[oi].placement = pin.SE3(rotation, position)
+        self._placed[oi] = (p, R)
+        if last is None:
+            return
+        step = math.dist(p, last[0])
+        if last[1] != R:
+            radius = self._radius[oi]
+            if not math.isfinite(radius):  # a half-space that turned: no bound
+                self._table[KEY, self._column_of(oi)] = -np.inf
+                self._rows[WAKE] = -np.inf
+                return
+            step += math.dist(R, last[1]) * radius  # ‖ΔR‖_F ρ
+        self._travel[oi] += step
+        self._shift = max(self._shift, float(self._travel[oi]))
+
+    def _column_of(self, oi: int) -> np.ndarray:
+        """The robot–obstacle coal pairs of obstacle geometry ``oi``."""
+        return np.flatnonzero(self._pairs[1, : self._n_coal] == oi)
+
+    def _coal_pairs(self, q: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, float, float]:
         """(every coal pair's distance [m] (``geometry_model.collisionPairs`` order), exact where computed, K_prox +
         the margin (a lower bound) where culled; the critical pairs; the smallest robot–obstacle and robot–robot
         distances [m], exact): see the class notes. The geometry placements are up to date."""
         gm, gd, need, table = self.geometry_model, self.geometry_data, self._need, self._table
-        if invalidate_obstacles:
-            table[KEY, : self._n_coal] = -np.inf
-            self._rows[WAKE] = -np.inf
         bounded = q is not None and self.reach is not None
         if bounded and self._q_last is None:
             self._q_last = np.array(q, dtype=float)  # the first configuration: every pair is computed at it
         index = cull_select(self._zero_q if q is None else q, self._zero_q if self._q_last is None else self._q_last,
-                            self._reach, self._travel, self._links, self._pairs, table, self._rows, self._sticky,
-                            bounded, need)  # fmt: skip
+                            self._reach, self._travel, self._links, self._pairs, table, self._rows, self._shift,
+                            self._sticky, bounded, need)  # fmt: skip
         if 4 * index.size > need.size:  # most pairs: all of them in one call (coal's loop costs ~3 ns a pair)
             pin.computeDistances(gm, gd)
             index = self._all
             values = np.array([res.min_distance for res in self._results])
         else:  # a few: one call each (~0.3 µs)
             values = np.array([pin.computeDistance(gm, gd, i).min_distance for i in index.tolist()])
-        commit = (values, index, bounded, self._travel, self._pairs, table, self._rows, need)
+        commit = (values, index, bounded, self._travel, self._pairs, table, self._rows, self._shift, need)
         candidates, near, self._sticky, clearance, self_clearance = cull_commit(*commit)
         if candidates.size:  # each kind's minimum exact: the culled pairs whose bound is below the smallest distance
             extra_pairs, extra_values = [], []
@@ -383,20 +424,20 @@ class Distances:
             for j, oi in enumerate(self._obstacle_ids):
                 state = states[j] = sensed[j]
                 if oi is not None:
-                    self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
-        moved = sensed is not None or self._displaced
+                    self._place(oi, state.rotation, state.position)
         if sensed is not None:
             self._displaced = True
         elif self._displaced:  # obstacles placed as sensed go back to where the scenario puts them
             for j, oi in enumerate(self._obstacle_ids):
                 if oi is not None:
-                    self.geometry_model.geometryObjects[oi].placement = self.obstacles[j].placement()
+                    placement = self.obstacles[j].placement()
+                    self._place(oi, placement.rotation, placement.translation)
             self._displaced = False
         for j, oi in self._moving if sensed is None else ():
             state = states[j] = self.obstacles[j].state(t)
-            self.geometry_model.geometryObjects[oi].placement = pin.SE3(state.rotation, state.position)
+            self._place(oi, state.rotation, state.position)
         pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)
-        d, near, clearance, self_clearance = self._coal_pairs(q, moved)
+        d, near, clearance, self_clearance = self._coal_pairs(q)
         if self._clouds is not None:
             return self._compute_with_clouds(self._clouds, data, t, states, d, clearance, self_clearance)
         results = self._results
@@ -414,15 +455,22 @@ class Distances:
         p_robot, p_other, normal = np.concatenate(flat).reshape(3, -1, 3)
         J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)  # eigenpy gives a 1-joint robot's as (6,)
         jacobians = _point_jacobians(J_world, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
-        velocities = np.zeros((len(near_list), 3))
-        if states:  # the obstacle's point velocity v + ω × (p − c) at each point on a moving obstacle
-            for k, i in enumerate(near_list):
-                moving = states.get(int(self._pair_obstacle[i]))
-                if moving is not None:
-                    velocities[k] = moving.point_velocity(p_other[k])
+        velocities = self._point_velocities(states, near_list, p_other)
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
                          t, self._pair_joints)  # fmt: skip
+
+    def _point_velocities(self, states: dict[int, ObstacleState], near: list[int], p_other: np.ndarray) -> np.ndarray:
+        """The velocity v + ω × (p − c) of each critical point on an obstacle that moves (its state's twist is not
+        zero) [m/s], shape (k, 3); zero elsewhere. One vectorised product per moving obstacle."""
+        velocities = np.zeros((len(near), 3))
+        obstacle_of = self._obstacle_of
+        for j, state in states.items():
+            rows = [k for k, i in enumerate(near) if obstacle_of[i] == j]
+            if rows and (state.velocity.any() or state.angular_velocity.any()):
+                rigid_point_velocities(state.velocity, state.angular_velocity, state.position, p_other,
+                                       np.array(rows, dtype=np.int64), velocities)  # fmt: skip
+        return velocities
 
     def _compute_with_clouds(self, clouds: _CloudPairs, data: pin.Data, t: float, states: dict[int, ObstacleState],
                              coal_distances: np.ndarray, coal_clearance: float, self_clearance: float
@@ -456,14 +504,8 @@ class Distances:
                 p_robot[k], p_other[k], normal[k] = res.getNearestPoint1(), res.getNearestPoint2(), res.normal
         J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)
         jacobians = _point_jacobians(J_world, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
-        velocities = np.zeros((len(near_list), 3))
-        for k, i in enumerate(near_list):
-            j = int(self._pair_obstacle[i])
-            state = states.get(j) if j >= 0 else None
-            if state is None and j >= 0 and self.obstacles[j].motion is not None:
-                state = poses.get(j)
-            if state is not None:
-                velocities[k] = state.point_velocity(p_other[k])
+        moving = {j: pose for j, pose in poses.items() if self.obstacles[j].motion is not None}
+        velocities = self._point_velocities({**moving, **states}, near_list, p_other)
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
                          t, self._pair_joints)  # fmt: skip
