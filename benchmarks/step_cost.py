@@ -1,8 +1,10 @@
 """µs per control step, split into dynamics, distances, controller algebra and integration.
 
 Runs the default scene with N = 1, 5, 20, 100 sphere obstacles (the paper's three plus extra spheres placed away
-from the arm's sweep, then the first N), and the realtime factor of full `Simulation.run` calls for the force and
-none strategies on `paper-fig2`, all in one process so the figures compare side by side.
+from the arm's sweep, then the first N), a 50-R chain (the paper's arm, 0.2 m links) among 20 spheres in its
+workspace, and the realtime factor of full `Simulation.run` calls for the force and none strategies on
+`paper-fig2`, all in one process so the figures compare side by side. Targets (issue 9): ≤ 40 µs a step with 5
+spheres, ≤ 300 µs for the 50-R chain, `paper-fig2` ≥ 30× real time.
 
     python benchmarks/step_cost.py [--steps 3000]
 """
@@ -10,11 +12,14 @@ none strategies on `paper-fig2`, all in one process so the figures compare side 
 from __future__ import annotations
 
 import argparse
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
 from phases import phase_costs
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
+from pinavoid.model import write_planar_urdf
 
 
 def scene_with(n_obstacles: int, steps: int, dt: float):
@@ -28,6 +33,32 @@ def scene_with(n_obstacles: int, steps: int, dt: float):
         position = [radius * np.cos(angle), radius * np.sin(angle), 0.0]
         obstacles.append({"name": f"extra{len(obstacles)}", "shape": "sphere", "position": position, "radius": 0.25})
     document = {**base.config, "obstacles": obstacles, "sim": {**base.config["sim"], "duration": steps * dt}}
+    return scenario_from_dict(document, base_dir=base.base_dir)
+
+
+def chain(n_links: int, n_obstacles: int, steps: int, folder: Path):
+    """An n-R chain of the paper's arm (total length 10 m) curled like `paper-fig2`'s, following its path among
+    ``n_obstacles`` spheres scattered over its workspace (some near the path, most not). Without the manipulability
+    criterion (Km = 0: the null space holds q0's shape): with the paper's Km = 0.1 the null-space motion of a 20- or
+    50-R chain diverges at dt = 1 ms."""
+    base = load_scenario()
+    urdf = write_planar_urdf(folder / f"planar{n_links}.urdf", n_links, link_length=10.0 / n_links,
+                             link_mass=1.0)  # fmt: skip
+    rng = np.random.default_rng(3)
+    obstacles = list(base.config["obstacles"])
+    q0 = [1.5707963] + [-0.4 * 9 / (n_links - 1)] * (n_links - 1)
+    joints = np.vstack([[0.0, 0.0], np.cumsum(10.0 / n_links * np.c_[np.cos(np.cumsum(q0)), np.sin(np.cumsum(q0))],
+                                              axis=0)])  # fmt: skip
+    while len(obstacles) < n_obstacles:  # none within 0.5 m of the arm at q0
+        angle, radius = rng.uniform(0.0, 2 * np.pi), rng.uniform(3.0, 9.5)
+        centre = radius * np.array([np.cos(angle), np.sin(angle)])
+        if np.min(np.linalg.norm(joints - centre, axis=1)) < 0.5 + 10.0 / n_links:
+            continue
+        obstacles.append({"name": f"extra{len(obstacles)}", "shape": "sphere", "radius": 0.15,
+                          "position": [float(centre[0]), float(centre[1]), 0.0]})  # fmt: skip
+    document = {**base.config, "robot": {**base.config["robot"], "urdf": str(urdf), "q0": q0},
+                "control": {**base.config["control"], "Km": 0.0},
+                "obstacles": obstacles, "sim": {**base.config["sim"], "duration": steps * 1e-3}}  # fmt: skip
     return scenario_from_dict(document, base_dir=base.base_dir)
 
 
@@ -49,6 +80,11 @@ def main() -> None:
         total = sum(cost.values())
         row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], total)
         print(f"{n:11d} {10 * n:11d} " + " ".join(f"{v:11.1f}" for v in row))
+    with tempfile.TemporaryDirectory() as folder:
+        sim = build_simulation(chain(50, 20, args.steps, Path(folder)))
+        cost = phase_costs(sim, args.steps)
+        row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], sum(cost.values()))
+        print(f"{'50-R, 20':>11} {sim.distances.n_pairs:11d} " + " ".join(f"{v:11.1f}" for v in row))
     print()
     scenario = load_scenario()
     for strategy in ("force", "none"):

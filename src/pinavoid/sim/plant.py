@@ -47,7 +47,7 @@ class Plant:
         self.friction = np.array(np.broadcast_to(np.asarray(friction, dtype=float), (robot.nv,)))
         self.integrator = integrator
         self.substeps = int(substeps)
-        self._buffers = tuple(np.zeros(robot.nv) for _ in range(5))  # RK4 accumulators and stage arguments
+        self._work = np.zeros((5, robot.nv))  # RK4 accumulators and stage arguments (sim._kernels rows)
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, dtype=float).copy()
         self.world = world if world is not None and world.active else None
         #: contact normal force of every pair [N] and deepest penetration [m] at the start of the last step
@@ -79,17 +79,18 @@ class Plant:
         if self.integrator == "rk4":
             # stage arguments and the final combination run in compiled kernels (same formulas, fewer calls)
             # v_prev may be the v_s buffer itself: the kernel reads each element before overwriting it
-            acc_q, acc_v, qs, vs, ts = self._buffers
+            work = self._work
+            qs, vs, ts = work[2], work[3], work[4]
             for _ in range(self.substeps):
-                rk4_start(dq, tau, B, acc_q, acc_v, ts)
+                rk4_start(dq, tau, B, work)
                 a = aba(model, data, q, dq, ts)
-                rk4_stage(q, dq, dq, a, half, tau, B, 1.0, acc_q, acc_v, qs, vs, ts)
+                rk4_stage(q, dq, dq, a, half, tau, B, 1.0, work)
                 a = aba(model, data, qs, vs, ts)
-                rk4_stage(q, dq, vs, a, half, tau, B, 2.0, acc_q, acc_v, qs, vs, ts)
+                rk4_stage(q, dq, vs, a, half, tau, B, 2.0, work)
                 a = aba(model, data, qs, vs, ts)
-                rk4_stage(q, dq, vs, a, h, tau, B, 2.0, acc_q, acc_v, qs, vs, ts)
+                rk4_stage(q, dq, vs, a, h, tau, B, 2.0, work)
                 a = aba(model, data, qs, vs, ts)
-                q, dq = rk4_finish(q, dq, vs, a, acc_q, acc_v, h)
+                q, dq = rk4_finish(q, dq, vs, a, work, h)
         else:
             for _ in range(self.substeps):
                 dq = dq + h * aba(model, data, q, dq, tau - B * dq)
