@@ -7,7 +7,6 @@ from numba import njit
 
 from .._jit import warms_up
 
-
 #: rows of the RK4 work buffer (5, n): the accumulators and the next stage's arguments
 ACC_Q, ACC_V, Q_S, V_S, TAU_S = 0, 1, 2, 3, 4
 
