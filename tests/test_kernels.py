@@ -168,3 +168,19 @@ def test_rk4_kernels_match_a_numpy_rk4(robot, rng):
     q_new, dq_new = plant.step(q, dq, tau, h)
     np.testing.assert_allclose(q_new, q_ref, atol=1e-14)
     np.testing.assert_allclose(dq_new, dq_ref, atol=1e-11)
+
+
+def test_smallest_eigenvalue_matches_lapack(rng):
+    """The Jacobi eigenvalue of the singularity measure against np.linalg.eigvalsh: well- and ill-conditioned,
+    rank-deficient and 1×1 symmetric matrices up to 6×6."""
+    from pinavoid._jit import smallest_eigenvalue
+
+    for m in range(1, 7):
+        for trial in range(100):
+            X = rng.standard_normal((m, m + trial % 3 - (trial % 5 == 0)))  # rank m − 1 now and then
+            A = X @ X.T
+            if trial % 4 == 1:
+                A[:, 0] *= 1e-5
+                A[0, :] *= 1e-5
+            expected = np.linalg.eigvalsh(A)[0]
+            assert smallest_eigenvalue(A) == pytest.approx(expected, abs=1e-13 * max(1.0, np.abs(A).max()))

@@ -141,6 +141,47 @@ def group_scale(A: np.ndarray, p: int) -> np.ndarray:
 
 
 @njit(cache=True)
+def smallest_eigenvalue(A: np.ndarray) -> float:
+    """The smallest eigenvalue of a small symmetric matrix (cyclic Jacobi rotations until the off-diagonal part is
+    below 1e-30 of the diagonal's; instead of ``np.linalg.eigvalsh``, whose LAPACK binding costs ~0.6 s of a cold
+    start). Its oracle is ``np.linalg.eigvalsh`` (tests/test_kernels.py)."""
+    m = A.shape[0]
+    a = np.empty((m, m))
+    for r in range(m):
+        for c in range(m):
+            a[r, c] = A[r, c]
+    for _sweep in range(100):
+        off, diagonal = 0.0, 0.0
+        for r in range(m):
+            diagonal += a[r, r] * a[r, r]
+            for c in range(r + 1, m):
+                off += a[r, c] * a[r, c]
+        if not off > 1e-60 * diagonal:
+            break
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):  # A P
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(m):  # Pᵀ (A P)
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+    smallest = a[0, 0]
+    for r in range(1, m):
+        smallest = min(smallest, a[r, r])
+    return smallest
+
+
+@njit(cache=True)
 def singular_factor(A: np.ndarray, det: float, p: int, singular: float) -> float:
     """μ ∈ [0, 1] of a damped inverse near a singularity, from a symmetric positive semi-definite A = JJᵀ (m × m).
 
@@ -164,7 +205,7 @@ def singular_factor(A: np.ndarray, det: float, p: int, singular: float) -> float
     for r in range(m):
         for t in range(m):
             normalized[r, t] = A[r, t] / np.sqrt(scale[r] * scale[t])
-    smallest = max(np.linalg.eigvalsh(normalized)[0], 0.0)
+    smallest = max(smallest_eigenvalue(normalized), 0.0)
     if smallest >= singular:
         return 0.0
     return 1.0 - (smallest / singular) ** 2
