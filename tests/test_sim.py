@@ -108,8 +108,13 @@ def test_interrupted_run_keeps_completed_steps():
     assert np.all(np.isfinite(partial.tau))
 
 
-def test_a_run_whose_log_cannot_fit_in_memory_is_refused_up_front(tmp_path, capsys):
-    """sim.duration = 1e7 s at 1 ms: 1e10 steps, ~17 TiB of log: exit 2 and one line, nothing allocated."""
+def test_a_run_whose_log_cannot_fit_is_refused_up_front(tmp_path, capsys, monkeypatch):
+    """sim.duration = 1e7 s at 1 ms: 1e10 steps, ~17 TiB of log in memory (Simulation.run) and ~11 TiB on disk
+    (pinavoid run streams it): ConfigError / exit 2 and one line naming sim.duration, nothing allocated or written."""
+    import shutil
+    from types import SimpleNamespace
+
+    from pinavoid import ConfigError
     from pinavoid.cli import main
     from pinavoid.scenarios.loader import BUILTIN_DIR
 
@@ -117,8 +122,13 @@ def test_a_run_whose_log_cannot_fit_in_memory_is_refused_up_front(tmp_path, caps
     assert "duration = 9.0" in text
     scene = tmp_path / "long.toml"
     scene.write_text(text.replace("duration = 9.0", "duration = 1e7", 1))
+    with pytest.raises(ConfigError, match="GiB of memory") as info:
+        build_simulation(load_scenario(str(scene))).run()
+    assert info.value.field == "sim.duration"
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: SimpleNamespace(total=2**40, used=0, free=2**40))
     assert main(["run", str(scene), "--quiet", "--no-plots", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "sim.duration" in err[0] and "GiB of memory" in err[0], err
+    assert len(err) == 1 and "sim.duration" in err[0] and "GiB of disk" in err[0], err
+    assert not (tmp_path / "out").exists()
     sim = build_simulation(load_scenario("paper-fig2"))
     assert sim.log_bytes(1000) == 1000 * sim.log_bytes(1) and sim.log_bytes() == sim.steps * sim.log_bytes(1)

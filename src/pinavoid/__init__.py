@@ -10,7 +10,7 @@ robot–obstacle and robot–robot pairs, critical points), ``strategies`` (forc
 
 from .errors import ConfigError, FrameNotFound, PinavoidError, RobotModelError, SimulationDiverged
 from .scenarios import build_simulation, builtin_scenarios, load_scenario, scenario_from_dict
-from .sim import Result, Simulation
+from .sim import Result, Simulation, load_result
 
 __version__ = "0.1.0"
 
@@ -25,6 +25,7 @@ __all__ = [
     "__version__",
     "build_simulation",
     "builtin_scenarios",
+    "load_result",
     "load_scenario",
     "scenario_from_dict",
 ]

@@ -403,4 +403,5 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     sensor = Sensor(distances.obstacles, sensing["rate"], sensing["latency"], sensing["noise"], sensing["seed"])
     meta["sensor"] = dict(sensing)
     return Simulation(state, distances, controller, plant, path, q0, dt=control["dt"], duration=sim["duration"],
-                      max_kinetic_energy=sim["max_kinetic_energy"], meta=meta, sensor=sensor)  # fmt: skip
+                      max_kinetic_energy=sim["max_kinetic_energy"], meta=meta, sensor=sensor,
+                      log_every=sim["log_every"])  # fmt: skip

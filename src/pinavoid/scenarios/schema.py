@@ -464,6 +464,9 @@ SCHEMA = Table(
                     doc="friction regularised below this tangential speed",
                 ),
                 "substeps": Field("int", default=1, minimum=1, doc="integration substeps per control period"),
+                "log_every": Field(
+                    "int", default=1, minimum=1, doc="the log keeps every N-th control step (metrics: every step)"
+                ),
                 "max_kinetic_energy": Field(
                     "number", default=1.0e5, exclusive_minimum=0.0, unit="J", doc="divergence threshold"
                 ),

@@ -3,7 +3,7 @@ that records one :class:`Result` row per control step. Nothing here imports a vi
 
 from .contact import CONTACT_MODELS, ContactParameters, Disturbance, PlantWorld
 from .plant import ENGINES, INTEGRATORS, Plant
-from .result import ARRAYS, Result
+from .result import ARRAYS, Result, load_result
 from .simulator import Simulation
 
 __all__ = [
@@ -17,4 +17,5 @@ __all__ = [
     "PlantWorld",
     "Result",
     "Simulation",
+    "load_result",
 ]

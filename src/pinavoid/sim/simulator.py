@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import shutil
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -17,13 +22,15 @@ from ..errors import ConfigError, SimulationDiverged
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
 from .plant import Plant
-from .result import ARRAYS, Result
+from .result import ARRAYS, Result, RunningMetrics, StreamedLog
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
 _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
 #: the per-step scalars, logged as one row of a (steps, 11) block (each array is a column view of it)
 _SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
             "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy", "sensed_clearance")  # fmt: skip
+#: disk a streamed run leaves free beyond its log's 5 % margin [bytes] (packing a short log into trajectory.npz, plots)
+_DISK_RESERVE = 320 * 2**20
 
 
 class Simulation:
@@ -42,6 +49,10 @@ class Simulation:
         meta: extra metadata copied into the :class:`Result` (scenario name, strategy, limits, ...).
         sensor: how the controller senses the obstacles (:class:`~pinavoid.distance.Sensor`); None or a perfect
             one: as they are. The logged clearances and distances are always the true ones.
+        log_every: the log keeps every ``log_every``-th step (steps 0, N, 2N, ...); the metrics are those of every
+            step whatever it keeps.
+        chunk_steps: steps per block of a decimated or streamed run's log (the buffer the loop fills; each full
+            block goes to the metrics and to the log at once).
     """
 
     def __init__(
@@ -58,6 +69,8 @@ class Simulation:
         max_kinetic_energy: float = 1e5,
         meta: dict | None = None,
         sensor: Sensor | None = None,
+        log_every: int = 1,
+        chunk_steps: int = 4096,
     ) -> None:
         self.state = state
         self.distances = distances
@@ -70,6 +83,10 @@ class Simulation:
         self.max_kinetic_energy = float(max_kinetic_energy)
         self.meta = dict(meta or {})
         self.sensor = sensor if sensor is not None and not sensor.perfect else None
+        if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
+            raise ConfigError("sim.log_every", f"must be an integer >= 1, got {log_every!r}")
+        self.log_every = log_every
+        self.chunk_steps = max(1, int(chunk_steps))
         d = distances
         #: the true distances, when the controller's are sensed
         self.true_distances = None if self.sensor is None else Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs,
@@ -88,12 +105,44 @@ class Simulation:
         """Bytes of the in-memory log of a run of ``n`` steps (default: :attr:`steps`): every array of
         :meth:`_allocate` and the controller's rows, 8 bytes a value."""
         n = self.steps if n is None else n
+        return n * (self.row_bytes() + 8 * (6 * self.state.nv + len(_SCALARS)))
+
+    def row_bytes(self) -> int:
+        """Bytes of one row of the log as stored (every array, 8 bytes a value, the critical points at the log's
+        starting width): what a streamed run writes per logged step."""
         task, nv = self.task, self.state.nv
         sizes = {"(nv,)": nv, "(m,)": task.m, "(p,)": task.p, "(o,)": task.m - task.p, "(K,)": self._critical_columns,
                  "(C,)": self.plant.normal_forces.size, "()": 1}  # fmt: skip
-        per_step = sum(sizes[shape] for shape, _unit in ARRAYS.values()) + 6 * nv + len(_SCALARS)
-        per_step += nv * (len(self.controller.null_terms) + len(self.controller.torque_terms))
-        return 8 * n * per_step
+        values = sum(sizes[shape] for shape, _unit in ARRAYS.values())
+        return 8 * (values + nv * (len(self.controller.null_terms) + len(self.controller.torque_terms)))
+
+    def check_log(self, log_dir: str | Path | None = None) -> None:
+        """Refuse up front (:class:`ConfigError` naming ``sim.duration``, never a MemoryError or a full disk mid-way)
+        a run whose log cannot fit: in memory (all of it without ``log_dir``; a streamed run holds one block), and
+        with ``log_dir`` on its disk (``shutil.disk_usage`` of its nearest existing folder, the log plus 5 % and
+        320 MiB for packing and plots)."""
+        n, every = self.steps, self.log_every
+        kept = -(-n // every)  # steps 0, N, 2N, ...
+        steps = f"{n} steps" if every == 1 else f"{n} steps ({kept} logged, sim.log_every = {every})"
+        if log_dir is None and every == 1:
+            needed = self.log_bytes(n)
+        else:
+            needed = self.log_bytes(min(self.chunk_steps, n)) + (0 if log_dir is not None else kept * self.row_bytes())
+        available = _available_memory()
+        if available is not None and needed > 0.8 * available:
+            raise ConfigError("sim.duration", f"{n * self.dt:g} s at dt = {self.dt:g} s is {steps}, whose log needs "
+                              f"{needed / 2**30:.3g} GiB of memory; {available / 2**30:.3g} GiB are available: shorten "
+                              "the run or raise control.dt")  # fmt: skip
+        if log_dir is not None:
+            disk = kept * self.row_bytes()
+            where = Path(log_dir).absolute()
+            while not where.exists() and where != where.parent:
+                where = where.parent
+            free = shutil.disk_usage(where).free
+            if disk + disk // 20 + _DISK_RESERVE > free:
+                raise ConfigError("sim.duration", f"{n * self.dt:g} s at dt = {self.dt:g} s is {steps}, whose log "
+                                  f"needs {disk / 2**30:.3g} GiB of disk in {where}; {free / 2**30:.3g} GiB are free: "
+                                  "shorten the run, raise sim.log_every or write it elsewhere")  # fmt: skip
 
     @property
     def _critical_columns(self) -> int:
@@ -120,37 +169,52 @@ class Simulation:
         progress: Callable[[int, int], None] | None = None,
         progress_every: int = 250,
         observe: Callable[[int, float, np.ndarray], None] | None = None,
+        *,
+        log_dir: str | Path | None = None,
     ) -> Result:
         """Simulate and return the :class:`Result`.
+
+        Without ``log_dir`` and with ``log_every = 1`` the whole log is in memory, one row per step. Otherwise the
+        loop fills a buffer of :attr:`chunk_steps` steps; each full buffer goes to the metrics (every step) and its
+        every ``log_every``-th step to the log: in memory, or with ``log_dir`` to that folder's files
+        (:class:`~pinavoid.sim.result.StreamedLog`: memory stays flat however long the run, and the Result's arrays
+        are memory maps of the files). The metrics are the same bits either way.
 
         Args:
             progress: called as ``progress(done_steps, total_steps)`` every ``progress_every`` steps.
             observe: called as ``observe(step, t, q)`` before every step (a live viewer; it must not modify ``q``).
+            log_dir: stream the log to this folder (created; an earlier log there is replaced).
 
         Raises:
+            ConfigError: the log cannot fit in memory or on ``log_dir``'s disk (:meth:`check_log`), before any work.
             SimulationDiverged: on a non-finite state or torque, a kinetic energy above ``max_kinetic_energy``,
-                or a task frame no joint moves; its ``result`` holds every step completed before.
+                or a task frame no joint moves; its ``result`` holds every step completed before (a streamed run's
+                flushed, its ``meta.json`` saying ``diverged``).
             KeyboardInterrupt: passed through; :attr:`partial_result` then holds the steps completed before.
         """
         n, nv = self.steps, self.state.nv
-        needed, available = self.log_bytes(n), _available_memory()
-        if available is not None and needed > 0.8 * available:  # refused up front, never a MemoryError mid-way
-            raise ConfigError("sim.duration", f"{n * self.dt:g} s at dt = {self.dt:g} s is {n} steps, whose log needs "
-                              f"{needed / 2**30:.3g} GiB of memory; {available / 2**30:.3g} GiB are available: shorten "
-                              "the run or raise control.dt")  # fmt: skip
-        arrays = self._allocate(n)
+        self.check_log(log_dir)
+        chunked = log_dir is not None or self.log_every > 1
+        B = min(self.chunk_steps, n) if chunked else n  # rows of the buffer the loop fills
+        arrays = self._allocate(B)
         # the controller writes its torque terms and ė_n straight into these rows
-        terms = np.full((n, 6, nv), np.nan)
+        terms = np.full((B, 6, nv), np.nan)
         for i, name in enumerate(_TERM_ROWS):
             arrays[name] = terms[:, i]
-        scalars = np.full((n, len(_SCALARS)), np.nan)
+        scalars = np.full((B, len(_SCALARS)), np.nan)
         for i, name in enumerate(_SCALARS):
             arrays[name] = scalars[:, i]
-        # the target is known in advance: evaluate the whole reference at once
-        arrays["t"][:] = np.arange(n) * self.dt
-        reference = self.path.evaluate(arrays["t"])
-        xd, xd_dot, xd_ddot, Rd = reference
-        arrays["xd"][:], arrays["xd_dot"][:], arrays["xd_ddot"][:] = xd, xd_dot, xd_ddot
+        # the target is known in advance: evaluate the reference of a whole buffer at once
+        xd, xd_dot, xd_ddot, Rd = self._reference(arrays, 0, B)
+        chunks = None
+        if chunked:
+            meta = self._meta(None, "running", None)
+            sink: StreamedLog | _MemoryLog = (
+                StreamedLog(log_dir, arrays, meta) if log_dir is not None
+                else _MemoryLog(self._allocate(-(-n // self.log_every)))
+            )  # fmt: skip
+            chunks = _Chunks(arrays, RunningMetrics(meta, arrays), sink, self.log_every, self.plant.normal_forces.size)
+        base = 0  # the step of the buffer's row 0
         term_logs = [(name, arrays[f"phi_dot_{name}"]) for name in (t.name for t in self.controller.null_terms)]
         term_logs += [(name, arrays[f"tau_o_{name}"]) for name in (t.name for t in self.controller.torque_terms)]
         a_q, a_dq, a_x, a_oe = arrays["q"], arrays["dq"], arrays["x"], arrays["orientation_error"]
@@ -175,6 +239,12 @@ class Simulation:
         start = time.perf_counter()
         try:
             for k in range(n):
+                j = k - base
+                if j == B:  # the buffer is full: its steps go to the metrics and the log before step k
+                    with _deferred_signals():
+                        cast(_Chunks, chunks).flush(k)
+                    base, j = k, 0
+                    xd, xd_dot, xd_ddot, Rd = self._reference(arrays, k, min(B, n - k))
                 t = k * dt
                 if observe is not None:
                     observe(k, t, q)
@@ -186,11 +256,11 @@ class Simulation:
                         f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
                         k,
                     )
-                target = Target(xd[k], xd_dot[k], xd_ddot[k], None if Rd is None else Rd[k])
+                target = Target(xd[j], xd_dot[j], xd_ddot[j], None if Rd is None else Rd[j])
                 try:
                     if runtime is not None:  # as a user's loop around an engine: only the controller's public step
                         runtime.step(t, q, dq, None if sensor is None else sensor.measure(t), target=target,
-                                     out=terms[k])  # fmt: skip
+                                     out=terms[j])  # fmt: skip
                         out, proximity = cast(ControlOutput, runtime.last), cast(Proximity, runtime.proximity)
                         true = proximity if true_distances is None else true_distances.compute(state.data, t, q=q)
                     else:
@@ -199,33 +269,33 @@ class Simulation:
                         else:
                             proximity = self.distances.compute(state.data, t, sensor.measure(t), q)
                             true = true_distances.compute(state.data, t, q=q)  # type: ignore[union-attr]
-                        out = controller.compute(t, state, proximity, target, terms[k])
+                        out = controller.compute(t, state, proximity, target, terms[j])
                 except np.linalg.LinAlgError:
                     raise SimulationDiverged(
                         f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k
                     ) from None
                 diagnostics = out.diagnostics
-                a_q[k], a_dq[k], a_x[k], a_phi[k] = q, dq, out.task.x, out.phi_dot
+                a_q[j], a_dq[j], a_x[j], a_phi[j] = q, dq, out.task.x, out.phi_dot
                 critical = true.pair_index.size
                 if critical:
                     if critical > a_pairs.shape[1]:  # more critical points than ever before: a wider log
                         a_pairs = _widen(arrays, "critical_pairs", critical)
                         a_critical = _widen(arrays, "critical_distances", critical)
-                    a_pairs[k, :critical], a_critical[k, :critical] = true.pair_index, true.point_distances
+                    a_pairs[j, :critical], a_critical[j, :critical] = true.pair_index, true.point_distances
                 if p < out.task.e.size:
-                    a_oe[k] = out.task.e[p:]
+                    a_oe[j] = out.task.e[p:]
                 n_obs = proximity.n_obstacle_points
-                scalars[k] = (true.clearance, true.self_clearance, n_obs, proximity.n_points - n_obs,
+                scalars[j] = (true.clearance, true.self_clearance, n_obs, proximity.n_points - n_obs,
                               diagnostics["manipulability"], diagnostics.get("max_force", 0.0),
                               diagnostics.get("max_avoid_speed", 0.0), diagnostics.get("min_singular_value", nan),
                               diagnostics["task_damped"], energy, proximity.clearance)  # fmt: skip
                 for name, log in term_logs:
-                    log[k] = out.terms[name].value
+                    log[j] = out.terms[name].value
                 if not math.isfinite(out.tau.sum()):
                     raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
                 q, dq = self.plant.step(q, dq, out.tau, dt, t)
                 if contact:
-                    a_contact[k], a_depth[k] = self.plant.normal_forces, self.plant.penetration
+                    a_contact[j], a_depth[j] = self.plant.normal_forces, self.plant.penetration
                 if not math.isfinite(q.sum() + dq.sum()):
                     raise SimulationDiverged(
                         f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1
@@ -233,27 +303,52 @@ class Simulation:
                 if progress is not None and (k + 1) % progress_every == 0:
                     progress(k + 1, n)
         except SimulationDiverged as exc:
+            if chunks is not None:
+                exc.result = self._finish(chunks, exc.step, start, "diverged", str(exc))
+                raise
             exc.result = self._result({name: a[: exc.step].copy() for name, a in arrays.items()}, start, "diverged",
                                       str(exc))  # fmt: skip
             raise
         except (KeyboardInterrupt, SystemExit, SystemError) as exc:
-            # a signal that lands inside a compiled kernel surfaces as a SystemError chained to the interrupt
-            cause = exc.__context__ if isinstance(exc, SystemError) else exc
+            # a signal that lands inside a compiled kernel surfaces as a SystemError chained to the interrupt (twice
+            # when it lands in numba's unpickling of a constant)
+            cause: BaseException | None = exc
+            while isinstance(cause, SystemError):
+                cause = cause.__cause__ or cause.__context__
             if not isinstance(cause, (KeyboardInterrupt, SystemExit)):
                 raise
             # rows 0..k-1 are complete; keep them for the caller before letting the interrupt through
-            self.partial_result = self._result({name: a[:k].copy() for name, a in arrays.items()}, start,
-                                               "interrupted", f"interrupted at t = {k * dt:.4f} s")  # fmt: skip
+            error = f"interrupted at t = {k * dt:.4f} s"
+            if chunks is not None:
+                self.partial_result = self._finish(chunks, k, start, "interrupted", error)
+            else:
+                self.partial_result = self._result({name: a[:k].copy() for name, a in arrays.items()}, start,
+                                                   "interrupted", error)  # fmt: skip
             raise cause from None
-        if progress is not None:
-            progress(n, n)
+        else:
+            if progress is not None:
+                progress(n, n)
+            if chunks is not None:
+                return self._finish(chunks, n, start, "ok", None)
+        finally:
+            if chunks is not None:  # on any error too: the log stays as flushed
+                chunks.sink.close()
         return self._result(arrays, start, "ok", None)
 
-    def _result(self, arrays: dict[str, np.ndarray], start: float, status: str, error: str | None) -> Result:
+    def _reference(self, arrays: dict[str, np.ndarray], base: int, rows: int) -> tuple:
+        """Times and reference of steps ``base`` .. ``base + rows - 1`` into the buffer's first rows; the reference
+        (x_d, ẋ_d, ẍ_d, R_d), fresh arrays (a target handed to the controller is never overwritten)."""
+        t = np.arange(base, base + rows) * self.dt
+        arrays["t"][:rows] = t
+        xd, xd_dot, xd_ddot, Rd = self.path.evaluate(t)
+        arrays["xd"][:rows], arrays["xd_dot"][:rows], arrays["xd_ddot"][:rows] = xd, xd_dot, xd_ddot
+        return xd, xd_dot, xd_ddot, Rd
+
+    def _meta(self, start: float | None, status: str, error: str | None) -> dict[str, Any]:
         meta = dict(self.meta)
         meta.update(
             dt_s=self.dt,
-            wall_time_s=time.perf_counter() - start,
+            wall_time_s=None if start is None else time.perf_counter() - start,
             status=status,
             error=error,
             pairs=self.distances.pairs,
@@ -261,8 +356,96 @@ class Simulation:
             Kprox_m=self.distances.Kprox,
             Kprox_self_m=self.distances.Kprox_self,
             terms=self.controller.term_names,
+            log_every=self.log_every,
         )
-        return Result(arrays, meta)
+        return meta
+
+    def _result(self, arrays: dict[str, np.ndarray], start: float, status: str, error: str | None) -> Result:
+        return Result(arrays, self._meta(start, status, error))
+
+    def _finish(self, chunks: _Chunks, stop: int, start: float, status: str, error: str | None) -> Result:
+        """The steps up to ``stop`` (excluded) flushed, the log closed with ``status``: the run's Result."""
+        with _deferred_signals():
+            chunks.flush(stop)
+            meta = self._meta(start, status, error)
+            return chunks.sink.finish(meta, chunks.metrics.metrics(meta))
+
+
+class _MemoryLog:
+    """The logged rows of a decimated run, in memory: ``arrays`` have a row for every step kept."""
+
+    def __init__(self, arrays: dict[str, np.ndarray]) -> None:
+        self.arrays = arrays
+        self.rows = 0
+
+    def append(self, block: Mapping[str, np.ndarray]) -> None:
+        rows, start = block["t"].shape[0], self.rows
+        for name, a in block.items():
+            log = self.arrays[name]
+            if a.ndim == 2:
+                if a.shape[1] > log.shape[1]:
+                    log = _widen(self.arrays, name, a.shape[1])
+                log[start : start + rows, : a.shape[1]] = a
+            else:
+                log[start : start + rows] = a
+        self.rows += rows
+
+    def close(self) -> None:
+        pass
+
+    def finish(self, meta: dict[str, Any], metrics: dict[str, Any]) -> Result:
+        return Result({name: a[: self.rows] for name, a in self.arrays.items()}, meta, metrics)
+
+
+class _Chunks:
+    """A decimated or streamed run's buffer (``arrays``, the rows the loop fills): :meth:`flush` hands its steps to
+    the metrics of every step and every ``every``-th step to the log (``sink``), then clears it for the next."""
+
+    def __init__(self, arrays: dict[str, np.ndarray], metrics: RunningMetrics, sink: StreamedLog | _MemoryLog,
+                 every: int, contacts: int) -> None:  # fmt: skip
+        self.arrays, self.metrics, self.sink, self.every = arrays, metrics, sink, every
+        self.zero_penetration = contacts == 0
+        self.base = 0  # the step of the buffer's row 0
+
+    def flush(self, stop: int) -> None:
+        """Steps ``base`` .. ``stop - 1`` (the buffer's first rows) to the metrics and the log."""
+        rows = stop - self.base
+        if rows > 0:
+            block = {name: a[:rows] for name, a in self.arrays.items()}
+            self.metrics.update(block)
+            first = -self.base % self.every  # the buffer's first row whose step is a multiple of `every`
+            if first < rows:
+                self.sink.append({name: a[first : rows : self.every] for name, a in block.items()})
+            for name, a in self.arrays.items():  # as allocated: the next steps' rows start empty
+                a.fill(-1 if name == "critical_pairs" else 0.0 if name == "penetration" and self.zero_penetration
+                       else np.nan)  # fmt: skip
+        self.base = stop
+
+
+@contextlib.contextmanager
+def _deferred_signals() -> Iterator[None]:
+    """Hold SIGINT, SIGTERM and SIGHUP until the block is done, then deliver them: a Ctrl-C lands after a block of
+    the log is written and counted, never half-way (in the main thread; elsewhere signals raise nothing anyway)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+
+    def hold(signum: int, frame: object) -> None:
+        pending.append(signum)
+
+    held = {}
+    try:
+        for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+            number = getattr(signal, name, None)
+            if number is not None and signal.getsignal(number) is not None:
+                held[number] = signal.signal(number, hold)
+        yield
+    finally:
+        for number, handler in held.items():
+            signal.signal(number, handler)
+        for number in dict.fromkeys(pending):
+            signal.raise_signal(number)
 
 
 def _widen(arrays: dict[str, np.ndarray], name: str, columns: int) -> np.ndarray:
