@@ -136,7 +136,8 @@ def _run(args: argparse.Namespace) -> int:
         viewer = SceneViewer(sim, server.visualizer())
         observe = LiveView(viewer, realtime=not args.fast)
     try:
-        result = sim.run(progress=progress, observe=observe)
+        # the log goes to the folder in blocks as the run goes (memory stays flat; a killed run keeps its blocks)
+        result = sim.run(progress=progress, observe=observe, log_dir=out / "trajectory")
     except SimulationDiverged as exc:
         result = exc.result
         status = 1
@@ -259,6 +260,10 @@ def _sweep(args: argparse.Namespace) -> int:
     if not args.quiet:
         print((out / "sweep.md").read_text())
         print(f"results in {out}")
+    for r in records:
+        if r["metrics"].get("status") == "failed":
+            point = ", ".join(f"{k}={v}" for k, v in r["params"].items())
+            print(f"pinavoid: point [{r['strategy']}] {point} failed: {r['metrics']['error']}", file=sys.stderr)
     return 1 if any(r["metrics"].get("status") != "ok" for r in records) else 0
 
 
