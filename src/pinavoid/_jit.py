@@ -12,6 +12,9 @@ of them, so a timed loop does not pay numba's one-off start-up or a per-signatur
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from collections.abc import Callable
 
 import numpy as np
@@ -26,18 +29,59 @@ def warms_up(function: Callable[[], None]) -> Callable[[], None]:
     return function
 
 
-def warm_up() -> None:
-    """Load (or compile) every registered kernel now."""
-    # the kernel modules register themselves on import
-    from .control import _kernels as _control  # noqa: F401
-    from .distance import _kernels as _distance  # noqa: F401
-    from .limits import _kernels as _limits  # noqa: F401
-    from .sim import _kernels as _sim  # noqa: F401
-    from .strategies import _kernels as _strategies  # noqa: F401
-    from .tasks import _kernels as _tasks  # noqa: F401
+#: kernel modules, by the warm-up's share of a cold start: the first is compiled in a second process while this one
+#: compiles the rest (:func:`warm_up`)
+_MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
 
+
+def _import_kernels(names: tuple[str, ...] = _MODULES) -> None:
+    """Import kernel modules (they register their warm-ups on import)."""
+    import importlib
+
+    for name in names:
+        importlib.import_module(f"pinavoid.{name}._kernels")
+
+
+def warm_up() -> None:
+    """Load (or compile) every registered kernel now.
+
+    On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` kernels, the longest
+    to compile, are compiled by a second Python process meanwhile (it writes the same cache; on two cores a cold
+    start is then ~4 s shorter); this process then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
+    """
+    _import_kernels()
+    from .sim._kernels import _warm as warm_sim
+    from .sim._kernels import rk4_start
+
+    warm_sim()
+    helper = None
+    if rk4_start.stats.cache_misses and os.environ.get("PINAVOID_COMPILE_PROCESS", "1") != "0":
+        code = "from pinavoid._jit import warm_modules; warm_modules(('tasks',))"
+        try:
+            helper = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL)  # fmt: skip
+        except OSError:
+            helper = None
+    tasks = [f for f in _WARM_UPS if f.__module__ == "pinavoid.tasks._kernels"]
     for function in _WARM_UPS:
+        if function not in tasks:
+            function()
+    if helper is not None:
+        try:
+            helper.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            helper.kill()
+    for function in tasks:  # loaded from the cache the other process wrote (or compiled here if it failed)
         function()
+
+
+def warm_modules(names: tuple[str, ...]) -> None:
+    """Load (or compile) the warm-ups of the kernel modules ``names`` (e.g. ``("tasks",)``) and of the helpers
+    they use."""
+    _import_kernels(names)
+    for function in _WARM_UPS:
+        if function.__module__.rsplit(".", 2)[-2] in names:
+            function()
 
 
 @njit(cache=True)
@@ -47,8 +91,12 @@ def spd_inverse(A: np.ndarray) -> tuple[np.ndarray, float]:
     Returns a determinant <= 0 (and an arbitrary matrix) when ``A`` is not positive definite.
     """
     m = A.shape[0]
-    work = A.copy()
-    inv = np.eye(m)
+    work = np.empty((m, m))
+    inv = np.zeros((m, m))  # the identity, by hand: np.eye costs ~0.4 s of compilation
+    for i in range(m):
+        inv[i, i] = 1.0
+        for j in range(m):
+            work[i, j] = A[i, j]
     det = 1.0
     for i in range(m):
         pivot = work[i, i]
