@@ -443,10 +443,10 @@ class Distances:
         results = self._results
         n_obs = self.n_obstacle_pairs
         near_list = near.tolist()
-        n_first = int(np.searchsorted(near, n_obs))
         if not near_list:
             return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0,
                              self._no_velocity, t, self._pair_joints)  # fmt: skip
+        n_first = sum(1 for i in near_list if i < n_obs)
         picked = [results[i] for i in near_list]
         # one concatenation, laid out (3, k, 3) so each of the three blocks is contiguous
         flat = [res.getNearestPoint1() for res in picked]
@@ -455,7 +455,7 @@ class Distances:
         p_robot, p_other, normal = np.concatenate(flat).reshape(3, -1, 3)
         J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)  # eigenpy gives a 1-joint robot's as (6,)
         jacobians = _point_jacobians(J_world, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
-        velocities = self._point_velocities(states, near_list, p_other)
+        velocities = self._point_velocities(states, near_list, p_other) if states else np.zeros((len(near_list), 3))
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
                          t, self._pair_joints)  # fmt: skip
