@@ -2,9 +2,15 @@
 
 The grid runs on a ``dask.distributed`` cluster — by default a :class:`~distributed.LocalCluster` with one
 single-threaded worker process per core of this machine, on loopback, or any running scheduler given by
-address. Every finished point is written to ``points/<id>.json`` as soon as it completes, so an interrupted sweep
-keeps its results and ``resume=True`` skips the points already on disk. A point's file name holds its strategy, its
-exact values and a hash of the whole scenario, so an edited scenario never reuses old points.
+address. Every finished point is written to ``points/<id>.json`` as soon as it completes (a temporary file renamed
+over it, so a killed sweep never leaves half a record), so an interrupted sweep keeps its results and ``resume=True``
+skips the points already on disk. A point's file name holds its strategy, its exact values and a hash of the whole
+scenario, so an edited scenario never reuses old points.
+
+Faults: a point whose worker process dies is run again on another worker by the scheduler (up to
+``distributed.scheduler.allowed-failures`` times, 3 by default; then it is recorded as failed with dask's
+``KilledWorker``). A point that raises is recorded as failed (``status = "failed"``, ``error`` its exception, the
+traceback in the record) and the sweep goes on; ``resume=True`` runs failed points again.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import itertools
 import json
 import math
 import os
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,6 +127,24 @@ def run_point(config: dict[str, Any], base_dir: str, strategy: str, values: dict
     return {"strategy": strategy, "params": values, "scenario": scenario.name, "metrics": json_safe(result.metrics())}
 
 
+def failed_record(strategy: str, values: dict[str, Any], scenario: str, error: str, trace: str) -> dict[str, Any]:
+    """The record of a point that raised (or whose workers kept dying): its error in place of the metrics."""
+    return {"strategy": strategy, "params": values, "scenario": scenario,
+            "metrics": {"scenario": scenario, "strategy": strategy, "status": "failed", "error": error},
+            "traceback": trace}  # fmt: skip
+
+
+def _run_recorded(run: Callable[..., dict[str, Any]], config: dict[str, Any], base_dir: str, strategy: str,
+                  values: dict[str, Any]) -> dict[str, Any]:  # fmt: skip
+    """``run(config, base_dir, strategy, values)`` on a worker, an exception turned into a failed record (so the
+    sweep goes on, and the error is formatted where its type is known)."""
+    try:
+        return run(config, base_dir, strategy, values)
+    except Exception as exc:
+        return failed_record(strategy, values, str(config.get("name")), f"{type(exc).__name__}: {exc}",
+                             traceback.format_exc())  # fmt: skip
+
+
 def grid(params: Sequence[Param], strategies: Sequence[str]) -> list[tuple[str, dict[str, Any]]]:
     """Every (strategy, {path: value}) of the grid, strategies outermost."""
     combos = itertools.product(*(p.values for p in params))
@@ -134,14 +159,16 @@ def _write_json(path: Path, record: dict[str, Any]) -> None:
 
 
 def load_points(folder: Path) -> dict[str, dict[str, Any]]:
-    """The records already written under ``folder/points`` (unreadable files are ignored and so recomputed)."""
+    """The finished records already written under ``folder/points``; unreadable files and failed points are left
+    out, and so run again."""
     records = {}
     for path in sorted((folder / "points").glob("*.json")):
         try:
             record = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
             continue
-        if isinstance(record, dict) and "metrics" in record:
+        metrics = record.get("metrics") if isinstance(record, dict) else None
+        if isinstance(metrics, dict) and metrics.get("status") != "failed":
             records[path.stem] = record
     return records
 
@@ -170,7 +197,7 @@ def sweep(
         progress: called as ``progress(done, total)`` after each point.
 
     Returns:
-        The records of every point of the grid, in grid order.
+        The records of every point of the grid, in grid order (a failed point's is :func:`failed_record`'s).
     """
     strategies = check_strategies(strategies)
     points = grid(params, strategies)
@@ -194,10 +221,15 @@ def sweep(
         if scheduler is None:
             import logging
 
-            cluster = LocalCluster(
-                n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
-            )  # fmt: skip
+            import dask
+
+            # a worker gets its next point when it finishes one, none queued behind it: a worker that dies then
+            # costs (and counts against allowed-failures) only the point it was running
+            with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+                cluster = LocalCluster(
+                    n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                    host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+                )  # fmt: skip
             client = Client(cluster)
         else:
             try:
@@ -205,16 +237,26 @@ def sweep(
             except (OSError, ValueError, TypeError) as exc:
                 raise ConfigError("--scheduler", f"cannot connect to {scheduler!r}: {exc}") from None
         (out_dir / "points").mkdir(parents=True, exist_ok=True)
+        for stale in (out_dir / "points").glob("*.tmp"):  # a record being written when a sweep was killed
+            stale.unlink(missing_ok=True)
         try:
             futures = {}
             for i, (strategy, values) in todo:
-                future = client.submit(run_point, scenario.config, str(scenario.base_dir), strategy, values,
-                                       key=f"pinavoid-{i}", pure=False)  # fmt: skip
-                futures[future] = i
+                # run_point is looked up here, at call time, so a test can replace it (e.g. to kill its worker)
+                future = client.submit(_run_recorded, run_point, scenario.config, str(scenario.base_dir), strategy,
+                                       values, key=f"pinavoid-{i}", pure=False)  # fmt: skip
+                futures[future] = (i, strategy, values)
             for future in as_completed(futures):
-                record = future.result()
-                done[futures[future]] = record
-                _write_json(out_dir / "points" / f"{futures[future]}.json", record)
+                i, strategy, values = futures[future]
+                if future.status == "error":  # raised outside the point: KilledWorker (its workers kept dying), ...
+                    error = future.exception()
+                    trace = "".join(traceback.format_tb(future.traceback()))
+                    record = failed_record(strategy, values, scenario.name, f"{type(error).__name__}: {error}", trace)
+                else:
+                    record = future.result()  # a cancelled future (the scheduler went away) ends the sweep
+                done[i] = record
+                _write_json(out_dir / "points" / f"{i}.json", record)
+                future.release()
                 finished += 1
                 if progress is not None:
                     progress(finished, total)
