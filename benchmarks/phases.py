@@ -7,11 +7,13 @@ import time
 import numpy as np
 
 from pinavoid import Simulation
+from pinavoid._jit import warm_up
 
 
 def phase_costs(sim: Simulation, steps: int) -> dict[str, float]:
     """µs per control step spent in dynamics, distances, controller and integration over ``steps`` steps of ``sim``
     (the target is read from the reference evaluated in advance, as `Simulation.run` does)."""
+    warm_up()  # every kernel loaded (or compiled) before the clock starts, as `Simulation.run` does
     state, distances, controller, plant, dt = sim.state, sim.distances, sim.controller, sim.plant, sim.dt
     reference = sim.path.evaluate(np.arange(steps) * dt)
     q, dq = sim.q0.copy(), np.zeros(state.nv)
