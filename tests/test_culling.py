@@ -133,14 +133,18 @@ def test_culling_is_exact_with_contact_in_the_plant():
 
 
 def test_sensed_obstacles_are_never_culled_from_stale_bounds():
-    """Obstacles placed where a sensor saw them (then back) invalidate their pairs' bounds."""
+    """Obstacles seen by a sensor next to the arm (then put back where the scenario has them, far from it, on the
+    other calls): their travel enters their pairs' bounds both ways, so the critical points are those of every pair."""
     sim = build_simulation(load_scenario("paper-fig2"))
     culled = sim.distances
     full = Distances(culled.robot, culled.obstacles, culled.Kprox)
     full.reach = None
-    state = RobotState(culled.robot)
-    states = culled.obstacle_states(0.0)
-    shifted = [s._replace(position=s.position + [0.4, -0.3, 0.0]) for s in states]
+    state = RobotState(culled.robot).update(sim.q0, np.zeros(sim.state.nv))
+    joints = [state.data.oMi[j].translation for j in (3, 6, 9)]  # the sensed obstacles sit next to these joints
+    shifted = [
+        s._replace(position=p + [0.0, 0.35, 0.0]) for s, p in zip(culled.obstacle_states(0.0), joints, strict=True)
+    ]
+    sensed_critical = 0
     for k, q in enumerate(np.linspace(sim.q0, sim.q0 + 0.4, 40)):
         state.update(q, np.zeros(state.nv))
         sensed = shifted if k % 3 == 1 else None
@@ -149,6 +153,8 @@ def test_sensed_obstacles_are_never_culled_from_stale_bounds():
         assert a.clearance == b.clearance
         np.testing.assert_array_equal(a.pair_index, b.pair_index)
         np.testing.assert_array_equal(a.p_robot, b.p_robot)
+        sensed_critical += b.n_points if sensed is not None else 0
+    assert sensed_critical >= 10  # the sensed obstacles were within K_prox
 
 
 def surface_points(geometry: coal.CollisionGeometry, rng: np.random.Generator, count: int = 40) -> np.ndarray:
@@ -212,3 +218,72 @@ def test_the_log_does_not_grow_with_the_pairs():
     assert many.distances.n_pairs == 10 * 103 and few.log_bytes() == many.log_bytes()
     result = many.run()
     assert result.critical_pairs.shape == result.critical_distances.shape == (result.steps, 8)
+
+
+SLIDER_URDF = """<robot name="slider">
+  <link name="base"/>
+  <link name="arm">
+    <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <collision><origin xyz="0.1 0 0"/><geometry><box size="0.2 0.04 0.04"/></geometry></collision>
+  </link>
+  <link name="tip">
+    <inertial><mass value="0.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial>
+    <collision><geometry><sphere radius="0.05"/></geometry></collision>
+  </link>
+  <joint name="turn" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="10" velocity="1"/></joint>
+  <joint name="slide" type="prismatic"><parent link="arm"/><child link="tip"/><origin xyz="0.2 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="0" upper="0.5" effort="10" velocity="1"/></joint>
+</robot>"""
+
+
+@pytest.fixture(scope="module")
+def slider(tmp_path_factory):
+    from pinavoid.model import Robot
+
+    path = tmp_path_factory.mktemp("slider") / "slider.urdf"
+    path.write_text(SLIDER_URDF)
+    return Robot(path)
+
+
+def test_a_prismatic_joint_within_and_beyond_its_limits(slider, rng):
+    """The reach of a revolute joint includes a prismatic joint's extension within its limits (checked on random
+    pairs of configurations within them); a configuration beyond them computes every pair, so nothing is missed."""
+    from pinavoid.distance import Sphere
+
+    gm = slider.collision_model
+    reach = reach_matrix(slider, gm)
+    assert reach is not None
+    model, data = slider.model, slider.model.createData()
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    for _ in range(200):
+        q1, q2 = rng.uniform(lower, upper), rng.uniform(lower, upper)
+        moved = []
+        for q in (q1, q2):
+            pin.forwardKinematics(model, data, q)
+            pin.updateGeometryPlacements(model, data, gm, gd := pin.GeometryData(gm))
+            moved.append([gd.oMg[g].translation.copy() for g in range(gm.ngeoms)])
+        for g in range(gm.ngeoms):  # the sphere's centre, the box's centre (radius terms are in the bound too)
+            assert np.linalg.norm(moved[0][g] - moved[1][g]) <= reach[g] @ np.abs(q1 - q2) + 1e-12
+    # the reviewer's sweep: the slider pushed to 1.9 m (beyond 0.5) while turning towards a ball at (0, 2, 0)
+    obstacles = [Sphere("ahead", [0.0, 2.0, 0.0], radius=0.1), Sphere("hub", [0.0, 0.0, 0.0], radius=0.5)]
+    obstacles += [Sphere(f"far{i}", [8.0 * np.cos(i), 8.0 * np.sin(i), 0.0], radius=0.2) for i in range(8)]
+    culled, full = Distances(slider, obstacles, 0.3), Distances(slider, obstacles, 0.3, cull=False)
+    state = RobotState(slider)
+    for slide in (0.3, 1.9):  # within the limits, then beyond them
+        for theta in np.linspace(0.0, np.pi / 2, 60):
+            q = np.array([theta, slide])
+            state.update(q, np.zeros(2))
+            a, b = culled.compute(state.data, q=q), full.compute(state.data, q=q)
+            assert a.clearance == b.clearance
+            np.testing.assert_array_equal(a.pair_index, b.pair_index)
+    assert b.n_points and b.clearance < 0.0  # the slider ends inside the ball ahead
+
+
+def test_a_self_pair_given_twice_is_one_pair(robot):
+    """(a, b) and (b, a) are the same robot–robot pair (coal keeps one): the pair set stays consistent."""
+    d = Distances(robot, [], 0.2, [(1, 5), (5, 1), (2, 7)])
+    assert d.n_self_pairs == 2 and len(d.pairs) == 2
+    state = RobotState(robot).update(np.full(robot.nv, 0.3), np.zeros(robot.nv))
+    proximity = d.compute(state.data, q=state.q)
+    assert proximity.distances.shape == (2,) and np.isfinite(proximity.self_clearance)

@@ -184,3 +184,19 @@ def test_smallest_eigenvalue_matches_lapack(rng):
                 A[0, :] *= 1e-5
             expected = np.linalg.eigvalsh(A)[0]
             assert smallest_eigenvalue(A) == pytest.approx(expected, abs=1e-13 * max(1.0, np.abs(A).max()))
+
+
+def test_a_run_without_the_jit():
+    """NUMBA_DISABLE_JIT=1 (to debug the kernels in Python) still runs: the warm-up reads no compile statistics."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from pinavoid import build_simulation, load_scenario\n"
+            "scene = load_scenario('paper-fig2').with_overrides(sim={'duration': 0.003})\n"
+            "m = build_simulation(scene).run().metrics()\n"
+            "print(m['status'], m['steps'])")  # fmt: skip
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["ok", "3"]

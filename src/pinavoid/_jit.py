@@ -32,6 +32,8 @@ def warms_up(function: Callable[[], None]) -> Callable[[], None]:
 #: kernel modules, by the warm-up's share of a cold start: the first is compiled in a second process while this one
 #: compiles the rest (:func:`warm_up`)
 _MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
+#: whether this process already had the tasks kernels compiled by a second process (once a process at most)
+_COMPILE_PROCESS_TRIED = False
 
 
 def _import_kernels(names: tuple[str, ...] = _MODULES) -> None:
@@ -49,17 +51,28 @@ def warm_up() -> None:
     to compile, are compiled by a second Python process meanwhile (it writes the same cache; on two cores a cold
     start is then ~4 s shorter); this process then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
     """
+    global _COMPILE_PROCESS_TRIED
     _import_kernels()
     from .sim._kernels import _warm as warm_sim
     from .sim._kernels import rk4_start
+    from .tasks._kernels import manipulability_terms
 
-    warm_sim()
     helper = None
-    if rk4_start.stats.cache_misses and os.environ.get("PINAVOID_COMPILE_PROCESS", "1") != "0":
+    if os.environ.get("PINAVOID_COMPILE_PROCESS", "1") != "0" and not _COMPILE_PROCESS_TRIED:
+        misses = getattr(rk4_start, "stats", None)  # no stats with NUMBA_DISABLE_JIT=1
+        warm_sim()
+        cold = misses is not None and bool(rk4_start.stats.cache_misses) and not manipulability_terms.overloads
+    else:
+        cold = False
+    if cold:
+        _COMPILE_PROCESS_TRIED = True  # once a process: its own compilations fill the cache for the next runs
         code = "from pinavoid._jit import warm_modules; warm_modules(('tasks',))"
+        # the same pinavoid as this process's, whatever the working folder
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
         try:
             helper = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL)  # fmt: skip
+                                      stderr=subprocess.DEVNULL, env=env)  # fmt: skip
         except OSError:
             helper = None
     tasks = [f for f in _WARM_UPS if f.__module__ == "pinavoid.tasks._kernels"]
@@ -69,15 +82,18 @@ def warm_up() -> None:
     if helper is not None:
         try:
             helper.wait(timeout=120)
-        except subprocess.TimeoutExpired:
+        except BaseException:  # a hung helper, or an interrupt while waiting: no orphan
             helper.kill()
+            helper.wait()
+            if not isinstance(sys.exc_info()[1], subprocess.TimeoutExpired):
+                raise
     for function in tasks:  # loaded from the cache the other process wrote (or compiled here if it failed)
         function()
 
 
 def warm_modules(names: tuple[str, ...]) -> None:
-    """Load (or compile) the warm-ups of the kernel modules ``names`` (e.g. ``("tasks",)``) and of the helpers
-    they use."""
+    """Load (or compile) the warm-ups of the kernel modules ``names`` (e.g. ``("tasks",)``; the shared helpers
+    they call are compiled with them)."""
     _import_kernels(names)
     for function in _WARM_UPS:
         if function.__module__.rsplit(".", 2)[-2] in names:

@@ -115,6 +115,7 @@ def _run(args: argparse.Namespace) -> int:
     strategy = sim.meta["strategy"]
     out = args.out or Path("runs") / f"{scenario.name}-{strategy}-{time.strftime('%Y%m%d-%H%M%S')}"
     _check_out(out)
+    sim.check_log(out / "trajectory")  # a refused run (exit 2) leaves the folder as it was
     bar = None
     progress = None
     if not args.quiet:
@@ -135,6 +136,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"viewer: {server.web_url}", file=sys.stderr, flush=True)
         viewer = SceneViewer(sim, server.visualizer())
         observe = LiveView(viewer, realtime=not args.fast)
+    for stale in ("metrics.json", "trajectory.npz"):  # an earlier run's results in this folder go: none can pass for
+        (out / stale).unlink(missing_ok=True)  # this run's if it dies before writing its own
     try:
         # the log goes to the folder in blocks as the run goes (memory stays flat; a killed run keeps its blocks)
         result = sim.run(progress=progress, observe=observe, log_dir=out / "trajectory")

@@ -221,7 +221,7 @@ def cull_commit(
                 i -= 1
             near[i] = index[k]
             critical += 1
-    sticky = np.empty((nearest[0] >= 0) + (nearest[1] >= 0), dtype=np.int64)
+    sticky = np.empty(int(nearest[0] >= 0) + int(nearest[1] >= 0), dtype=np.int64)
     size = 0
     for kind in range(2):
         if nearest[kind] >= 0:

@@ -180,7 +180,8 @@ class Distances:
     margin. Every query starts GJK from the same guess
     (no warm start from a pair's previous query), so a pair's distance does not depend on when it was last
     computed. Robots with joints other than 1-dof revolute and prismatic ones (or unbounded prismatic joints)
-    compute every pair.
+    compute every pair, and so does a call whose prismatic joints are beyond their limits (the reach assumes them
+    within; the bounds resume at the next configuration within them).
 
     Args:
         robot: the robot.
@@ -200,7 +201,11 @@ class Distances:
         self.Kprox = float(Kprox)
         self.Kprox_self = float(Kprox if Kprox_self is None else Kprox_self)
         #: the robot–robot pairs, as given
-        self.self_pairs: tuple[tuple[int, int], ...] = tuple((int(a), int(b)) for a, b in self_pairs)
+        unique: dict[frozenset[int], tuple[int, int]] = {}
+        for a, b in self_pairs:  # a pair given twice, in either order, is one pair (coal keeps one)
+            unique.setdefault(frozenset((int(a), int(b))), (int(a), int(b)))
+        self_pairs = list(unique.values())
+        self.self_pairs: tuple[tuple[int, int], ...] = tuple(self_pairs)
         gm = pin.GeometryModel()
         link_ids = [gm.addGeometryObject(pin.GeometryObject(geom)) for geom in robot.collision_model.geometryObjects]
         obstacle_ids: list[int | None] = []
@@ -288,6 +293,13 @@ class Distances:
                 self._placed[oi] = (placement.translation.tolist(), placement.rotation.ravel().tolist())
         #: ρ per geometry and joint [m] (None: every pair is computed)
         self.reach = reach_matrix(robot, gm) if cull else None
+        # the prismatic joints' coordinates and limits: a configuration beyond them is not bounded (every pair)
+        model = robot.model
+        self._prismatic = np.array([model.joints[j].idx_q for j in range(1, model.njoints)
+                                    if model.joints[j].shortname().startswith(("JointModelP", "JointModelPrismatic"))
+                                    and "Planar" not in model.joints[j].shortname()], dtype=np.int64)  # fmt: skip
+        self._slide_lower = model.lowerPositionLimit[self._prismatic]
+        self._slide_upper = model.upperPositionLimit[self._prismatic]
         self.cull_margin = float(cull_margin)
         self.reset()
         self._no_velocity = np.zeros((0, 3))
@@ -358,6 +370,9 @@ class Distances:
         distances [m], exact): see the class notes. The geometry placements are up to date."""
         gm, gd, need, table = self.geometry_model, self.geometry_data, self._need, self._table
         bounded = q is not None and self.reach is not None
+        if q is not None and bounded and self._prismatic.size:  # the reach holds within the prismatic limits only
+            slide = q[self._prismatic]
+            bounded = bool(np.all(slide >= self._slide_lower) and np.all(slide <= self._slide_upper))
         if bounded and self._q_last is None:
             self._q_last = np.array(q, dtype=float)  # the first configuration: every pair is computed at it
         index = cull_select(self._zero_q if q is None else q, self._zero_q if self._q_last is None else self._q_last,
@@ -484,7 +499,7 @@ class Distances:
         values = coal_values[:n_coal] + cloud_values + coal_values[n_coal:]
         d = np.array(values)
         n_obs = self.n_obstacle_pairs
-        clearance = min(coal_clearance, *cloud_values)
+        clearance = min([coal_clearance, *cloud_values])
         near_list = [i for i, v in enumerate(values) if v < self._kprox[i]]
         n_first = sum(1 for i in near_list if i < n_obs)
         if not near_list:

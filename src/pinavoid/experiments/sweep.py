@@ -120,8 +120,10 @@ def run_point(config: dict[str, Any], base_dir: str, strategy: str, values: dict
     for path, value in values.items():
         apply_param(document, path, value)
     scenario = scenario_from_dict(document, base_dir=base_dir)
+    sim = build_simulation(scenario, strategy)
+    sim.log_every = max(sim.steps, 1)  # only the metrics are kept, and they are of every step: no log in memory
     try:
-        result = build_simulation(scenario, strategy).run()
+        result = sim.run()
     except SimulationDiverged as exc:
         result = exc.result
     return {"strategy": strategy, "params": values, "scenario": scenario.name, "metrics": json_safe(result.metrics())}
