@@ -170,6 +170,14 @@ def surface_points(geometry: coal.CollisionGeometry, rng: np.random.Generator, c
     return np.asarray(geometry.points(), dtype=float)
 
 
+def geometry_placements(robot, q: np.ndarray) -> list[pin.SE3]:
+    """World placement of every collision geometry of ``robot`` at ``q``."""
+    gm, data = robot.collision_model, robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateGeometryPlacements(robot.model, data, gm, gd := pin.GeometryData(gm))
+    return [gd.oMg[g].copy() for g in range(gm.ngeoms)]
+
+
 @pytest.mark.parametrize("name", ["planar10", "panda", "ur5"])
 def test_no_point_of_a_link_moves_farther_than_its_reach_bound(name, robot, rng):
     """|p(q) − p(q')| ≤ Σ_j ρ[g, j] |q_j − q'_j| for points of every link geometry, random configurations."""
@@ -177,17 +185,13 @@ def test_no_point_of_a_link_moves_farther_than_its_reach_bound(name, robot, rng)
     gm = model_robot.collision_model
     reach = reach_matrix(model_robot, gm)
     assert reach is not None and reach.shape == (len(gm.geometryObjects), model_robot.nv)
-    model, data = model_robot.model, model_robot.model.createData()
+    model = model_robot.model
     lower = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
     upper = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
     tight = 0.0
     for _ in range(25):
         q1, q2 = rng.uniform(lower, upper), rng.uniform(lower, upper)
-        placements = []
-        for q in (q1, q2):
-            pin.forwardKinematics(model, data, q)
-            pin.updateGeometryPlacements(model, data, gm, gd := pin.GeometryData(gm))
-            placements.append([gd.oMg[g].copy() for g in range(len(gm.geometryObjects))])
+        placements = [geometry_placements(model_robot, q) for q in (q1, q2)]
         for g, go in enumerate(gm.geometryObjects):
             if go.parentJoint == 0:
                 continue
@@ -254,17 +258,14 @@ def test_a_prismatic_joint_within_and_beyond_its_limits(slider, rng):
     gm = slider.collision_model
     reach = reach_matrix(slider, gm)
     assert reach is not None
-    model, data = slider.model, slider.model.createData()
+    model = slider.model
     lower, upper = model.lowerPositionLimit, model.upperPositionLimit
     for _ in range(200):
         q1, q2 = rng.uniform(lower, upper), rng.uniform(lower, upper)
-        moved = []
-        for q in (q1, q2):
-            pin.forwardKinematics(model, data, q)
-            pin.updateGeometryPlacements(model, data, gm, gd := pin.GeometryData(gm))
-            moved.append([gd.oMg[g].translation.copy() for g in range(gm.ngeoms)])
+        first, second = (geometry_placements(slider, q) for q in (q1, q2))
         for g in range(gm.ngeoms):  # the sphere's centre, the box's centre (radius terms are in the bound too)
-            assert np.linalg.norm(moved[0][g] - moved[1][g]) <= reach[g] @ np.abs(q1 - q2) + 1e-12
+            moved = np.linalg.norm(first[g].translation - second[g].translation)
+            assert moved <= reach[g] @ np.abs(q1 - q2) + 1e-12
     # the reviewer's sweep: the slider pushed to 1.9 m (beyond 0.5) while turning towards a ball at (0, 2, 0)
     obstacles = [Sphere("ahead", [0.0, 2.0, 0.0], radius=0.1), Sphere("hub", [0.0, 0.0, 0.0], radius=0.5)]
     obstacles += [Sphere(f"far{i}", [8.0 * np.cos(i), 8.0 * np.sin(i), 0.0], radius=0.2) for i in range(8)]

@@ -87,33 +87,6 @@ def _limit_metrics(a: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> dict
     return out
 
 
-def oscillation_index(clearance: np.ndarray, n_critical: np.ndarray, dt: float, hysteresis: float = 1e-3) -> float:
-    """Chattering near obstacles: reversals of the clearance per second of proximity [1/s].
-
-    Over each stretch of steps with at least one critical point, a peak–valley counter with ``hysteresis`` [m]
-    counts the reversals of the clearance (so ripple below 1 mm does not count); the total is divided by the time
-    spent in proximity. A clean approach-and-retreat is one reversal per stretch (≈ 1/s or less); chattering in a
-    narrow passage gives many.
-    """
-    near = np.flatnonzero(n_critical > 0)
-    if near.size == 0:
-        return 0.0
-    reversals = 0
-    for stretch in np.split(near, np.flatnonzero(np.diff(near) > 1) + 1):
-        signal = clearance[stretch]
-        direction, extreme = 0, float(signal[0])
-        for value in signal[1:].tolist():
-            if direction == 0:
-                if abs(value - extreme) > hysteresis:
-                    direction, extreme = (1 if value > extreme else -1), value
-            elif direction * (value - extreme) > 0:
-                extreme = value
-            elif abs(value - extreme) > hysteresis:
-                reversals += 1
-                direction, extreme = -direction, value
-    return reversals / (near.size * dt)
-
-
 def _row_squares(a: np.ndarray) -> np.ndarray:
     """Σ a[:, i]² per row of a (rows, c) array, its columns added in order: a row gives the same bits whatever the
     rows around it and the array's layout (NumPy's pairwise reductions do not promise that)."""
@@ -196,7 +169,7 @@ class RunningMetrics:
         self.sums = {name: _ExactSum() for name in ("tracking", "orientation", "manipulability", "null_near",
                                                      "null_all", "impulse")}  # fmt: skip
         self.q0: np.ndarray | None = None
-        # the clearance's peak-valley counter (:func:`oscillation_index`) across blocks
+        # the clearance's peak-valley counter (:meth:`_oscillation`) across blocks
         self.reversals, self.direction, self.extreme, self.open = 0, 0, 0.0, False
 
     def _high(self, name: str, values: np.ndarray) -> None:
@@ -264,7 +237,11 @@ class RunningMetrics:
         self.steps += rows
 
     def _oscillation(self, clearance: np.ndarray, near: np.ndarray) -> None:
-        """:func:`oscillation_index`'s counter over these rows, a stretch of proximity going on across blocks."""
+        """Chattering near obstacles, the ``oscillation_index_per_s`` metric: over each stretch of steps with at least
+        one critical point, a peak–valley counter with ``hysteresis`` [m] counts the reversals of the clearance (so
+        ripple below 1 mm does not count); the total is divided by the time spent in proximity. A clean
+        approach-and-retreat is one reversal per stretch (≈ 1/s or less); chattering in a narrow passage gives many.
+        These rows go on the last block's stretch when both touch."""
         index = np.flatnonzero(near)
         hysteresis = self.hysteresis
         for n, stretch in enumerate(np.split(index, np.flatnonzero(np.diff(index) > 1) + 1) if index.size else ()):
