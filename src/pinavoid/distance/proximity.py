@@ -310,9 +310,8 @@ class Distances:
         """Fresh coal data and no culling bound carried over: a run that must not depend on what was computed
         before (:meth:`pinavoid.sim.Simulation.run`) starts from here."""
         self.geometry_data = pin.GeometryData(self.geometry_model)
-        with (
-            warnings.catch_warnings()
-        ):  # coal deprecates the flag but still starts from the cached guess while it is set
+        # coal deprecates enable_cached_gjk_guess but still starts from the cached guess while it is set
+        with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)
             for request in self.geometry_data.distanceRequests:  # every query from the same guess: no history
                 request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
@@ -577,17 +576,15 @@ def reach_matrix(robot: Robot, geometry_model: pin.GeometryModel) -> np.ndarray 
     model = robot.model
     if model.nq != model.nv:
         return None
-    revolute, prismatic = set(), set()
+    prismatic = set()
     for j in range(1, model.njoints):
         name, joint = model.joints[j].shortname(), model.joints[j]
         if joint.nq != 1 or joint.nv != 1:
             return None
-        if name.startswith(("JointModelRevolute", "JointModelR")) and "Unbounded" not in name and "RUB" not in name:
-            revolute.add(j)
-        elif name.startswith(("JointModelPrismatic", "JointModelP")) and "Planar" not in name:
+        if name.startswith(("JointModelPrismatic", "JointModelP")) and "Planar" not in name:
             prismatic.add(j)
-        else:
-            return None
+        elif not (name.startswith("JointModelR") and "Unbounded" not in name and "RUB" not in name):
+            return None  # neither revolute nor prismatic
     lower, upper = model.lowerPositionLimit, model.upperPositionLimit
     extension = {}
     for j in prismatic:
