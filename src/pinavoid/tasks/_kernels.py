@@ -71,7 +71,7 @@ def manipulability_gradient(J: np.ndarray, G: np.ndarray, rows: np.ndarray, Km: 
     return p, grad
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # called n² times per criterion: inlined (~1 µs a step)
 def _jacobian_derivative(J6: np.ndarray, before: np.ndarray, c: int, k: int, out: np.ndarray) -> None:
     """∂J6[:, c]/∂q_k of a frame Jacobian (LOCAL_WORLD_ALIGNED, rows v then ω) of a chain of 1-DoF joints.
 
@@ -194,7 +194,7 @@ def manipulability_terms(
     return p, grad, rate
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mixed_derivative(
     J6: np.ndarray, dJ6: np.ndarray, before: np.ndarray, c: int, k: int, Da: np.ndarray, Db: np.ndarray
 ) -> None:
