@@ -489,7 +489,7 @@ class StreamedLog:
                     self._widen(name, a.shape[1])
                     dtype, columns = self.columns[name]
                 else:  # narrower than the file: padded
-                    wide = np.full((rows, *columns), _fill(dtype), dtype)
+                    wide = np.full((rows, *columns), empty_slot(dtype), dtype)
                     wide[:, : a.shape[1]] = a
                     a = wide
             f = self._files[name]
@@ -515,7 +515,7 @@ class StreamedLog:
                 stop = min(start + (1 << 16), self.rows)
                 old.seek(_HEADER + start * columns * dtype.itemsize)
                 rows = np.frombuffer(old.read((stop - start) * columns * dtype.itemsize), dtype)
-                wide = np.full((stop - start, width), _fill(dtype), dtype)
+                wide = np.full((stop - start, width), empty_slot(dtype), dtype)
                 wide[:, :columns] = rows.reshape(stop - start, columns)
                 out.write(wide.tobytes())
         old.close()
@@ -538,7 +538,7 @@ class StreamedLog:
         return Result(loaded.arrays, dict(meta), None if metrics is None else dict(metrics), loaded.source)
 
 
-def _fill(dtype: np.dtype) -> Any:
+def empty_slot(dtype: np.dtype) -> Any:
     """The value of an empty slot of the log: −1 for pair indices, NaN for values."""
     return -1 if dtype.kind == "i" else np.nan
 

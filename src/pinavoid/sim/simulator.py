@@ -22,7 +22,7 @@ from ..errors import ConfigError, SimulationDiverged
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
 from .plant import Plant
-from .result import ARRAYS, Result, RunningMetrics, StreamedLog
+from .result import ARRAYS, Result, RunningMetrics, StreamedLog, empty_slot
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
 _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
@@ -417,8 +417,7 @@ class _Chunks:
             if first < rows:
                 self.sink.append({name: a[first : rows : self.every] for name, a in block.items()})
             for name, a in self.arrays.items():  # as allocated: the next steps' rows start empty
-                a.fill(-1 if name == "critical_pairs" else 0.0 if name == "penetration" and self.zero_penetration
-                       else np.nan)  # fmt: skip
+                a.fill(0.0 if name == "penetration" and self.zero_penetration else empty_slot(a.dtype))
         self.base = stop
 
 
@@ -451,8 +450,7 @@ def _deferred_signals() -> Iterator[None]:
 def _widen(arrays: dict[str, np.ndarray], name: str, columns: int) -> np.ndarray:
     """Replace ``arrays[name]`` (n, K) by a copy with at least ``columns`` columns (doubling), padded as it was."""
     old = arrays[name]
-    wide = np.full((old.shape[0], max(columns, 2 * old.shape[1])), -1 if old.dtype.kind == "i" else np.nan,
-                   dtype=old.dtype)  # fmt: skip
+    wide = np.full((old.shape[0], max(columns, 2 * old.shape[1])), empty_slot(old.dtype), dtype=old.dtype)
     wide[:, : old.shape[1]] = old
     arrays[name] = wide
     return wide
