@@ -149,13 +149,14 @@ def cull_commit(
     lower bound of a culled pair's distance).
 
     Returns (the culled pairs that may be nearer than every computed one of their kind (kind split at
-    ``pairs[2, 1]``): computing them in increasing lower bound until the next bound is not below the smallest
-    distance found, and committing them too, makes each kind's minimum exact — when not empty, the rest is to be
-    ignored; the critical pairs (closer than their KPROX), increasing; each kind's nearest
-    pair, computed again at the next call; the smallest robot–obstacle and robot–robot distances [m], inf for a
-    kind without pairs).
+    ``pairs[2, 1]``; their lower bounds written to the LOWER row): computing them in increasing lower bound until
+    the next bound is not below the smallest distance found, and committing them too, makes each kind's minimum
+    exact — when not empty, the rest is to be ignored; the critical pairs (closer than their KPROX), increasing;
+    each kind's nearest pair, computed again at the next call; the smallest robot–obstacle and robot–robot
+    distances [m], inf for a kind without pairs).
     """
     key, threshold, kprox, distances = table[KEY], table[THRESHOLD], table[KPROX], table[DISTANCE]
+    lower = table[LOWER]
     first, second, columns, split = pairs[0], pairs[1], pairs[2, 0], pairs[2, 1]
     wakes, row_keys = rows[WAKE], rows[ROW_KEY]
     count = key.shape[0]
@@ -186,15 +187,17 @@ def cull_commit(
                 smallest = np.inf
                 for i in range(lo, lo + columns):
                     smallest = min(smallest, key[i])
-                    if not need[i] and key[i] - moved - travel[second[i]] < best[0]:
+                    bound = key[i] - moved - travel[second[i]]
+                    if not need[i] and bound < best[0]:
                         if sweep:
-                            candidates[found] = i
+                            candidates[found], lower[i] = i, bound
                         found += 1
                 row_keys[r] = smallest
             for i in range(row_keys.shape[0] * columns, count):
-                if not need[i] and key[i] - travel[first[i]] - travel[second[i]] < best[1]:
+                bound = key[i] - travel[first[i]] - travel[second[i]]
+                if not need[i] and bound < best[1]:
                     if sweep:
-                        candidates[found] = i
+                        candidates[found], lower[i] = i, bound
                     found += 1
             if found == 0:
                 break

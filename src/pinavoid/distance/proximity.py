@@ -34,6 +34,7 @@ from ._kernels import (
     DISTANCE,
     KEY,
     KPROX,
+    LOWER,
     THRESHOLD,
     WAKE,
     cull_commit,
@@ -388,8 +389,7 @@ class Distances:
         if candidates.size:  # each kind's minimum exact: the culled pairs whose bound is below the smallest distance
             extra_pairs, extra_values = [], []
             best = [values[index < self._n_coal].min(initial=np.inf), values[index >= self._n_coal].min(initial=np.inf)]
-            count = need.size
-            lower = table[KEY] - self._travel[self._pairs[0, :count]] - self._travel[self._pairs[1, :count]]
+            lower = table[LOWER]  # the candidates' bounds, as cull_commit found them
             for i in sorted(candidates.tolist(), key=lambda i: (i >= self._n_coal, lower[i])):  # nearest first
                 kind = int(i >= self._n_coal)
                 if lower[i] < best[kind]:
