@@ -296,9 +296,8 @@ class Distances:
         self.reach = reach_matrix(robot, gm) if cull else None
         # the prismatic joints' coordinates and limits: a configuration beyond them is not bounded (every pair)
         model = robot.model
-        self._prismatic = np.array([model.joints[j].idx_q for j in range(1, model.njoints)
-                                    if model.joints[j].shortname().startswith(("JointModelP", "JointModelPrismatic"))
-                                    and "Planar" not in model.joints[j].shortname()], dtype=np.int64)  # fmt: skip
+        self._prismatic = np.array([model.joints[j].idx_q for j in range(1, model.njoints) if _is_prismatic(model, j)],
+                                   dtype=np.int64)  # fmt: skip
         self._slide_lower = model.lowerPositionLimit[self._prismatic]
         self._slide_upper = model.upperPositionLimit[self._prismatic]
         self.cull_margin = float(cull_margin)
@@ -562,6 +561,12 @@ def cluster_points(points: np.ndarray, size: int = 32, group: int = 16) -> tuple
             np.array([c for c, _ in groups]), np.array([r for _, r in groups]))  # fmt: skip
 
 
+def _is_prismatic(model: pin.Model, joint: int) -> bool:
+    """Whether ``joint`` is a 1-dof prismatic joint (along an axis or unaligned; not a planar joint)."""
+    name = model.joints[joint].shortname()
+    return name.startswith("JointModelP") and "Planar" not in name and model.joints[joint].nq == 1
+
+
 def reach_matrix(robot: Robot, geometry_model: pin.GeometryModel) -> np.ndarray | None:
     """ρ[g, j] [m per unit of q_j]: no point of geometry g moves by more than Σ_j ρ[g, j] |q_j − q'_j| between two
     configurations q and q' (zero rows for geometries fixed to the world); None when the model has a joint other
@@ -581,7 +586,7 @@ def reach_matrix(robot: Robot, geometry_model: pin.GeometryModel) -> np.ndarray 
         name, joint = model.joints[j].shortname(), model.joints[j]
         if joint.nq != 1 or joint.nv != 1:
             return None
-        if name.startswith(("JointModelPrismatic", "JointModelP")) and "Planar" not in name:
+        if _is_prismatic(model, j):
             prismatic.add(j)
         elif not (name.startswith("JointModelR") and "Unbounded" not in name and "RUB" not in name):
             return None  # neither revolute nor prismatic
