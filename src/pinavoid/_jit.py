@@ -32,6 +32,8 @@ def warms_up(function: Callable[[], None]) -> Callable[[], None]:
 #: kernel modules, by the warm-up's share of a cold start: the first is compiled in a second process while this one
 #: compiles the rest (:func:`warm_up`)
 _MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
+#: the kernel modules a second process compiles on a cold cache (the rest: this one)
+_HELPER_MODULES = ("tasks",)
 #: whether this process already had the tasks kernels compiled by a second process (once a process at most)
 _COMPILE_PROCESS_TRIED = False
 
@@ -66,7 +68,7 @@ def warm_up() -> None:
         cold = False
     if cold:
         _COMPILE_PROCESS_TRIED = True  # once a process: its own compilations fill the cache for the next runs
-        code = "from pinavoid._jit import warm_modules; warm_modules(('tasks',))"
+        code = f"from pinavoid._jit import warm_modules; warm_modules({_HELPER_MODULES!r})"
         # the same pinavoid as this process's, whatever the working folder
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
@@ -75,7 +77,7 @@ def warm_up() -> None:
                                       stderr=subprocess.DEVNULL, env=env)  # fmt: skip
         except OSError:
             helper = None
-    tasks = [f for f in _WARM_UPS if f.__module__ == "pinavoid.tasks._kernels"]
+    tasks = [f for f in _WARM_UPS if f.__module__.rsplit(".", 2)[-2] in _HELPER_MODULES]
     for function in _WARM_UPS:
         if function not in tasks:
             function()

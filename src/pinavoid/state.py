@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .dynamics import dynamics_for
 from .model import Robot
 
 
@@ -35,25 +36,38 @@ class RobotState:
         data: the Pinocchio data holding the joint placements ``data.oMi``, the WORLD joint Jacobians ``data.J``
             and their time variation ``data.dJ`` of this state (frame placements are updated on demand by the
             tasks, ``pin.updateFramePlacement``).
+        dynamics: None (the default, ``dynamics = "pinocchio"``): H, H⁻¹, C and h + g from Pinocchio's ``crba``,
+            ``computeMinverse``, ``computeCoriolisMatrix`` and ``nonLinearEffects``; with ``dynamics = "compiled"``
+            the :class:`~pinavoid.dynamics.ChainDynamics` computing them in one call (Pinocchio's to 1e-12; None
+            still for a robot with other joints than revolute and prismatic ones).
     """
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, robot: Robot, dynamics: str = "pinocchio") -> None:
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
         self.nv = robot.nv
+        self.dynamics = dynamics_for(robot.model, dynamics)
+        self._energy: float | None = None
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> RobotState:
         """Compute every quantity for ``(q, dq)`` and return ``self``."""
         model, data = self.model, self.data
         self.q = q
         self.dq = dq
-        # dynamics first: these algorithms reuse data buffers that the kinematics below must own at the end
-        # (these calls return fresh arrays in pin 4.1; placements and data.J are views into data)
-        self.H = pin.crba(model, data, q)
-        self.H_inv = pin.computeMinverse(model, data, q)
-        self.nle = pin.nonLinearEffects(model, data, q, dq)
-        self.C = pin.computeCoriolisMatrix(model, data, q, dq)
+        chain = self.dynamics
+        if chain is not None:  # fresh arrays, views of one
+            terms, self._energy = chain.state_terms(q, dq)
+            n = self.nv
+            self.H, self.H_inv, self.C, self.nle = terms[:n], terms[n : 2 * n], terms[2 * n : 3 * n], terms[3 * n]
+        else:
+            # dynamics first: these algorithms reuse data buffers that the kinematics below must own at the end
+            # (these calls return fresh arrays in pin 4.1; placements and data.J are views into data)
+            self.H = pin.crba(model, data, q)
+            self.H_inv = pin.computeMinverse(model, data, q)
+            self.nle = pin.nonLinearEffects(model, data, q, dq)
+            self.C = pin.computeCoriolisMatrix(model, data, q, dq)
+            self._energy = None
         # kinematics: placements, velocities, WORLD joint Jacobians data.J and their time variation data.dJ
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         return self
@@ -65,4 +79,6 @@ class RobotState:
 
     def kinetic_energy(self) -> float:
         """½ q̇ᵀ H q̇ [J]."""
+        if self._energy is not None:
+            return self._energy
         return 0.5 * float(self.dq @ self.H @ self.dq)

@@ -353,7 +353,7 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     robot = build_robot(scenario)
     nv = robot.nv
     q0 = initial_configuration(scenario, robot)
-    state = RobotState(robot)
+    state = RobotState(robot, sim["dynamics"])
     friction = _per_joint(robot_cfg["friction"], nv, "robot.friction")
     tables = [("control", cfg["control"])] + [(f"tuning.{n}", t) for n, t in cfg["tuning"].items()]
     for where, table in tables:  # every strategy's per-joint values, so a [tuning] table is checked by any run
@@ -383,7 +383,7 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
         plant: Plant = MujocoPlant(robot, friction, sim["integrator"], sim["substeps"], effort, world,
                                    dt=control["dt"])  # fmt: skip
     else:
-        plant = Plant(robot, friction, sim["integrator"], sim["substeps"], effort, world)
+        plant = Plant(robot, friction, sim["integrator"], sim["substeps"], effort, world, dynamics=sim["dynamics"])
     J = task.update(state.update(q0, np.zeros(nv)), path(0.0)).J
     sigma = np.linalg.svd(J, compute_uv=False)
     if not sigma[-1] > 1e-9 * max(sigma[0], 1e-300):
@@ -398,6 +398,7 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
         "task_frame": task.frame, "lower": robot.lower.tolist(), "upper": robot.upper.tolist(),
         "velocity_limit": robot.velocity_limit.tolist(), "effort_limit": robot.effort_limit.tolist(),
         "saturate": bool(saturate), "joint_names": list(robot.joint_names), "contact": cfg["sim"]["contact"],
+        "dynamics": "pinocchio" if state.dynamics is None else "compiled",
     }  # fmt: skip
     sensing = cfg["sensor"]
     sensor = Sensor(distances.obstacles, sensing["rate"], sensing["latency"], sensing["noise"], sensing["seed"])

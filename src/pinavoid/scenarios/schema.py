@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..distance import MOTION_FIELDS, MOTIONS, SHAPES
+from ..dynamics import DYNAMICS
 from ..errors import ConfigError
 from ..model import COLLISION_MODELS
 from ..sim import CONTACT_MODELS, ENGINES, INTEGRATORS
@@ -437,6 +438,14 @@ SCHEMA = Table(
             {
                 "duration": Field("number", exclusive_minimum=0.0, unit="s", doc="simulated time"),
                 "integrator": Field("str", default="rk4", choices=INTEGRATORS, doc="integrator"),
+                "dynamics": Field(
+                    "str",
+                    default="pinocchio",
+                    choices=DYNAMICS,
+                    doc="the dynamics of the plant and the controller: pinocchio (Pinocchio's calls, the reference) "
+                    "| compiled (pinavoid's kernels, Pinocchio's to 1e-12, ~15 us a step less on the 10-R arm; "
+                    "robots of revolute and prismatic joints)",
+                ),
                 "engine": Field(
                     "str",
                     default="pinocchio",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ..dynamics import dynamics_for
 from ..errors import ConfigError
 from ..model import Robot
 from ._kernels import rk4_finish, rk4_stage, rk4_start
@@ -30,6 +31,12 @@ class Plant:
         effort_limit: τ_max [N m] per joint, shape (nv,), or None for no saturation.
         world: contact and disturbances (:class:`~pinavoid.sim.contact.PlantWorld`), evaluated at every
             integration stage; None: the robot alone.
+
+    Attributes:
+        dynamics: None (the default, ``dynamics = "pinocchio"``): ``pin.aba`` at every stage; with
+            ``dynamics = "compiled"`` the :class:`~pinavoid.dynamics.ChainDynamics` integrating a whole step without a
+            world in one call (the same formulas, its ABA Pinocchio's to 1e-12; None still for a robot with other
+            joints than revolute and prismatic ones).
     """
 
     #: an engine of its own (MuJoCo): the simulator then drives the controller only through the public
@@ -38,7 +45,7 @@ class Plant:
 
     def __init__(
         self, robot: Robot, friction: float | np.ndarray = 0.0, integrator: str = "rk4", substeps: int = 1,
-        effort_limit: np.ndarray | None = None, world: PlantWorld | None = None,
+        effort_limit: np.ndarray | None = None, world: PlantWorld | None = None, dynamics: str = "pinocchio",
     ) -> None:  # fmt: skip
         if integrator not in INTEGRATORS:
             raise ConfigError("sim.integrator", f"unknown integrator {integrator!r}; allowed: {', '.join(INTEGRATORS)}")
@@ -53,6 +60,7 @@ class Plant:
         #: contact normal force of every pair [N] and deepest penetration [m] at the start of the last step
         self.normal_forces = np.zeros(0 if self.world is None else self.world.n_pairs)
         self.penetration = 0.0
+        self.dynamics = dynamics_for(robot.model, dynamics)
 
     def applied(self, tau: np.ndarray) -> np.ndarray:
         """The torque that acts for a commanded ``tau`` [N m]: saturated at ±``effort_limit`` when set."""
@@ -74,6 +82,8 @@ class Plant:
         if self.world is not None:
             return self._step_in_world(q, dq, tau, dt, t, self.world)
         h = dt / self.substeps
+        if self.dynamics is not None:
+            return self.dynamics.integrate(q, dq, tau, self.friction, h, self.substeps, self.integrator)
         half = 0.5 * h
         model, data, B, aba = self.model, self.data, self.friction, pin.aba
         if self.integrator == "rk4":
