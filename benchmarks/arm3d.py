@@ -1,5 +1,6 @@
 """µs per control step and realtime factor of a 3-D arm: the Panda (7 joints) with 5 obstacles and self-collision on,
-its collision meshes as convex hulls and as bounding capsules, side by side in one run.
+its collision meshes as convex hulls and as bounding capsules (and the capsules on the compiled dynamics,
+``sim.dynamics = "compiled"``), side by side in one run.
 
 Each configuration is the built-in ``panda-pole`` scene with four more obstacles around the arm (a ball, a box, a
 capsule and a table top), the force strategy and self-collision on (44 robot–robot pairs), run for 5 s simulated at
@@ -26,13 +27,20 @@ EXTRA = [
 ]  # fmt: skip
 
 
-def scene(collision: str):
+#: the configurations compared: collision model, dynamics
+CONFIGURATIONS = {"convex": ("convex", "pinocchio"), "capsules": ("capsules", "pinocchio"),
+                  "caps+compiled": ("capsules", "compiled")}  # fmt: skip
+
+
+def scene(configuration: str):
+    collision, dynamics = CONFIGURATIONS[configuration]
     base = load_scenario("panda-pole")
     config = base.config
     document = {
         **config,
         "robot": {**config["robot"], "collision": collision, "self_collision": True},
         "obstacles": [*config["obstacles"], *EXTRA],
+        "sim": {**config["sim"], "dynamics": dynamics},
     }
     return scenario_from_dict(document, base_dir=base.base_dir)
 
@@ -47,7 +55,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs per configuration, interleaved [-]")
     args = parser.parse_args()
     split_costs("capsules", 200)  # warm-up: loads (or compiles) the numba kernels
-    sims = {c: build_simulation(scene(c)) for c in ("convex", "capsules")}
+    sims = {c: build_simulation(scene(c)) for c in CONFIGURATIONS}
     for collision, sim in sims.items():
         d = sim.distances
         print(f"{collision}: {d.n_obstacle_pairs} robot–obstacle pairs, {d.n_self_pairs} robot–robot pairs")
@@ -59,13 +67,16 @@ def main() -> None:
             m = result.metrics()
             factors[collision].append(m["realtime_factor"])
             metrics[collision] = m
-    header = ("collision", "dynamics", "distances", "controller", "integration", "total", "realtime ×")
-    print(" ".join(f"{h:>11}" for h in header), " [µs/step]; realtime factor of Simulation.run: median (min–max)")
+    header = ("config", "dynamics", "distances", "controller", "integration", "total", "realtime ×")
+    print(
+        f"{header[0]:>13} " + " ".join(f"{h:>11}" for h in header[1:]),
+        " [µs/step]; realtime factor of Simulation.run: median (min–max)",
+    )
     for collision in sims:
         cost = split_costs(collision, 2000)
         f = np.array(factors[collision])
         row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], sum(cost.values()))
-        print(f"{collision:>11} " + " ".join(f"{v:11.1f}" for v in row)
+        print(f"{collision:>13} " + " ".join(f"{v:11.1f}" for v in row)
               + f" {np.median(f):7.1f} ({f.min():.1f}–{f.max():.1f})")  # fmt: skip
     for collision, m in metrics.items():
         error = m["max_tracking_error_m"] * 1e3

@@ -66,8 +66,9 @@ SAMPLE_PERIOD = 0.01  # [s] between sampled states: the NEO example's step
 KPROX = [INFLUENCE]  # pinavoid's K_prox [m] (--kprox)
 
 
-def scenario(n_obstacles: int, collision: str = "capsules"):
-    """The scene for pinavoid: the Panda from ``qr`` with a pose task to NEO's target, ``n_obstacles`` (2 or 5)."""
+def scenario(n_obstacles: int, collision: str = "capsules", dynamics: str = "pinocchio"):
+    """The scene for pinavoid: the Panda from ``qr`` with a pose task to NEO's target, ``n_obstacles`` (2 or 5), on
+    Pinocchio's or the compiled dynamics (``sim.dynamics``)."""
     base = load_scenario("panda-pose-ball")
     config = base.config
     document = {
@@ -76,7 +77,7 @@ def scenario(n_obstacles: int, collision: str = "capsules"):
         "path": {"waypoints": [TARGET], "duration": 3.0},
         "obstacles": [*NEO_BALLS, *EXTRA][:n_obstacles],
         "control": {**config["control"], "Kprox": KPROX[0], "Ks": 200.0},
-        "sim": {**config["sim"], "duration": 4.0},
+        "sim": {**config["sim"], "duration": 4.0, "dynamics": dynamics},
     }
     return scenario_from_dict(document, base_dir=base.base_dir)
 
@@ -120,9 +121,9 @@ class Row:
     note: str = ""
 
 
-def pinavoid_row(n_obstacles: int, collision: str, ahead: bool = True) -> Row:
+def pinavoid_row(n_obstacles: int, collision: str, ahead: bool = True, dynamics: str = "pinocchio") -> Row:
     """``ahead``: the target handed in (evaluated before the loop); else the step evaluates the path at t."""
-    controller = AvoidanceController.from_scenario(scenario(n_obstacles, collision))
+    controller = AvoidanceController.from_scenario(scenario(n_obstacles, collision, dynamics))
     d = controller.distances
 
     def step(s: Sample) -> int:
@@ -131,6 +132,8 @@ def pinavoid_row(n_obstacles: int, collision: str, ahead: bool = True) -> Row:
         return controller.proximity.n_points
 
     note = f"{d.n_obstacle_pairs} + {d.n_self_pairs} pairs" + ("" if ahead else "; path evaluated in the step")
+    if dynamics != "pinocchio":
+        note += f"; sim.dynamics = {dynamics}"
     return Row(f"pinavoid ({collision})", n_obstacles, "on", step, note)
 
 
@@ -325,6 +328,7 @@ def main() -> None:
         pinavoid_row(5, "capsules"),
         pinavoid_row(5, "convex"),
         pinavoid_row(5, "capsules", ahead=False),
+        pinavoid_row(5, "capsules", dynamics="compiled"),
     ]
     costs = measure(rows, states, args.rounds)
     clearance = min_clearance(states)
@@ -348,7 +352,8 @@ def main() -> None:
     neo5 = next((i for i, r in enumerate(rows) if r.controller.startswith("NEO") and r.n_obstacles == 5), None)
     if neo5 in costs:
         print(f"NEO (5 obstacles) / pinavoid (capsules, self-collision on, 5 obstacles): "
-              f"{costs[neo5][0] / ref:.1f}× (target ≥ 30×)")  # fmt: skip
+              f"{costs[neo5][0] / ref:.1f}× (target ≥ 30×); with sim.dynamics = compiled: "
+              f"{costs[neo5][0] / costs[len(rows) - 1][0]:.1f}×")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -119,6 +119,45 @@ def test_culling_is_exact_among_moving_and_spinning_obstacles():
     assert entering_and_leaving(reference) >= 4 and computed[1:].mean() < 0.5 * pairs
 
 
+def test_far_rows_stay_skipped_while_an_obstacle_keeps_moving():
+    """The arm held at q0 among 60 spheres and one orbiting fast (12 m/s: 36 m in 3 s). A row of link × obstacle
+    pairs is visited (its LOWER entries rewritten) only when the orbiter has gone far enough since to come within
+    K_prox of that link, not at every step as when the rows' shift was the largest obstacle travel; the critical
+    points and clearances stay those of every pair computed."""
+    orbiter = {
+        "name": "orbiter",
+        "shape": "sphere",
+        "radius": 0.25,
+        "position": [0.0, 12.0, 0.0],
+        "motion": {"kind": "circle", "center": [0.0, 0.0, 0.0], "axis": [0.0, 0.0, 1.0], "angular_speed": 1.0},
+    }
+    base = many_spheres(60, duration=3.0)
+    document = {**base.config, "obstacles": [*base.config["obstacles"], orbiter]}
+    culled, full = (build_simulation(scenario_from_dict(document, base_dir=base.base_dir)) for _ in range(2))
+    full.distances.reach = None
+    q0, zero = culled.q0, np.zeros(culled.state.nv)
+    distances = culled.distances
+    rows, columns = distances._n_rows, len(distances.obstacles)
+    lower, threshold = distances._table[2], distances._table[1]  # the LOWER and THRESHOLD rows (_kernels)
+    visited, hot = [], []
+    for sim in (culled, full):
+        sim.state.update(q0, zero)
+    for k in range(3000):
+        lower[: rows * columns] = np.nan
+        a = distances.compute(culled.state.data, k * 1e-3, q=q0)
+        b = full.distances.compute(full.state.data, k * 1e-3, q=q0)
+        assert a.clearance == b.clearance
+        for name in PROXIMITY_FIELDS:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        visited.append(np.count_nonzero(~np.isnan(lower[: rows * columns].reshape(rows, columns)).all(axis=1)))
+        # a row holding a pair within its threshold (a sphere on the link) is needed at every step
+        near = (b.distances < threshold)[: rows * columns].reshape(rows, columns)
+        hot.append(np.count_nonzero(near.any(axis=1)))
+    assert distances._shift > 30.0  # the orbiter's travel
+    assert 0 < np.mean(hot) < 0.5 * rows
+    assert np.mean(visited[1:]) < np.mean(hot) + 0.1 * rows, (np.mean(visited[1:]), np.mean(hot))
+
+
 def test_culling_is_exact_with_contact_in_the_plant():
     """The plant's contact pairs (K_prox = 0) are culled at every RK4 stage too."""
     scenario = load_scenario("paper-fig2").with_overrides(sim={"contact": "compliant", "duration": 3.0})

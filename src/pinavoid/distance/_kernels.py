@@ -76,16 +76,21 @@ def cull_select(
     No point of geometry g moves by more than Σ_j ``reach[g, j]`` |q_j − q'_j| between two configurations
     (``reach`` (G, n)). ``travel[g]`` [m] sums that bound over the configurations of every call, from ``q_last`` to
     ``q`` in this one, for the robot's geometries ``links`` (both updated here; an obstacle geometry's travel is its
-    own motion's bound, the largest of them ``shift``). A pair (``pairs[:, i]``: its two geometries) computed as d'
-    when their travels summed to T' is at least d' − (T − T') now: its KEY is d' + T' (−inf: never computed), and
+    own motion's bound, their sum ``shift``: no obstacle's travel grew by more than ``shift`` did). A pair
+    (``pairs[:, i]``: its two geometries) computed as d' when their travels summed to T' is at least d' − (T − T')
+    now: its KEY is d' + T' (−inf: never computed), and
 
         LOWER = KEY − travel[first] − travel[second].
 
     A pair is needed where LOWER < THRESHOLD (K_prox plus a margin; +inf: always), and the pairs in ``sticky``;
     every pair when not ``bounded`` (no configuration given). The robot–obstacle pairs are the first R × C (R =
     ``rows.shape[1]``, C = ``pairs[2, 0]``), a row of C obstacles per link geometry; a row's WAKE is at most
-    min(KEY − THRESHOLD) over it, so no pair of a row whose link's travel plus ``shift`` is below it can be needed:
-    such a row is not visited (its LOWER entries are then stale) and the others are, WAKE made exact.
+    min(KEY − THRESHOLD − travel[second] + shift) over it, each term as of when it was written, so no pair of a row
+    whose link's travel plus ``shift`` now is below it can be needed (an obstacle's travel since grew by at most
+    what ``shift`` did): such a row is not visited (its LOWER entries are then stale) and the others are, WAKE made
+    exact. With the obstacles at rest, ``shift`` and their travels are 0 and WAKE is min(KEY − THRESHOLD); a moving
+    obstacle raises ``shift`` and the WAKEs written since alike, so a row wakes when its link's travel plus the
+    obstacles' summed travel since its WAKE was written reach its margin, not at every step once one has moved.
     """
     count, columns = table.shape[1], pairs[2, 0]
     key, threshold, lower = table[KEY], table[THRESHOLD], table[LOWER]
@@ -112,7 +117,7 @@ def cull_select(
                 bound = key[i] - moved - travel[second[i]]
                 lower[i] = bound
                 need[i] = bound < threshold[i]
-                wake = min(wake, key[i] - threshold[i])
+                wake = min(wake, key[i] - threshold[i] - travel[second[i]] + shift)
             wakes[r] = wake
         for i in range(wakes.shape[0] * columns, count):
             bound = key[i] - travel[first[i]] - travel[second[i]]
@@ -186,7 +191,7 @@ def cull_commit(
                     continue
                 smallest = np.inf
                 for i in range(lo, lo + columns):
-                    smallest = min(smallest, key[i])
+                    smallest = min(smallest, key[i] - travel[second[i]] + shift)
                     bound = key[i] - moved - travel[second[i]]
                     if not need[i] and bound < best[0]:
                         if sweep:
@@ -212,8 +217,8 @@ def cull_commit(
             key[i] = values[k] + travel[first[i]] + travel[second[i]]
             if i < split:
                 r = i // columns
-                row_keys[r] = min(row_keys[r], key[i])
-                wakes[r] = min(wakes[r], key[i] - threshold[i])
+                row_keys[r] = min(row_keys[r], key[i] - travel[second[i]] + shift)
+                wakes[r] = min(wakes[r], key[i] - threshold[i] - travel[second[i]] + shift)
     near = np.empty(critical, dtype=np.int64)
     critical = 0
     for k in range(index.shape[0]):

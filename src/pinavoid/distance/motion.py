@@ -72,9 +72,11 @@ class Motion(ABC):
         moving = self.start <= t < self.stop
         shift, velocity = self.displacement(tau)
         spin = self.angular_velocity
-        R = pin.exp3(spin * tau) @ rotation if np.any(spin) else rotation
+        R = pin.exp3(spin * tau) @ rotation if spin.any() else rotation  # ndarray.any: a third of np.any's cost
+        if moving:
+            return ObstacleState(position + shift, R, velocity, spin)
         zero = np.zeros(3)
-        return ObstacleState(position + shift, R, velocity if moving else zero, spin if moving else zero)
+        return ObstacleState(position + shift, R, zero, zero)
 
 
 class Linear(Motion):
@@ -106,7 +108,9 @@ class Circle(Motion):
 
     def displacement(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
         r = pin.exp3(self.omega * tau) @ self.radius_vector
-        return r - self.radius_vector, np.cross(self.omega, r)
+        (w0, w1, w2), (r0, r1, r2) = self.omega.tolist(), r.tolist()
+        # ω × r by hand: np.cross costs ~40 µs a call, the same products in floats ~1 µs (and the same bits)
+        return r - self.radius_vector, np.array([w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0])
 
 
 class Waypoints(Motion):

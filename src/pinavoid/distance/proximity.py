@@ -326,7 +326,7 @@ class Distances:
         self._table[KPROX] = self._kprox_coal
         self._rows = np.full((2, self._n_rows), -np.inf)
         self._travel = np.zeros(len(self.geometry_model.geometryObjects))
-        self._shift = 0.0  # the largest travel of an obstacle geometry
+        self._shift = 0.0  # the sum of the obstacle geometries' travels
         self._q_last: np.ndarray | None = None
         self._need = np.ones(count, dtype=np.bool_)
         self._sticky = np.zeros(0, dtype=np.int64)
@@ -357,7 +357,7 @@ class Distances:
                 return
             step += math.dist(R, last[1]) * radius  # ‖ΔR‖_F ρ
         self._travel[oi] += step
-        self._shift = max(self._shift, float(self._travel[oi]))
+        self._shift += step
 
     def _column_of(self, oi: int) -> np.ndarray:
         """The robot–obstacle coal pairs of obstacle geometry ``oi``."""
