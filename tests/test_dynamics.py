@@ -178,3 +178,15 @@ def test_closed_loop_trajectory_matches_the_pinocchio_path(strategy):
     np.testing.assert_allclose(a.arrays["q"], b.arrays["q"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(a.arrays["dq"], b.arrays["dq"], rtol=0, atol=1e-9)
     assert np.abs(a.arrays["q"] - b.arrays["q"]).max() > 0.0  # two paths indeed: not the same arithmetic
+
+
+def test_the_runtime_controller_of_a_scenario_uses_its_dynamics():
+    from pinavoid.control import AvoidanceController
+
+    scenario = load_scenario("paper-fig2")
+    assert AvoidanceController.from_scenario(scenario).state.dynamics is None
+    fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
+    reference = AvoidanceController.from_scenario(scenario)
+    q, dq = np.full(fast.nv, 0.3), np.full(fast.nv, 0.2)
+    assert fast.state.dynamics is not None
+    np.testing.assert_allclose(fast.step(0.1, q, dq), reference.step(0.1, q, dq), rtol=1e-10, atol=1e-9)

@@ -74,7 +74,7 @@ class AvoidanceController:
         sim = build_simulation(scenario, strategy)
         d = sim.distances
         own = Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs, d.Kprox_self)
-        return cls(sim.controller, own)
+        return cls(sim.controller, own, sim.state)  # its state: the scenario's sim.dynamics
 
     def reset(self) -> None:
         """Start again: forget what the terms remember over time (the tactile skin's touches) and the distance

@@ -51,9 +51,9 @@ def point_jacobians(
     return out
 
 
-#: rows of the culling's per-pair float table (``table``, shape (5, P)) and per-row table (``rows``, shape (2, R))
+#: rows of the culling's per-pair float table (``table``, shape (5, P)) and per-row table (``rows``, shape (4, R))
 KEY, THRESHOLD, LOWER, KPROX, DISTANCE = 0, 1, 2, 3, 4
-WAKE, ROW_KEY = 0, 1
+WAKE, ROW_KEY, STILL_WAKE, STILL_KEY = 0, 1, 2, 3
 
 
 @njit(cache=True)
@@ -84,13 +84,14 @@ def cull_select(
 
     A pair is needed where LOWER < THRESHOLD (K_prox plus a margin; +inf: always), and the pairs in ``sticky``;
     every pair when not ``bounded`` (no configuration given). The robot–obstacle pairs are the first R × C (R =
-    ``rows.shape[1]``, C = ``pairs[2, 0]``), a row of C obstacles per link geometry; a row's WAKE is at most
-    min(KEY − THRESHOLD − travel[second] + shift) over it, each term as of when it was written, so no pair of a row
-    whose link's travel plus ``shift`` now is below it can be needed (an obstacle's travel since grew by at most
-    what ``shift`` did): such a row is not visited (its LOWER entries are then stale) and the others are, WAKE made
-    exact. With the obstacles at rest, ``shift`` and their travels are 0 and WAKE is min(KEY − THRESHOLD); a moving
-    obstacle raises ``shift`` and the WAKEs written since alike, so a row wakes when its link's travel plus the
-    obstacles' summed travel since its WAKE was written reach its margin, not at every step once one has moved.
+    ``rows.shape[1]``, C = ``pairs[2, 0]``), a row of C obstacles per link geometry. Over the row's obstacles that
+    never moved (travel 0), its STILL_WAKE is at most min(KEY − THRESHOLD); over the others its WAKE is at most
+    min(KEY − THRESHOLD − travel[second] + shift), each term as of when it was written (an obstacle's travel since
+    grew by at most what ``shift`` did). No pair of a row whose link's travel is below its STILL_WAKE and, plus
+    ``shift`` now, below its WAKE can be needed: such a row is not visited (its LOWER entries are then stale) and the
+    others are, both made exact. A row so wakes when its link, or a moving obstacle, has gone as far as its margin,
+    never at every step because an obstacle moves somewhere. An obstacle's first motion clears every STILL_WAKE and
+    STILL_KEY (``Distances._place``): its terms then move to WAKE and ROW_KEY.
     """
     count, columns = table.shape[1], pairs[2, 0]
     key, threshold, lower = table[KEY], table[THRESHOLD], table[LOWER]
@@ -106,19 +107,23 @@ def cull_select(
             travel[g] += step
         for j in range(q.shape[0]):
             q_last[j] = q[j]
-        wakes = rows[WAKE]
+        wakes, stills = rows[WAKE], rows[STILL_WAKE]
         for r in range(wakes.shape[0]):
             lo = r * columns
             moved = travel[first[lo]]
-            if moved + shift < wakes[r]:
+            if moved + shift < wakes[r] and moved < stills[r]:
                 continue
-            wake = np.inf
+            wake, still = np.inf, np.inf
             for i in range(lo, lo + columns):
-                bound = key[i] - moved - travel[second[i]]
+                other = travel[second[i]]
+                bound = key[i] - moved - other
                 lower[i] = bound
                 need[i] = bound < threshold[i]
-                wake = min(wake, key[i] - threshold[i] - travel[second[i]] + shift)
-            wakes[r] = wake
+                if other == 0.0:  # an obstacle that never moved
+                    still = min(still, key[i] - threshold[i])
+                else:
+                    wake = min(wake, key[i] - threshold[i] - other + shift)
+            wakes[r], stills[r] = wake, still
         for i in range(wakes.shape[0] * columns, count):
             bound = key[i] - travel[first[i]] - travel[second[i]]
             lower[i] = bound
@@ -163,7 +168,7 @@ def cull_commit(
     key, threshold, kprox, distances = table[KEY], table[THRESHOLD], table[KPROX], table[DISTANCE]
     lower = table[LOWER]
     first, second, columns, split = pairs[0], pairs[1], pairs[2, 0], pairs[2, 1]
-    wakes, row_keys = rows[WAKE], rows[ROW_KEY]
+    wakes, row_keys, stills, still_keys = rows[WAKE], rows[ROW_KEY], rows[STILL_WAKE], rows[STILL_KEY]
     count = key.shape[0]
     nearest = np.empty(2, dtype=np.int64)
     nearest[0], nearest[1] = -1, -1
@@ -187,17 +192,21 @@ def cull_commit(
             for r in range(row_keys.shape[0]):
                 lo = r * columns
                 moved = travel[first[lo]]
-                if row_keys[r] - moved - shift >= best[0]:
+                if row_keys[r] - moved - shift >= best[0] and still_keys[r] - moved >= best[0]:
                     continue
-                smallest = np.inf
+                smallest, smallest_still = np.inf, np.inf
                 for i in range(lo, lo + columns):
-                    smallest = min(smallest, key[i] - travel[second[i]] + shift)
-                    bound = key[i] - moved - travel[second[i]]
+                    other = travel[second[i]]
+                    if other == 0.0:
+                        smallest_still = min(smallest_still, key[i])
+                    else:
+                        smallest = min(smallest, key[i] - other + shift)
+                    bound = key[i] - moved - other
                     if not need[i] and bound < best[0]:
                         if sweep:
                             candidates[found], lower[i] = i, bound
                         found += 1
-                row_keys[r] = smallest
+                row_keys[r], still_keys[r] = smallest, smallest_still
             for i in range(row_keys.shape[0] * columns, count):
                 bound = key[i] - travel[first[i]] - travel[second[i]]
                 if not need[i] and bound < best[1]:
@@ -216,9 +225,13 @@ def cull_commit(
         if bounded:
             key[i] = values[k] + travel[first[i]] + travel[second[i]]
             if i < split:
-                r = i // columns
-                row_keys[r] = min(row_keys[r], key[i] - travel[second[i]] + shift)
-                wakes[r] = min(wakes[r], key[i] - threshold[i] - travel[second[i]] + shift)
+                r, other = i // columns, travel[second[i]]
+                if other == 0.0:
+                    still_keys[r] = min(still_keys[r], key[i])
+                    stills[r] = min(stills[r], key[i] - threshold[i])
+                else:
+                    row_keys[r] = min(row_keys[r], key[i] - other + shift)
+                    wakes[r] = min(wakes[r], key[i] - threshold[i] - other + shift)
     near = np.empty(critical, dtype=np.int64)
     critical = 0
     for k in range(index.shape[0]):
@@ -322,7 +335,7 @@ def _warm() -> None:
     points, masks = np.zeros((1, 3)), np.ones((1, n))
     point_jacobians(J6, points, points, masks, masks, np.zeros(1, dtype=np.bool_), np.zeros(1, dtype=np.int64))
     flags, index = np.zeros(2, dtype=np.bool_), np.arange(2, dtype=np.int64)
-    pairs, table, rows = np.array([[0, 0], [1, 2], [1, 1]], dtype=np.int64), np.zeros((5, 2)), np.zeros((2, 1))
+    pairs, table, rows = np.array([[0, 0], [1, 2], [1, 1]], dtype=np.int64), np.zeros((5, 2)), np.zeros((4, 1))
     cull_select(np.zeros(n), np.zeros(n), np.zeros((3, n)), np.zeros(3), index[:1], pairs, table, rows, 0.0, index[:1],
                 True, flags)  # fmt: skip
     cull_commit(np.zeros(2), index, True, np.zeros(3), pairs, table, rows, 0.0, flags)

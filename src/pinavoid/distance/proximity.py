@@ -35,6 +35,8 @@ from ._kernels import (
     KEY,
     KPROX,
     LOWER,
+    STILL_KEY,
+    STILL_WAKE,
     THRESHOLD,
     WAKE,
     cull_commit,
@@ -319,12 +321,12 @@ class Distances:
         self._results = list(self.geometry_data.distanceResults)
         count, nv = len(self.geometry_model.collisionPairs), self.robot.nv
         # the culling's state (_kernels.cull_select): per pair KEY (−inf: never computed), THRESHOLD, LOWER, KPROX,
-        # DISTANCE; per row of robot–obstacle pairs WAKE and ROW_KEY; each geometry's travel
+        # DISTANCE; per row of robot–obstacle pairs WAKE, ROW_KEY, STILL_WAKE and STILL_KEY; each geometry's travel
         self._table = np.zeros((5, count))
         self._table[KEY] = -np.inf
         self._table[THRESHOLD] = self._threshold
         self._table[KPROX] = self._kprox_coal
-        self._rows = np.full((2, self._n_rows), -np.inf)
+        self._rows = np.full((4, self._n_rows), -np.inf)
         self._travel = np.zeros(len(self.geometry_model.geometryObjects))
         self._shift = 0.0  # the sum of the obstacle geometries' travels
         self._q_last: np.ndarray | None = None
@@ -356,6 +358,9 @@ class Distances:
                 self._rows[WAKE] = -np.inf
                 return
             step += math.dist(R, last[1]) * radius  # ‖ΔR‖_F ρ
+        if step > 0.0 and self._travel[oi] == 0.0:  # its first motion: its terms leave the rows' STILL entries
+            self._rows[STILL_WAKE] = -np.inf
+            self._rows[STILL_KEY] = -np.inf
         self._travel[oi] += step
         self._shift += step
 
