@@ -3,8 +3,8 @@
 Runs the default scene with N = 1, 5, 20, 100 sphere obstacles (the paper's three plus extra spheres placed away
 from the arm's sweep, then the first N), a 50-R chain (the paper's arm, 0.2 m links) among 20 spheres in its
 workspace, and the realtime factor of full `Simulation.run` calls for the force and none strategies on
-`paper-fig2`, all in one process so the figures compare side by side; the 5-sphere scene and `paper-fig2` also on
-Pinocchio's dynamics (``sim.dynamics = "pinocchio"``) beside the compiled ones. Targets (issue 9): ≤ 40 µs a step with 5
+`paper-fig2`, all in one process so the figures compare side by side; the 5-sphere scene, the 50-R chain and
+`paper-fig2` also on the compiled dynamics (``sim.dynamics = "compiled"``) beside Pinocchio's (the default). Targets (issue 9): ≤ 40 µs a step with 5
 spheres, ≤ 300 µs for the 50-R chain, `paper-fig2` ≥ 30× real time.
 
     python benchmarks/step_cost.py [--steps 3000]
@@ -63,7 +63,7 @@ def chain(n_links: int, n_obstacles: int, steps: int, folder: Path):
     return scenario_from_dict(document, base_dir=base.base_dir)
 
 
-def split_costs(n_obstacles: int, steps: int, dynamics: str = "compiled") -> dict[str, float]:
+def split_costs(n_obstacles: int, steps: int, dynamics: str = "pinocchio") -> dict[str, float]:
     """µs per step of each phase of the closed loop with ``n_obstacles`` spheres (see `phases.phase_costs`) on the
     compiled dynamics or Pinocchio's (``sim.dynamics``)."""
     dt = load_scenario().config["control"]["dt"]
@@ -78,17 +78,20 @@ def main() -> None:
     split_costs(1, 200)  # warm-up: loads (or compiles, on a first run) the numba kernels
     header = ("obstacles", "pairs", "dynamics", "distances", "controller", "integration", "total")
     print(" ".join(f"{h:>11}" for h in header), " [µs/step]")
-    for n, dynamics in ((1, "compiled"), (5, "compiled"), (5, "pinocchio"), (20, "compiled"), (100, "compiled")):
+    for n, dynamics in ((1, "pinocchio"), (5, "pinocchio"), (5, "compiled"), (20, "pinocchio"), (100, "pinocchio")):
         cost = split_costs(n, args.steps, dynamics)
         total = sum(cost.values())
         row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], total)
-        label = str(n) if dynamics == "compiled" else f"{n}, {dynamics}"
+        label = str(n) if dynamics == "pinocchio" else f"{n}, {dynamics}"
         print(f"{label:>11} {10 * n:11d} " + " ".join(f"{v:11.1f}" for v in row))
     with tempfile.TemporaryDirectory() as folder:
-        sim = build_simulation(chain(50, 20, args.steps, Path(folder)))
-        cost = phase_costs(sim, args.steps)
-        row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], sum(cost.values()))
-        print(f"{'50-R, 20':>11} {sim.distances.n_pairs:11d} " + " ".join(f"{v:11.1f}" for v in row))
+        scene = chain(50, 20, args.steps, Path(folder))
+        for dynamics in ("pinocchio", "compiled"):
+            sim = build_simulation(scene.with_overrides(sim={"dynamics": dynamics}))
+            cost = phase_costs(sim, args.steps)
+            row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], sum(cost.values()))
+            label = "50-R, 20" if dynamics == "pinocchio" else "50-R, comp."
+            print(f"{label:>11} {sim.distances.n_pairs:11d} " + " ".join(f"{v:11.1f}" for v in row))
     print()
     scenario = load_scenario()
     for strategy, dynamics in (("force", "compiled"), ("force", "pinocchio"), ("none", "compiled"),

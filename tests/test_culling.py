@@ -16,6 +16,17 @@ import pytest
 
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
 from pinavoid.distance import Distances, reach_matrix
+from pinavoid.distance._kernels import (
+    KEY,
+    KPROX,
+    LOWER,
+    STILL_KEY,
+    STILL_WAKE,
+    THRESHOLD,
+    WAKE,
+    cull_commit,
+    cull_select,
+)
 from pinavoid.model import load_example_robot
 from pinavoid.state import RobotState
 
@@ -156,6 +167,89 @@ def test_far_rows_stay_skipped_while_an_obstacle_keeps_moving():
     assert distances._shift > 30.0  # the orbiter's travel
     assert 0 < np.mean(hot) < 0.5 * rows
     assert np.mean(visited[1:]) < np.mean(hot) + 0.1 * rows, (np.mean(visited[1:]), np.mean(hot))
+
+
+def culled_step(tables, d, q, bounded, reach, links, pairs, split):
+    """One call of the culling kernels as `Distances._coal_pairs` makes it, on the true distances ``d``: (the pairs
+    computed, the critical pairs, the two clearances)."""
+    table, rows, travel, shift, q_last, need, sticky = tables
+    q_last = np.zeros_like(q) if q_last is None else q_last  # (None until a configuration is given)
+    index = cull_select(q, q_last, reach, travel, links, pairs, table, rows, shift[0], sticky, bounded, need)
+    values = d[index].copy()
+    commit = (values, index, bounded, travel, pairs, table, rows, shift[0], need)
+    candidates, near, tables[6], clearance, self_clearance = cull_commit(*commit)
+    if candidates.size:  # the culled pairs that may be nearer than the computed ones, nearest bound first
+        best = [values[index < split].min(initial=np.inf), values[index >= split].min(initial=np.inf)]
+        lower, extra = table[LOWER], []
+        for i in sorted(candidates.tolist(), key=lambda i: (i >= split, lower[i])):
+            if lower[i] < best[int(i >= split)]:
+                best[int(i >= split)] = min(best[int(i >= split)], d[i])
+                extra.append(i)
+        index = np.concatenate((index, np.array(extra, dtype=np.int64)))
+        values = np.concatenate((values, d[extra]))
+        candidates, near, tables[6], clearance, self_clearance = cull_commit(values, index, *commit[2:])
+        assert candidates.size == 0
+    return index, near, clearance, self_clearance
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_culling_kernels_are_exact_under_random_motion(seed):
+    """The kernels alone on made-up distances that shrink as fast as the bounds allow (adversarially): links moving
+    at random speeds, obstacles that start and stop moving mid-run or never move, half-spaces that turn (bounds
+    forgotten), robot–robot pairs, resets and calls without a configuration. Every step: no culled pair within
+    K_prox, both clearances and the critical set exact."""
+    rng = np.random.default_rng(seed)
+    L, C, S = int(rng.integers(1, 5)), int(rng.integers(1, 6)), int(rng.integers(0, 3))
+    links, P, split = np.arange(L, dtype=np.int64), L * C + S, L * C
+    pairs = np.zeros((3, max(P, 2)), dtype=np.int64)
+    pairs[0, :split], pairs[1, :split] = np.repeat(np.arange(L), C), np.tile(np.arange(L, L + C), L)
+    pairs[:2, split:P] = rng.integers(0, L, (2, S))
+    pairs[2, 0], pairs[2, 1] = C, split
+    kprox = np.where(np.arange(P) < split, 0.3, 0.05)
+    reach = np.zeros((L + C, L))
+    reach[links, links] = 1.0  # link l moves by |Δq_l|
+
+    def fresh():
+        table = np.zeros((5, P))
+        table[KEY], table[THRESHOLD], table[KPROX] = -np.inf, kprox + 1e-4, kprox
+        return [table, np.full((4, L), -np.inf), np.zeros(L + C), [0.0], None, np.ones(P, dtype=np.bool_),
+                np.zeros(0, dtype=np.int64)]  # fmt: skip
+
+    tables, q = fresh(), np.zeros(L)
+    base, offset, centre = rng.uniform(0.0, 3.0, P), np.zeros(P), rng.normal(size=(P, 2)) * 0.1
+    start = rng.integers(0, 300, C)
+    stop, never, halfspace = start + rng.integers(0, 300, C), rng.random(C) < 0.3, rng.random(C) < 0.3
+    for t in range(300):
+        if rng.random() < 0.01:
+            tables = fresh()  # Distances.reset
+        table, rows, travel, shift = tables[:4]
+        q = q + rng.normal(size=L) * rng.choice([0.0, 1e-3, 1e-2, 0.1], size=L)
+        for c in range(C):
+            if never[c] or not start[c] <= t < stop[c]:
+                continue
+            column = np.flatnonzero(pairs[1, :split] == L + c)
+            if halfspace[c] and rng.random() < 0.2:  # turned: its bounds forgotten, as Distances._place does
+                table[KEY, column], rows[WAKE] = -np.inf, -np.inf
+                offset[column] = rng.uniform(-1.0, 1.0, column.size)
+                continue
+            step = float(rng.choice([1e-4, 1e-3, 0.05, 0.5]) * rng.random())
+            if step > 0.0 and travel[L + c] == 0.0:
+                rows[STILL_WAKE], rows[STILL_KEY] = -np.inf, -np.inf
+            travel[L + c] += step
+            shift[0] += step
+            offset[column] += step * rng.choice([-1.0, -1.0, -0.5, 1.0], column.size)  # mostly approaching
+        d = base + offset - np.abs(q[pairs[0, :P]] - centre[:, 0])
+        d[split:] -= np.abs(q[pairs[1, split:P]] - centre[split:, 1])
+        bounded = rng.random() > 0.05
+        if bounded and tables[4] is None:
+            tables[4] = q.copy()
+        index, near, clearance, self_clearance = culled_step(tables, d, q if bounded else np.zeros(L), bounded,
+                                                             reach, links, pairs, split)  # fmt: skip
+        culled = np.ones(P, dtype=bool)
+        culled[index] = False
+        assert not np.any(culled & (d < kprox)), (t, np.flatnonzero(culled & (d < kprox)))
+        assert clearance == d[:split].min(initial=np.inf) and self_clearance == d[split:].min(initial=np.inf)
+        assert near.tolist() == np.flatnonzero(d < kprox).tolist()
 
 
 def test_culling_is_exact_with_contact_in_the_plant():

@@ -46,17 +46,17 @@ def tree_model() -> pin.Model:
     return model
 
 
-def models():
-    from pinavoid import load_scenario
-
-    planar = build_simulation(load_scenario("paper-fig2"), "force").state.robot.model
-    yield "planar10", planar
+@pytest.fixture(scope="module")
+def models() -> dict:
+    """Every shipped robot's model (the Panda with its prismatic fingers) and the hand-built tree."""
+    out = {"planar10": build_simulation(load_scenario("paper-fig2"), "force").state.robot.model}
     for name in ARMS:
-        yield name, load_example_robot(name, locked_joints=[] if name == "panda" else None).model
-    yield "tree", tree_model()
+        out[name] = load_example_robot(name, locked_joints=[] if name == "panda" else None).model
+    out["tree"] = tree_model()
+    return out
 
 
-MODELS = dict(models())
+NAMES = ("planar10", *ARMS, "tree")
 
 
 def random_point(model, rng):
@@ -69,9 +69,9 @@ def full(M):
     return np.triu(M) + np.triu(M, 1).T
 
 
-@pytest.mark.parametrize("name", sorted(MODELS))
-def test_compiled_dynamics_match_pinocchio(name, rng):
-    model = MODELS[name].copy()
+@pytest.mark.parametrize("name", NAMES)
+def test_compiled_dynamics_match_pinocchio(models, name, rng):
+    model = models[name].copy()
     model.armature[:] = rng.uniform(0.0, 0.3, model.nv)  # the rotor inertias enter ABA and CRBA
     chain = compile_chain(model)
     assert chain is not None
@@ -96,9 +96,9 @@ def test_compiled_dynamics_match_pinocchio(name, rng):
 
 
 @pytest.mark.parametrize("name", ["planar10", "panda", "tree"])
-def test_coriolis_identities_by_finite_differences(name, rng):
+def test_coriolis_identities_by_finite_differences(models, name, rng):
     """C q̇ = h (with g = nle at rest) and Ḣ = C + Cᵀ, Ḣ by central differences of H along q̇."""
-    model = MODELS[name]
+    model = models[name]
     chain = compile_chain(model)
     n = model.nv
     for _ in range(5):
@@ -114,7 +114,7 @@ def test_coriolis_identities_by_finite_differences(name, rng):
 
 @pytest.mark.parametrize("integrator", ["rk4", "semi-implicit-euler"])
 @pytest.mark.parametrize("name", ["planar10", "panda", "tree"])
-def test_compiled_integration_step_matches_the_pinocchio_plant(name, integrator, rng):
+def test_compiled_integration_step_matches_the_pinocchio_plant(models, name, integrator, rng):
     """Plant.step with the compiled dynamics against the same Plant on pin.aba: one step to 1e-12, and 200 steps
     (friction, 3 substeps, saturated torques) to 1e-11."""
 
@@ -122,7 +122,7 @@ def test_compiled_integration_step_matches_the_pinocchio_plant(name, integrator,
         def __init__(self, model):
             self.model, self.nv = model, model.nv
 
-    robot = Model(MODELS[name])
+    robot = Model(models[name])
     friction = rng.uniform(0.0, 1.0, robot.nv)
     fast = Plant(robot, friction, integrator, 3, effort_limit=np.full(robot.nv, 30.0), dynamics="compiled")
     reference = Plant(robot, friction, integrator, 3, effort_limit=np.full(robot.nv, 30.0))
@@ -140,15 +140,24 @@ def test_compiled_integration_step_matches_the_pinocchio_plant(name, integrator,
     np.testing.assert_allclose(va, vb, rtol=0, atol=1e-11 * (1.0 + np.abs(vb).max()))
 
 
-def test_models_without_a_compiled_counterpart_run_on_pinocchio():
-    for joint in (pin.JointModelFreeFlyer(), pin.JointModelSpherical(), pin.JointModelRUBZ()):
+def test_models_without_a_compiled_counterpart_run_on_pinocchio(models):
+    """Joints with nq ≠ nv, 1-DoF joints of other kinds (helical), a 2-DoF one (universal) and a gravity with an
+    angular part have no compiled dynamics; an unknown sim.dynamics is a ConfigError."""
+    joints = (pin.JointModelFreeFlyer(), pin.JointModelSpherical(), pin.JointModelRUBZ(), pin.JointModelHX(0.1),
+              pin.JointModelUniversal(np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])))  # fmt: skip
+    for joint in joints:
         model = pin.Model()
         index = model.addJoint(0, joint, pin.SE3.Identity(), "j")
         model.appendBodyToJoint(index, pin.Inertia.Random(), pin.SE3.Identity())
         assert compile_chain(model) is None, joint.shortname()
+    spinning = models["tree"].copy()
+    spinning.gravity = pin.Motion(np.array([0.0, 0.0, -9.81]), np.array([0.0, 0.0, 1.0]))
+    assert compile_chain(spinning) is None and compile_chain(models["tree"]) is not None
     with pytest.raises(ConfigError, match=r"sim.dynamics.*pinocchio, compiled"):
-        dynamics_for(MODELS["tree"], "fast")
-    assert dynamics_for(MODELS["tree"], "pinocchio") is None
+        dynamics_for(models["tree"], "fast")
+    assert dynamics_for(models["tree"], "pinocchio") is None
+    with pytest.raises(ConfigError, match=r"sim\.integrator"):
+        compile_chain(models["tree"]).integrate(np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(7), 1e-3, 1, "rk45")
 
 
 def test_state_on_either_dynamics_gives_the_same_terms(robot, rng):

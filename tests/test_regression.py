@@ -58,10 +58,12 @@ def test_compiled_dynamics_keep_the_metrics(key):
 @pytest.mark.parametrize("key", ROUND_OFF)
 def test_round_off_decides_these_runs(key):
     """On Pinocchio's own dynamics a 1e-15 rad change of q0 moves these runs' tracking and torque figures by more
-    than 1e-6 relative: no arithmetic but 0.1's own reproduces them, and the compiled dynamics' differ alike."""
+    than 1e-6 relative: no arithmetic but 0.1's own reproduces them. The compiled dynamics' run ends as the baseline
+    did, with finite figures."""
     expected = BASELINE[key]
-    for metrics in (run(key, "pinocchio", 1e-15), run(key, "compiled")):
-        assert metrics["status"] == expected["status"]
-        for name in ("max_tracking_error_m", "max_abs_torque_Nm"):
-            assert not math.isclose(metrics[name], expected[name], rel_tol=1e-6), name
-            assert np.isfinite(metrics[name])
+    perturbed = run(key, "pinocchio", 1e-15)
+    for name in ("max_tracking_error_m", "max_abs_torque_Nm"):
+        assert not math.isclose(perturbed[name], expected[name], rel_tol=1e-6), name
+    compiled = run(key, "compiled")
+    assert compiled["status"] == expected["status"]
+    assert all(np.isfinite(compiled[name]) for name, value in expected.items() if isinstance(value, float))

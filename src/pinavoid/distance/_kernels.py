@@ -57,6 +57,13 @@ WAKE, ROW_KEY, STILL_WAKE, STILL_KEY = 0, 1, 2, 3
 
 
 @njit(cache=True)
+def _row_term(value: float, other: float, shift: float) -> float:
+    """A row's entry for a pair whose obstacle has travelled ``other`` [m] (see :func:`cull_select`): ``value`` (KEY,
+    or KEY − THRESHOLD) for an obstacle that never moved (the STILL rows), else value − other + ``shift``."""
+    return value if other == 0.0 else value - other + shift
+
+
+@njit(cache=True)
 def cull_select(
     q: np.ndarray,
     q_last: np.ndarray,
@@ -119,10 +126,11 @@ def cull_select(
                 bound = key[i] - moved - other
                 lower[i] = bound
                 need[i] = bound < threshold[i]
+                term = _row_term(key[i] - threshold[i], other, shift)
                 if other == 0.0:  # an obstacle that never moved
-                    still = min(still, key[i] - threshold[i])
+                    still = min(still, term)
                 else:
-                    wake = min(wake, key[i] - threshold[i] - other + shift)
+                    wake = min(wake, term)
             wakes[r], stills[r] = wake, still
         for i in range(wakes.shape[0] * columns, count):
             bound = key[i] - travel[first[i]] - travel[second[i]]
@@ -197,10 +205,11 @@ def cull_commit(
                 smallest, smallest_still = np.inf, np.inf
                 for i in range(lo, lo + columns):
                     other = travel[second[i]]
+                    term = _row_term(key[i], other, shift)
                     if other == 0.0:
-                        smallest_still = min(smallest_still, key[i])
+                        smallest_still = min(smallest_still, term)
                     else:
-                        smallest = min(smallest, key[i] - other + shift)
+                        smallest = min(smallest, term)
                     bound = key[i] - moved - other
                     if not need[i] and bound < best[0]:
                         if sweep:
@@ -226,12 +235,9 @@ def cull_commit(
             key[i] = values[k] + travel[first[i]] + travel[second[i]]
             if i < split:
                 r, other = i // columns, travel[second[i]]
-                if other == 0.0:
-                    still_keys[r] = min(still_keys[r], key[i])
-                    stills[r] = min(stills[r], key[i] - threshold[i])
-                else:
-                    row_keys[r] = min(row_keys[r], key[i] - other + shift)
-                    wakes[r] = min(wakes[r], key[i] - threshold[i] - other + shift)
+                keys, wake_row = (still_keys, stills) if other == 0.0 else (row_keys, wakes)
+                keys[r] = min(keys[r], _row_term(key[i], other, shift))
+                wake_row[r] = min(wake_row[r], _row_term(key[i] - threshold[i], other, shift))
     near = np.empty(critical, dtype=np.int64)
     critical = 0
     for k in range(index.shape[0]):

@@ -109,7 +109,7 @@ class Circle(Motion):
     def displacement(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
         r = pin.exp3(self.omega * tau) @ self.radius_vector
         (w0, w1, w2), (r0, r1, r2) = self.omega.tolist(), r.tolist()
-        # ω × r by hand: np.cross costs ~40 µs a call, the same products in floats ~1 µs (and the same bits)
+        # ω × r by hand: np.cross costs ~20 µs a call, the same products in floats ~1 µs (and the same bits)
         return r - self.radius_vector, np.array([w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0])
 
 

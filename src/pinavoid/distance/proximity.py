@@ -352,17 +352,17 @@ class Distances:
             return
         step = math.dist(p, last[0])
         if last[1] != R:
-            radius = self._radius[oi]
-            if not math.isfinite(radius):  # a half-space that turned: no bound
-                self._table[KEY, self._column_of(oi)] = -np.inf
-                self._rows[WAKE] = -np.inf
-                return
-            step += math.dist(R, last[1]) * radius  # ‖ΔR‖_F ρ
+            step += math.dist(R, last[1]) * self._radius[oi]  # ‖ΔR‖_F ρ
+        if not math.isfinite(step):  # a half-space that turned, or a non-finite pose: no bound
+            self._table[KEY, self._column_of(oi)] = -np.inf
+            self._rows[WAKE] = -np.inf
+            return
         if step > 0.0 and self._travel[oi] == 0.0:  # its first motion: its terms leave the rows' STILL entries
             self._rows[STILL_WAKE] = -np.inf
             self._rows[STILL_KEY] = -np.inf
         self._travel[oi] += step
-        self._shift += step
+        # rounded up: the sum grows by at least what each obstacle's own travel did, even where its spacing is coarse
+        self._shift = math.nextafter(self._shift + step, math.inf)
 
     def _column_of(self, oi: int) -> np.ndarray:
         """The robot–obstacle coal pairs of obstacle geometry ``oi``."""

@@ -5,15 +5,17 @@ much in dispatch (~1 µs) as in arithmetic, and a step makes a dozen of them (4 
 Coriolis matrix). :class:`ChainDynamics` runs the same algorithms (world-frame ABA, composite-body H and C, RNEA,
 Cholesky M⁻¹) in one compiled call per use: the plant's whole integration step (:meth:`ChainDynamics.integrate`) and
 the state's dynamic terms (:meth:`ChainDynamics.state_terms`). Pinocchio stays the model (URDF parsing, kinematics of
-frames, collision placements) and the oracle: the tests compare every quantity with Pinocchio's to 1e-12 on every
-shipped robot, and whole trajectories with the Pinocchio path.
+frames, collision placements) and the oracle: the tests compare every quantity with Pinocchio's to 1e-12 of its
+largest entry on every shipped robot and a branched tree, and whole trajectories with the Pinocchio path.
 
 It is opt-in (``sim.dynamics = "compiled"``; default ``"pinocchio"``): its arithmetic is not Pinocchio's bit for bit,
 and a run that round-off decides (a task driven through its singularity, distances to convex meshes, whose GJK
 tolerance turns a 1e-16 change into a 1e-8 one) then ends elsewhere; its kernels take ~5 s to compile on a new machine.
 
-A model with any other joint (free-flyer, spherical, continuous — nq ≠ nv —, mimic) has no :class:`ChainDynamics`
-(:func:`compile_chain` returns None) and runs on Pinocchio's calls.
+A model with any other joint (free-flyer, spherical, continuous — nq ≠ nv —, mimic, helical, universal …) or a gravity
+with an angular part has no :class:`ChainDynamics` (:func:`compile_chain` returns None) and runs on Pinocchio's calls.
+Its joints need not be depth first (parents before children suffices; Pinocchio's CRBA needs every subtree
+contiguous, as a URDF gives it).
 """
 
 from __future__ import annotations
@@ -64,6 +66,8 @@ class ChainDynamics:
                   substeps: int, integrator: str = "rk4") -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """The state after ``substeps`` steps of length ``h`` [s] of q̈ = ABA(q, q̇, τ − B_v q̇) with ``tau`` held:
         classical Runge–Kutta (``rk4``) or ``semi-implicit-euler``. Fresh arrays."""
+        if integrator not in ("rk4", "semi-implicit-euler"):
+            raise ConfigError("sim.integrator", f"unknown integrator {integrator!r}; allowed: rk4, semi-implicit-euler")
         out = np.empty((2, self.nv))
         step = _kernels.rk4 if integrator == "rk4" else _kernels.semi_implicit_euler
         step(self.P, self.T, q, dq, tau, friction, h, substeps, out)
@@ -93,8 +97,8 @@ def dynamics_for(model: pin.Model, dynamics: str = "pinocchio") -> ChainDynamics
 
 def compile_chain(model: pin.Model) -> ChainDynamics | None:
     """The :class:`ChainDynamics` of ``model``, or None when a joint has no compiled counterpart (see the module)."""
-    if model.nq != model.nv or model.njoints < 2:
-        return None
+    if model.nq != model.nv or model.njoints < 2 or np.any(model.gravity.angular != 0.0):
+        return None  # (a gravity with an angular part: the kernels take its linear one only)
     N = model.njoints
     parents = np.zeros((N, 2), dtype=np.int64)
     table = np.zeros((N, 29))

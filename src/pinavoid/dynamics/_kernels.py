@@ -287,8 +287,8 @@ def semi_implicit_euler(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndar
 @njit(cache=True, error_model="numpy")
 def state_terms(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, out: np.ndarray) -> float:
     """H (rows 0:n of ``out``), H⁻¹ (n:2n), the Coriolis matrix C (2n:3n, C q̇ = h and Ḣ = C + Cᵀ, Pinocchio's)
-    and h + g (row 3n) at (q, q̇); returns the kinetic energy ½ q̇ᵀ H q̇ (0 when H is not positive definite, its
-    inverse then undefined: NaN).
+    and h + g (row 3n) at (q, q̇); returns the kinetic energy ½ q̇ᵀ H q̇. When H is not positive definite its
+    inverse is NaN.
 
     Composite-body form: with Y_c, B_c summed over the subtree of joint d, entries (j, d) and (d, j) for j an
     ancestor of d are S_jᵀ Y_c S_d (H), S_jᵀ (Y_c Ṡ_d + B_c S_d) and S_dᵀ (Y_c Ṡ_j + B_c S_j) (C), with
@@ -323,16 +323,11 @@ def state_terms(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, out
         _cross_force(v[i], h, F[i])
         for a in range(6):
             F[i, a] += t[a]
-        # Z = (v×*) Y, column by column
+        # Z = (v×*) Y, column by column (t as the column's buffer; h = Y v is kept for M(h) below)
         for b in range(6):
-            _cross_force(v[i], Y[:, b], h)
+            _cross_force(v[i], Y[:, b], t)
             for a in range(6):
-                Z[a, b] = h[a]
-        for a in range(6):
-            r = 0.0
-            for b in range(6):
-                r += Y[a, b] * v[i, b]
-            h[a] = r
+                Z[a, b] = t[a]
         B = Bc[i]
         for a in range(6):
             for b in range(6):
@@ -459,3 +454,4 @@ def warm() -> None:
     rk4(P, T, z, z, z, z, 0.1, 1, out)
     semi_implicit_euler(P, T, z, z, z, z, 0.1, 1, out)
     state_terms(P, T, z, z, out)
+    aba(P, T, z, z, z, z.copy())
