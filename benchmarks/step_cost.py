@@ -4,8 +4,8 @@ Runs the default scene with N = 1, 5, 20, 100 sphere obstacles (the paper's thre
 from the arm's sweep, then the first N), a 50-R chain (the paper's arm, 0.2 m links) among 20 spheres in its
 workspace, and the realtime factor of full `Simulation.run` calls for the force and none strategies on
 `paper-fig2`, all in one process so the figures compare side by side; the 5-sphere scene, the 50-R chain and
-`paper-fig2` also on the compiled dynamics (``sim.dynamics = "compiled"``) beside Pinocchio's (the default). Targets (issue 9): ≤ 40 µs a step with 5
-spheres, ≤ 300 µs for the 50-R chain, `paper-fig2` ≥ 30× real time.
+`paper-fig2` also on the compiled dynamics (``sim.dynamics = "compiled"``) beside Pinocchio's (the default).
+Targets (issue 9): ≤ 40 µs a step with 5 spheres, ≤ 300 µs for the 50-R chain, `paper-fig2` ≥ 30× real time.
 
     python benchmarks/step_cost.py [--steps 3000]
 """
