@@ -480,12 +480,17 @@ class Distances:
 
     def _point_velocities(self, states: dict[int, ObstacleState], near: list[int], p_other: np.ndarray) -> np.ndarray:
         """The velocity v + ω × (p − c) of each critical point on an obstacle that moves (its state's twist is not
-        zero) [m/s], shape (k, 3); zero elsewhere. One vectorised product per moving obstacle."""
+        zero) [m/s], shape (k, 3); zero elsewhere. One compiled call per moving obstacle with critical points."""
         velocities = np.zeros((len(near), 3))
         obstacle_of = self._obstacle_of
-        for j, state in states.items():
-            rows = [k for k, i in enumerate(near) if obstacle_of[i] == j]
-            if rows and (state.velocity.any() or state.angular_velocity.any()):
+        groups: dict[int, list[int]] = {}  # the critical points of each obstacle with a state, in one pass
+        for k, i in enumerate(near):
+            j = obstacle_of[i]
+            if j in states:
+                groups.setdefault(j, []).append(k)
+        for j, rows in groups.items():
+            state = states[j]
+            if state.velocity.any() or state.angular_velocity.any():
                 rigid_point_velocities(state.velocity, state.angular_velocity, state.position, p_other,
                                        np.array(rows, dtype=np.int64), velocities)  # fmt: skip
         return velocities
