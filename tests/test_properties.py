@@ -106,7 +106,7 @@ def control_values(rows: int, joints: int, keys: list[str] | None = None) -> st.
 @st.composite
 def sim_and_sensor(draw: st.DrawFn, dt: float) -> tuple[dict[str, Any], dict[str, Any]]:
     sim: dict[str, Any] = {"duration": draw(st.floats(dt, max(dt, MAX_DURATION)))}
-    for key in ("integrator", "contact"):
+    for key in ("integrator", "contact", "dynamics"):
         sim[key] = draw(st.sampled_from(SIM.fields[key].choices))
     sim["substeps"] = draw(st.integers(int(SIM.fields["substeps"].minimum), 3))
     if sim["contact"] != "none":
