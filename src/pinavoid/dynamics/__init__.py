@@ -10,7 +10,8 @@ largest entry on every shipped robot and a branched tree, and whole trajectories
 
 It is opt-in (``sim.dynamics = "compiled"``; default ``"pinocchio"``): its arithmetic is not Pinocchio's bit for bit,
 and a run that round-off decides (a task driven through its singularity, distances to convex meshes, whose GJK
-tolerance turns a 1e-16 change into a 1e-8 one) then ends elsewhere; its kernels take ~5 s to compile on a new machine.
+tolerance turns a 1e-16 change into a 1e-8 one) then ends elsewhere; its kernels take ~5–6 s to compile on a new
+machine.
 
 A model with any other joint (free-flyer, spherical, continuous — nq ≠ nv —, mimic, helical, universal …) or a gravity
 with an angular part has no :class:`ChainDynamics` (:func:`compile_chain` returns None) and runs on Pinocchio's calls.

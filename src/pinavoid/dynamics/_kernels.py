@@ -145,6 +145,32 @@ def _cross_force(v: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True, error_model="numpy")
+def _motion(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, oR: np.ndarray, op: np.ndarray,
+            S: np.ndarray, v: np.ndarray, Sd: np.ndarray, Y: np.ndarray) -> None:  # fmt: skip
+    """Every body's world placement (oR, op), motion subspace S, velocity v, Ṡ = v × S (Sd) and world inertia Y."""
+    _kinematics(P, T, q, oR, op, S)
+    for a in range(6):
+        v[0, a] = 0.0
+    for i in range(1, P.shape[0]):
+        par, x = P[i, 0], dq[i - 1]
+        for a in range(6):
+            v[i, a] = v[par, a] + S[i, a] * x
+        _cross_motion(v[i], S[i], Sd[i])
+        _world_inertia(T, i, oR, op, Y[i])
+
+
+@njit(cache=True, error_model="numpy")
+def _add_minus_cross(B: np.ndarray, r: int, c: int, x0: float, x1: float, x2: float) -> None:
+    """B[r:r+3, c:c+3] −= [x]× (the cross-product matrix of x)."""
+    B[r, c + 1] += x2
+    B[r, c + 2] -= x1
+    B[r + 1, c] -= x2
+    B[r + 1, c + 2] += x0
+    B[r + 2, c] += x1
+    B[r + 2, c + 1] -= x0
+
+
+@njit(cache=True, error_model="numpy")
 def aba(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, ddq: np.ndarray) -> None:
     """Joint accelerations q̈ = H⁻¹(τ − h − g) into ``ddq`` (the articulated-body algorithm, as ``pin.aba``)."""
     _aba(
@@ -159,17 +185,11 @@ def _aba(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.nd
     N = P.shape[0]
     S, v, c, pA, U, acc = work[0], work[1], work[2], work[3], work[4], work[5]
     op, Du, h = work[6], work[7], work[8, 0]  # op in columns 0:3 of its rows, D and u in columns 0, 1 of theirs
-    _kinematics(P, T, q, oR, op, S)
-    for a in range(6):
-        v[0, a] = 0.0
+    _motion(P, T, q, dq, oR, op, S, v, c, IA)  # c = Ṡ for now
     for i in range(1, N):
-        par, x = P[i, 0], dq[i - 1]
+        x = dq[i - 1]
         for a in range(6):
-            v[i, a] = v[par, a] + S[i, a] * x
-        _cross_motion(v[i], S[i], c[i])
-        for a in range(6):
-            c[i, a] *= x
-        _world_inertia(T, i, oR, op, IA[i])
+            c[i, a] *= x  # c = Ṡ q̇_i, the velocity-product acceleration
         for a in range(6):
             r = 0.0
             for b in range(6):
@@ -233,29 +253,19 @@ def rk4(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.nda
     for _ in range(substeps):
         for k in range(n):
             ts[k] = tau[k] - friction[k] * vc[k]
+            accq[k], accv[k] = 0.0, 0.0
         _aba(P, T, qc, vc, ts, a, IA, oR, work)
-        for k in range(n):  # stage 2 at q + h/2 q̇, q̇ + h/2 a₁
-            accq[k], accv[k] = vc[k], a[k]
-            qs[k] = qc[k] + half * vc[k]
-            vs[k] = vc[k] + half * a[k]
-            ts[k] = tau[k] - friction[k] * vs[k]
-        _aba(P, T, qs, vs, ts, a, IA, oR, work)
-        for k in range(n):  # stage 3 at q + h/2 v₂, q̇ + h/2 a₂
-            v = vs[k]
-            accq[k] += 2.0 * v
-            accv[k] += 2.0 * a[k]
-            qs[k] = qc[k] + half * v
-            vs[k] = vc[k] + half * a[k]
-            ts[k] = tau[k] - friction[k] * vs[k]
-        _aba(P, T, qs, vs, ts, a, IA, oR, work)
-        for k in range(n):  # stage 4 at q + h v₃, q̇ + h a₃
-            v = vs[k]
-            accq[k] += 2.0 * v
-            accv[k] += 2.0 * a[k]
-            qs[k] = qc[k] + h * v
-            vs[k] = vc[k] + h * a[k]
-            ts[k] = tau[k] - friction[k] * vs[k]
-        _aba(P, T, qs, vs, ts, a, IA, oR, work)
+        for stage in range(3):  # stages 2, 3, 4 at q + c v_prev, q̇ + c a_prev; weights 1, 2, 2 (then 1)
+            c = h if stage == 2 else half
+            weight = 1.0 if stage == 0 else 2.0
+            for k in range(n):
+                v = vc[k] if stage == 0 else vs[k]
+                accq[k] += weight * v
+                accv[k] += weight * a[k]
+                qs[k] = qc[k] + c * v
+                vs[k] = vc[k] + c * a[k]
+                ts[k] = tau[k] - friction[k] * vs[k]
+            _aba(P, T, qs, vs, ts, a, IA, oR, work)
         for k in range(n):
             qc[k] = qc[k] + s6 * (accq[k] + vs[k])
             vc[k] = vc[k] + s6 * (accv[k] + a[k])
@@ -297,9 +307,9 @@ def state_terms(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, out
     N = P.shape[0]
     n = N - 1
     oR, op, S = np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6))
-    _kinematics(P, T, q, oR, op, S)
-    v, acc, F, Sd = np.zeros((N, 6)), np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
+    v, acc, F, Sd = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
     Yc, Bc = np.empty((N, 6, 6)), np.empty((N, 6, 6))
+    _motion(P, T, q, dq, oR, op, S, v, Sd, Yc)  # Yc: each body's own inertia until the composites below
     Z = np.empty((6, 6))
     h, t = np.empty(6), np.empty(6)
     for a in range(3):
@@ -308,12 +318,8 @@ def state_terms(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, out
     for i in range(1, N):
         par, x = P[i, 0], dq[i - 1]
         for a in range(6):
-            v[i, a] = v[par, a] + S[i, a] * x
-        _cross_motion(v[i], S[i], Sd[i])
-        for a in range(6):
             acc[i, a] = acc[par, a] + Sd[i, a] * x
         Y = Yc[i]
-        _world_inertia(T, i, oR, op, Y)
         for a in range(6):
             r, s = 0.0, 0.0
             for b in range(6):
@@ -333,25 +339,9 @@ def state_terms(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, out
             for b in range(6):
                 B[a, b] = 0.5 * (Z[a, b] + Z[b, a])
         # + ½ M(h), M(h) m = m ×* h: [[0, −[f]×], [−[f]×, −[n]×]] with h = (f, n)
-        f0, f1, f2, n0, n1, n2 = 0.5 * h[0], 0.5 * h[1], 0.5 * h[2], 0.5 * h[3], 0.5 * h[4], 0.5 * h[5]
-        B[0, 4] += f2
-        B[0, 5] -= f1
-        B[1, 3] -= f2
-        B[1, 5] += f0
-        B[2, 3] += f1
-        B[2, 4] -= f0
-        B[3, 1] += f2
-        B[3, 2] -= f1
-        B[4, 0] -= f2
-        B[4, 2] += f0
-        B[5, 0] += f1
-        B[5, 1] -= f0
-        B[3, 4] += n2
-        B[3, 5] -= n1
-        B[4, 3] -= n2
-        B[4, 5] += n0
-        B[5, 3] += n1
-        B[5, 4] -= n0
+        _add_minus_cross(B, 0, 3, 0.5 * h[0], 0.5 * h[1], 0.5 * h[2])
+        _add_minus_cross(B, 3, 0, 0.5 * h[0], 0.5 * h[1], 0.5 * h[2])
+        _add_minus_cross(B, 3, 3, 0.5 * h[3], 0.5 * h[4], 0.5 * h[5])
     for i in range(N - 1, 0, -1):  # composites: the subtree's sums
         par = P[i, 0]
         if par > 0:
@@ -442,8 +432,9 @@ def _spd_inverse(A: np.ndarray, inv: np.ndarray) -> bool:
 
 
 def warm() -> None:
-    """Load (or compile: ~5 s on a new machine) every kernel of the module. Not in :func:`pinavoid._jit.warm_up`'s
-    registry: only a run on the compiled dynamics pays it (:class:`~pinavoid.dynamics.ChainDynamics` calls it)."""
+    """Load (or compile: ~5–6 s on a new machine) the kernels the plant and the state use (:func:`aba` alone, for
+    ``ChainDynamics.acceleration``, compiles on its first call). Not in :func:`pinavoid._jit.warm_up`'s registry: only
+    a run on the compiled dynamics pays it (:class:`~pinavoid.dynamics.ChainDynamics` calls it)."""
     P = np.array([[0, 0], [0, REVOLUTE], [1, PRISMATIC]], dtype=np.int64)
     T = np.zeros((3, 29))
     T[1:, AXIS + 2] = 1.0
@@ -454,4 +445,3 @@ def warm() -> None:
     rk4(P, T, z, z, z, z, 0.1, 1, out)
     semi_implicit_euler(P, T, z, z, z, z, 0.1, 1, out)
     state_terms(P, T, z, z, out)
-    aba(P, T, z, z, z, z.copy())
