@@ -443,7 +443,7 @@ SCHEMA = Table(
                     default="pinocchio",
                     choices=DYNAMICS,
                     doc="the dynamics of the plant and the controller: pinocchio (Pinocchio's calls, the reference) "
-                    "| compiled (pinavoid's kernels, Pinocchio's to 1e-12, ~25 us a step less on the 10-R arm; "
+                    "| compiled (pinavoid's kernels, Pinocchio's to 1e-12, a run ~20 % faster on the 10-R arm; "
                     "robots of revolute and prismatic joints)",
                 ),
                 "engine": Field(
