@@ -225,8 +225,6 @@ def sweep(
 
             import dask
 
-            # a worker gets its next point when it finishes one, none queued behind it: a worker that dies then
-            # costs (and counts against allowed-failures) only the point it was running
             with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
                 cluster = LocalCluster(
                     n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
@@ -242,14 +240,38 @@ def sweep(
         for stale in (out_dir / "points").glob("*.tmp"):  # a record being written when a sweep was killed
             stale.unlink(missing_ok=True)
         try:
-            futures = {}
-            for i, (strategy, values) in todo:
+            futures: dict[Any, tuple[str, str, dict[str, Any]]] = {}
+            waiting = iter(todo)
+
+            def submit_next() -> Any:
+                """The next point on the cluster (None when none is left)."""
+                item = next(waiting, None)
+                if item is None:
+                    return None
+                i, (strategy, values) = item
                 # run_point is looked up here, at call time, so a test can replace it (e.g. to kill its worker)
                 future = client.submit(_run_recorded, run_point, scenario.config, str(scenario.base_dir), strategy,
                                        values, key=f"pinavoid-{i}", pure=False)  # fmt: skip
                 futures[future] = (i, strategy, values)
-            for future in as_completed(futures):
-                i, strategy, values = futures[future]
+                return future
+
+            running = as_completed()
+
+            def top_up() -> None:
+                """As many points in flight as the cluster has threads now (at least one)."""
+                while len(futures) < max(1, sum(client.nthreads().values())):
+                    future = submit_next()
+                    if future is None:
+                        return
+                    running.add(future)
+
+            # the next point is submitted as one ends: none waits on a worker behind another, so a worker that dies
+            # costs (and counts against allowed-failures) only the point it was running (Dask's own queuing does
+            # not hold these tasks back: each is a task group of its own)
+            top_up()
+            for future in running:
+                i, strategy, values = futures.pop(future)
+                top_up()
                 if future.status == "error":  # raised outside the point: KilledWorker (its workers kept dying), ...
                     error = future.exception()
                     trace = "".join(traceback.format_tb(future.traceback()))
