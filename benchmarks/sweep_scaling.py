@@ -22,7 +22,6 @@ import os
 import tempfile
 import time
 
-import dask
 from distributed import Client, LocalCluster
 
 from pinavoid import load_scenario
@@ -30,9 +29,9 @@ from pinavoid.experiments.sweep import parse_param, run_point, sweep
 
 
 def start_cluster(workers: int) -> LocalCluster:
-    with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):  # as in sweep's own LocalCluster
-        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                            dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
+    """Single-threaded worker processes, as `pinavoid sweep`'s own LocalCluster."""
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
 
 
 def warm(cluster: LocalCluster, scenario) -> None:
