@@ -27,6 +27,7 @@ from pinavoid.distance._kernels import (
     cull_commit,
     cull_select,
 )
+from pinavoid.distance.proximity import nearer_candidates
 from pinavoid.model import load_example_robot
 from pinavoid.state import RobotState
 
@@ -170,23 +171,18 @@ def test_far_rows_stay_skipped_while_an_obstacle_keeps_moving():
 
 
 def culled_step(tables, d, q, bounded, reach, links, pairs, split):
-    """One call of the culling kernels as `Distances._coal_pairs` makes it, on the true distances ``d``: (the pairs
-    computed, the critical pairs, the two clearances)."""
+    """One call of the culling as `Distances._coal_pairs` makes it (its kernels and `nearer_candidates`), on the true
+    distances ``d``: (the pairs computed, the critical pairs, the two clearances)."""
     table, rows, travel, shift, q_last, need, sticky = tables
     q_last = np.zeros_like(q) if q_last is None else q_last  # (None until a configuration is given)
     index = cull_select(q, q_last, reach, travel, links, pairs, table, rows, shift[0], sticky, bounded, need)
     values = d[index].copy()
     commit = (values, index, bounded, travel, pairs, table, rows, shift[0], need)
     candidates, near, tables[6], clearance, self_clearance = cull_commit(*commit)
-    if candidates.size:  # the culled pairs that may be nearer than the computed ones, nearest bound first
-        best = [values[index < split].min(initial=np.inf), values[index >= split].min(initial=np.inf)]
-        lower, extra = table[LOWER], []
-        for i in sorted(candidates.tolist(), key=lambda i: (i >= split, lower[i])):
-            if lower[i] < best[int(i >= split)]:
-                best[int(i >= split)] = min(best[int(i >= split)], d[i])
-                extra.append(i)
-        index = np.concatenate((index, np.array(extra, dtype=np.int64)))
-        values = np.concatenate((values, d[extra]))
+    if candidates.size:  # the culled pairs that may be nearer than the computed ones
+        extra, found = nearer_candidates(candidates, index, values, table[LOWER], split, lambda i: d[i])
+        index = np.concatenate((index, extra))
+        values = np.concatenate((values, found))
         candidates, near, tables[6], clearance, self_clearance = cull_commit(values, index, *commit[2:])
         assert candidates.size == 0
     return index, near, clearance, self_clearance

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import coal
@@ -391,17 +391,15 @@ class Distances:
         commit = (values, index, bounded, self._travel, self._pairs, table, self._rows, self._shift, need)
         candidates, near, self._sticky, clearance, self_clearance = cull_commit(*commit)
         if candidates.size:  # each kind's minimum exact: the culled pairs whose bound is below the smallest distance
-            extra_pairs, extra_values = [], []
-            best = [values[index < self._n_coal].min(initial=np.inf), values[index >= self._n_coal].min(initial=np.inf)]
-            lower = table[LOWER]  # the candidates' bounds, as cull_commit found them
-            for i in sorted(candidates.tolist(), key=lambda i: (i >= self._n_coal, lower[i])):  # nearest first
-                kind = int(i >= self._n_coal)
-                if lower[i] < best[kind]:
-                    value = pin.computeDistance(gm, gd, i).min_distance
-                    best[kind] = min(best[kind], value)
-                    extra_pairs.append(i)
-                    extra_values.append(value)
-            index = np.concatenate((index, np.array(extra_pairs, dtype=np.int64)))
+            extra_pairs, extra_values = nearer_candidates(
+                candidates,
+                index,
+                values,
+                table[LOWER],
+                self._n_coal,
+                lambda i: pin.computeDistance(gm, gd, i).min_distance,
+            )
+            index = np.concatenate((index, extra_pairs))
             values = np.concatenate((values, extra_values))
             candidates, near, self._sticky, clearance, self_clearance = cull_commit(values, index, *commit[2:])
         self.computed_pairs = index.size
@@ -569,6 +567,26 @@ def cluster_points(points: np.ndarray, size: int = 32, group: int = 16) -> tuple
     groups = [bound(int(starts[f]), int(ends[e - 1])) for f, e in zip(first, last, strict=True)]
     return (ordered, starts, ends, np.array([c for c, _ in spheres]), np.array([r for _, r in spheres]), first, last,
             np.array([c for c, _ in groups]), np.array([r for _, r in groups]))  # fmt: skip
+
+
+def nearer_candidates(candidates: np.ndarray, index: np.ndarray, values: np.ndarray, lower: np.ndarray, split: int,
+                      distance: Callable[[int], float]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The culled pairs to compute so that each kind's minimum is exact, and their distances [m].
+
+    ``candidates`` (from :func:`~pinavoid.distance._kernels.cull_commit`) may be nearer than the smallest distance of
+    their kind among the pairs ``index`` computed as ``values`` (robot–obstacle pairs below ``split``, robot–robot
+    from it); ``lower`` holds their lower bounds. Nearest bound first, each is computed (``distance(i)``) while its
+    bound is below its kind's minimum so far. Returns (their indices, their distances)."""
+    best = [values[index < split].min(initial=np.inf), values[index >= split].min(initial=np.inf)]
+    pairs, found = [], []
+    for i in sorted(candidates.tolist(), key=lambda i: (i >= split, lower[i])):
+        kind = int(i >= split)
+        if lower[i] < best[kind]:
+            value = distance(i)
+            best[kind] = min(best[kind], value)
+            pairs.append(i)
+            found.append(value)
+    return np.array(pairs, dtype=np.int64), np.array(found, dtype=float)
 
 
 def _is_prismatic(model: pin.Model, joint: int) -> bool:
