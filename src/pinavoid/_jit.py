@@ -29,8 +29,7 @@ def warms_up(function: Callable[[], None]) -> Callable[[], None]:
     return function
 
 
-#: kernel modules, by the warm-up's share of a cold start: the first is compiled in a second process while this one
-#: compiles the rest (:func:`warm_up`)
+#: the kernel modules whose warm-ups :func:`warm_up` runs (``pinavoid.<name>._kernels``)
 _MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
 #: the kernel modules a second process compiles on a cold cache (the rest: this one)
 _HELPER_MODULES = ("tasks",)
@@ -77,9 +76,9 @@ def warm_up() -> None:
                                       stderr=subprocess.DEVNULL, env=env)  # fmt: skip
         except OSError:
             helper = None
-    tasks = [f for f in _WARM_UPS if f.__module__.rsplit(".", 2)[-2] in _HELPER_MODULES]
+    helped = [f for f in _WARM_UPS if _module_of(f) in _HELPER_MODULES]
     for function in _WARM_UPS:
-        if function not in tasks:
+        if function not in helped:
             function()
     if helper is not None:
         try:
@@ -89,7 +88,7 @@ def warm_up() -> None:
             helper.wait()
             if not isinstance(sys.exc_info()[1], subprocess.TimeoutExpired):
                 raise
-    for function in tasks:  # loaded from the cache the other process wrote (or compiled here if it failed)
+    for function in helped:  # loaded from the cache the other process wrote (or compiled here if it failed)
         function()
 
 
@@ -98,8 +97,13 @@ def warm_modules(names: tuple[str, ...]) -> None:
     they call are compiled with them)."""
     _import_kernels(names)
     for function in _WARM_UPS:
-        if function.__module__.rsplit(".", 2)[-2] in names:
+        if _module_of(function) in names:
             function()
+
+
+def _module_of(warm: Callable[[], None]) -> str:
+    """The kernel module of a warm-up: ``tasks`` for ``pinavoid.tasks._kernels``."""
+    return warm.__module__.rsplit(".", 2)[-2]
 
 
 @njit(cache=True)

@@ -239,27 +239,16 @@ def sweep(
         try:
             futures: dict[Any, tuple[str, str, dict[str, Any]]] = {}
             waiting = iter(todo)
-
-            def submit_next() -> Any:
-                """The next point on the cluster (None when none is left)."""
-                item = next(waiting, None)
-                if item is None:
-                    return None
-                i, (strategy, values) = item
-                # run_point is looked up here, at call time, so a test can replace it (e.g. to kill its worker)
-                future = client.submit(_run_recorded, run_point, scenario.config, str(scenario.base_dir), strategy,
-                                       values, key=f"pinavoid-{i}", pure=False)  # fmt: skip
-                futures[future] = (i, strategy, values)
-                return future
-
             running = as_completed()
 
             def top_up() -> None:
                 """As many points in flight as the cluster has threads now (at least one)."""
-                while len(futures) < max(1, sum(client.nthreads().values())):
-                    future = submit_next()
-                    if future is None:
-                        return
+                slots = max(1, sum(client.nthreads().values()))
+                for i, (strategy, values) in itertools.islice(waiting, max(0, slots - len(futures))):
+                    # run_point is looked up here, at call time, so a test can replace it (e.g. to kill its worker)
+                    future = client.submit(_run_recorded, run_point, scenario.config, str(scenario.base_dir),
+                                           strategy, values, key=f"pinavoid-{i}", pure=False)  # fmt: skip
+                    futures[future] = (i, strategy, values)
                     running.add(future)
 
             # the next point is submitted as one ends: none waits on a worker behind another, so a worker that dies
