@@ -110,10 +110,8 @@ class Simulation:
     def row_bytes(self) -> int:
         """Bytes of one row of the log as stored (every array, 8 bytes a value, the critical points at the log's
         starting width): what a streamed run writes per logged step."""
-        task, nv = self.task, self.state.nv
-        sizes = {"(nv,)": nv, "(m,)": task.m, "(p,)": task.p, "(o,)": task.m - task.p, "(K,)": self._critical_columns,
-                 "(C,)": self.plant.normal_forces.size, "()": 1}  # fmt: skip
-        values = sum(sizes[shape] for shape, _unit in ARRAYS.values())
+        shapes, nv = self._row_shapes(), self.state.nv
+        values = sum(math.prod(shapes[shape]) for shape, _unit in ARRAYS.values())
         return 8 * (values + nv * (len(self.controller.null_terms) + len(self.controller.torque_terms)))
 
     def check_log(self, log_dir: str | Path | None = None) -> None:
@@ -149,11 +147,14 @@ class Simulation:
         """Columns of the critical-point log at the start (it widens when a step has more)."""
         return min(self.distances.n_pairs, 8)
 
+    def _row_shapes(self) -> dict[str, tuple[int, ...]]:
+        """The shape of one row of each kind of :data:`~pinavoid.sim.result.ARRAYS` array, by its label."""
+        task, K = self.task, self._critical_columns
+        nv, m, p, C = self.state.nv, task.m, task.p, self.plant.normal_forces.size
+        return {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(K,)": (K,), "(C,)": (C,), "()": ()}
+
     def _allocate(self, n: int) -> dict[str, np.ndarray]:
-        task = self.task
-        nv, m, p, K = self.state.nv, task.m, task.p, self._critical_columns
-        C = self.plant.normal_forces.size
-        shapes = {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(K,)": (K,), "(C,)": (C,), "()": ()}
+        shapes, nv, K, C = self._row_shapes(), self.state.nv, self._critical_columns, self.plant.normal_forces.size
         arrays = {name: np.full((n, *shapes[shape]), np.nan) for name, (shape, _unit) in ARRAYS.items()}
         arrays["critical_pairs"] = np.full((n, K), -1, dtype=np.int64)
         if not C:
