@@ -22,6 +22,8 @@ from ..errors import ConfigError, SimulationDiverged
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
 from .plant import Plant
+from ._loop import ENERGY, SINGULAR, STATE, TORQUE, WIDEN
+from .fused import fused_loop
 from .result import ARRAYS, Result, RunningMetrics, StreamedLog, empty_slot
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
@@ -93,6 +95,8 @@ class Simulation:
                                                                          d.Kprox_self)  # fmt: skip
         #: the steps completed before an interrupted :meth:`run` (``status = "interrupted"``), else None
         self.partial_result: Result | None = None
+        #: how the last :meth:`run` stepped: ``compiled`` (:mod:`pinavoid.sim.fused`) or ``per-step``
+        self._loop = "per-step"
         #: an external engine's loop drives the controller through its public step (None: pinavoid's own plant)
         self.runtime = AvoidanceController(controller, distances, state) if plant.external else None
 
@@ -237,9 +241,46 @@ class Simulation:
         if self.plant.world is not None:
             self.plant.world.reset()
         warm_up()  # numba's start-up is not part of the loop's wall time
+        # the compiled loop where the scene allows it (the live viewer needs every step: the per-step loop)
+        fused, self._loop = (fused_loop(self)[0], "compiled") if observe is None else (None, "")
+        if fused is None:
+            self._loop = "per-step"
         start = time.perf_counter()
         try:
-            for k in range(n):
+            while (
+                fused is not None and k < n
+            ):  # blocks of steps in one compiled call each; the loop below then has none
+                j = k - base
+                if j == B:
+                    with _deferred_signals():
+                        cast(_Chunks, chunks).flush(k)
+                    base, j = k, 0
+                    xd, xd_dot, xd_ddot, Rd = self._reference(arrays, k, min(B, n - k))
+                stop = min(n, base + B)
+                if progress is not None:
+                    stop = min(stop, (k // progress_every + 1) * progress_every)
+                status, row = fused.steps(q, dq, j, j + stop - k, xd, xd_dot, xd_ddot, arrays, scalars, terms)
+                k, t = base + row, (base + row) * dt
+                if status == WIDEN:  # more critical points than ever before: a wider log, and the step again
+                    _widen(arrays, "critical_pairs", arrays["critical_pairs"].shape[1] + 1)
+                    _widen(arrays, "critical_distances", arrays["critical_distances"].shape[1] + 1)
+                elif status == ENERGY:
+                    raise SimulationDiverged(
+                        f"simulation diverged at t = {t:.4f} s: kinetic energy {scalars[row, 9]:.3g} J exceeds "
+                        f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
+                        k,
+                    )
+                elif status == SINGULAR:
+                    raise SimulationDiverged(f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k)
+                elif status == TORQUE:
+                    raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
+                elif status == STATE:
+                    raise SimulationDiverged(
+                        f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1
+                    )
+                elif progress is not None and k % progress_every == 0:
+                    progress(k, n)
+            for k in range(k, n):
                 j = k - base
                 if j == B:  # the buffer is full: its steps go to the metrics and the log before step k
                     with _deferred_signals():
@@ -358,6 +399,7 @@ class Simulation:
             Kprox_self_m=self.distances.Kprox_self,
             terms=self.controller.term_names,
             log_every=self.log_every,
+            loop=self._loop,
         )
         return meta
 
