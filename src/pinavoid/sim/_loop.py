@@ -1,14 +1,13 @@
 """The compiled closed loop of :mod:`pinavoid.sim.fused`: whole control steps in one compiled call.
 
 One step is the simulator's (:meth:`pinavoid.sim.Simulation.run`), in the same order and through the same kernels:
-the state's dynamic terms (:func:`pinavoid.dynamics._kernels.state_terms`), the distances of every sphere/capsule pair
-(closed form, coal's to 1e-15: tests/test_fused.py), the critical points' Jacobians
-(:func:`pinavoid.distance._kernels.point_jacobians`), the task of Eq. 12 (:func:`pinavoid.tasks._kernels.task_acceleration`
-on the task frame's LOCAL_WORLD_ALIGNED Jacobian and its rate, Pinocchio's to 1e-12), the manipulability gradient of
-Eq. 17 (:func:`pinavoid.tasks._kernels.manipulability_terms`), the artificial forces of Eq. 9 and 16
-(:func:`pinavoid.strategies._kernels.force_torques`), Eq. 15 (:func:`pinavoid.control._kernels.priority_torques`) and
-the plant's integration step (:func:`pinavoid.dynamics._kernels.rk4` or ``semi_implicit_euler``); each step's row of
-the log is written where the simulator writes it.
+the state's dynamic terms (``dynamics._kernels.state_terms``); the distances of every sphere/capsule pair in closed
+form (coal's to 1e-15, tests/test_fused.py); the critical points' Jacobians (``distance._kernels.point_jacobians``);
+the task of Eq. 12 (``tasks._kernels.task_acceleration``) on the task frame's LOCAL_WORLD_ALIGNED Jacobian and its
+rate (:func:`frame_jacobians`, Pinocchio's to 1e-12); the manipulability gradient of Eq. 17
+(``tasks._kernels.manipulability_terms``); the artificial forces of Eq. 9 and 16
+(``strategies._kernels.force_torques``); Eq. 15 (``control._kernels.priority_torques``); the plant's step
+(``dynamics._kernels.rk4`` or ``semi_implicit_euler``). Each step's row of the log goes where the simulator puts it.
 
 Tables (built by :class:`pinavoid.sim.fused.FusedLoop`):
 
@@ -92,7 +91,8 @@ def frame_jacobians(P: np.ndarray, joint: int, frame: np.ndarray, op: np.ndarray
                     v: np.ndarray, Sd: np.ndarray, x: np.ndarray, J6: np.ndarray, dJ6: np.ndarray) -> None:  # fmt: skip
     """The world position ``x`` of a frame fixed to ``joint`` at ``frame`` (its translation in the joint frame), its
     LOCAL_WORLD_ALIGNED Jacobian J6 (6, n) and J̇6 (Pinocchio's ``getFrameJacobian`` and
-    ``getFrameJacobianTimeVariation``): columns S_v + S_ω × x and Ṡ_v + Ṡ_ω × x + S_ω × ẋ of the joints supporting it."""
+    ``getFrameJacobianTimeVariation``): columns S_v + S_ω × x and Ṡ_v + Ṡ_ω × x + S_ω × ẋ of the joints supporting
+    it."""
     for a in range(3):
         x[a] = op[joint, a] + oR[joint, a, 0] * frame[0] + oR[joint, a, 1] * frame[1] + oR[joint, a, 2] * frame[2]
     px, py, pz = x[0], x[1], x[2]
@@ -145,8 +145,8 @@ def run_steps(
     n, N = q.shape[0], P.shape[0]
     joint, m, p, has_manipulability = ints[0], ints[1], ints[2], ints[3]
     has_obstacle, has_self, n_obstacle_pairs, integrator, substeps = ints[4], ints[5], ints[6], ints[7], ints[8]
-    Km, singular_m, singular, Ks_o, p_o, Ks_s, p_s, max_energy, h = (reals[0], reals[1], reals[2], reals[3],
-                                                                     reals[4], reals[5], reals[6], reals[7], reals[8])  # fmt: skip
+    Km, singular_m, singular, Ks_o, p_o = reals[0], reals[1], reals[2], reals[3], reals[4]
+    Ks_s, p_s, max_energy, h = reals[5], reals[6], reals[7], reals[8]
     count = pairs.shape[0]
     st = np.empty((3 * n + 1, n))
     oR, op = np.empty((N, 3, 3)), np.empty((N, 3))
@@ -155,7 +155,6 @@ def run_steps(
     values = np.empty(count)
     nearest = np.empty((count, 3, 3))
     near = np.empty(count, dtype=np.int64)
-    point = np.empty((3, 3))
     x = np.empty(3)
     J6, dJ6, J_world = np.empty((6, n)), np.empty((6, n)), np.empty((6, n))
     J, dJ = np.empty((m, n)), np.empty((m, n))

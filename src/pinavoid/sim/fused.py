@@ -19,7 +19,7 @@ point clouds, capsule–capsule pairs, a sensor, contact, MuJoCo) runs the per-s
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import coal
 import numpy as np
@@ -99,8 +99,8 @@ class FusedLoop:
         self.relative = np.ascontiguousarray(distances._relative, dtype=np.bool_)
         frame = model.frames[task.frame_id]
         self.frame = np.array(frame.placement.translation, dtype=float)
-        manipulability = controller.null_terms[0] if controller.null_terms else None
-        forces = {term.kind: term for term in controller.torque_terms}
+        manipulability = cast(Manipulability, controller.null_terms[0]) if controller.null_terms else None
+        forces = {term.kind: term for term in cast(tuple[ArtificialForces, ...], controller.torque_terms)}
         obstacle, self_forces = forces.get(OBSTACLE), forces.get(SELF)
         integrator = _loop.RK4 if plant.integrator == "rk4" else _loop.EULER
         self.ints = np.array([frame.parentJoint, task.m, task.p, manipulability is not None, obstacle is not None,

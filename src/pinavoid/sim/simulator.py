@@ -21,9 +21,9 @@ from ..distance import PAIR_KINDS, Distances, Proximity, Sensor
 from ..errors import ConfigError, SimulationDiverged
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
-from .plant import Plant
 from ._loop import ENERGY, SINGULAR, STATE, TORQUE, WIDEN
 from .fused import fused_loop
+from .plant import Plant
 from .result import ARRAYS, Result, RunningMetrics, StreamedLog, empty_slot
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
@@ -280,7 +280,7 @@ class Simulation:
                     )
                 elif progress is not None and k % progress_every == 0:
                     progress(k, n)
-            for k in range(k, n):
+            for k in range(k, n):  # noqa: B020 (the steps the compiled loop left: none, or all of them)
                 j = k - base
                 if j == B:  # the buffer is full: its steps go to the metrics and the log before step k
                     with _deferred_signals():
