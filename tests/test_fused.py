@@ -1,0 +1,209 @@
+"""The compiled closed loop (pinavoid.sim.fused): its pieces against coal and Pinocchio, whole runs against the
+per-step loop (the same simulation run with a no-op `observe`, which needs every step in Python)."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pinavoid import SimulationDiverged, build_simulation, load_scenario, scenario_from_dict
+from pinavoid.dynamics import compile_chain
+from pinavoid.dynamics._kernels import _motion
+from pinavoid.model import load_example_robot
+from pinavoid.sim import _loop
+from pinavoid.sim.fused import fused_loop
+
+
+def _noop(step: int, t: float, q: np.ndarray) -> None:
+    pass
+
+
+def _compare(fused, per_step, q_tol: float = 1e-11) -> None:
+    """Every logged array of the two runs: the same shape, NaNs and integers; floats within round-off (positions to
+    ``q_tol`` rad, the rest relative to each array's largest entry)."""
+    assert fused.meta["loop"] == "compiled" and per_step.meta["loop"] == "per-step"
+    assert fused.arrays.keys() == per_step.arrays.keys()
+    for name, a in fused.arrays.items():
+        b = per_step.arrays[name]
+        assert a.shape == b.shape, name
+        if a.dtype.kind != "f":
+            np.testing.assert_array_equal(a, b, err_msg=name)
+            continue
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        finite = np.isfinite(b)
+        np.testing.assert_array_equal(a[~finite], b[~finite], err_msg=name)
+        if finite.any():
+            scale = max(1.0, float(np.abs(b[finite]).max()))
+            tol = q_tol if name == "q" else 1e-10 * scale
+            assert float(np.abs(a[finite] - b[finite]).max()) <= tol, name
+    m1, m2 = fused.metrics(), per_step.metrics()
+    for key, value in m2.items():
+        if key in ("wall_time_s", "realtime_factor"):
+            continue
+        if isinstance(value, float):
+            assert m1[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+        else:
+            assert m1[key] == value, key
+
+
+def _both(scenario, strategy: str | None = None, **run):
+    sim = build_simulation(scenario, strategy)
+    return sim.run(**run), sim.run(observe=_noop, **run)
+
+
+def test_sphere_capsule_distances_are_coals():
+    """Capsule–sphere (either order) and sphere–sphere pairs, apart and overlapping: distance, both nearest points
+    and the normal as coal's, to 1e-14 m."""
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    overlapping = 0
+    for trial in range(600):
+        shapes = [coal.Capsule(rng.uniform(0.02, 0.2), rng.uniform(0.05, 1.0)), coal.Sphere(rng.uniform(0.02, 0.3))]
+        if trial % 3 == 1:
+            shapes.reverse()
+        elif trial % 3 == 2:
+            shapes[0] = coal.Sphere(rng.uniform(0.02, 0.3))
+        G = np.zeros((2, 15))
+        placements = []
+        for g, shape in enumerate(shapes):
+            M = pin.SE3(pin.rpy.rpyToMatrix(*rng.uniform(-3, 3, 3)), rng.uniform(-0.6, 0.6, 3))
+            placements.append(M)
+            G[g, _loop.ROTATION : _loop.ROTATION + 9] = M.rotation.reshape(-1)
+            G[g, _loop.TRANSLATION : _loop.TRANSLATION + 3] = M.translation
+            G[g, _loop.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
+            G[g, _loop.RADIUS] = shape.radius
+        ends = np.empty((2, 2, 3))
+        _loop.place(G, np.eye(3)[None], np.zeros((1, 3)), ends)
+        out = np.empty((3, 3))
+        d = _loop.pair_distance(ends, G, 0, 1, out)
+        result = coal.DistanceResult()
+        coal.distance(shapes[0], coal.Transform3s(placements[0].rotation, placements[0].translation), shapes[1],
+                      coal.Transform3s(placements[1].rotation, placements[1].translation), coal.DistanceRequest(),
+                      result)  # fmt: skip
+        overlapping += result.min_distance < 0.0
+        expected = np.array([result.getNearestPoint1(), result.getNearestPoint2(), result.normal])
+        worst = max(worst, abs(d - result.min_distance), float(np.abs(out - expected).max()))
+    assert overlapping > 40  # the penetrating cases were exercised
+    assert worst < 1e-14
+
+
+@pytest.mark.parametrize("name", ["planar10", "panda", "ur5"])
+def test_frame_jacobians_are_pinocchios(name):
+    """The task frame's position, LOCAL_WORLD_ALIGNED Jacobian and its time variation, as Pinocchio's, to 1e-12."""
+    if name == "planar10":
+        model = build_simulation(load_scenario("paper-fig2")).state.model
+    else:
+        model = load_example_robot(name).model
+    data = model.createData()
+    chain = compile_chain(model)
+    assert chain is not None
+    frame_id = model.nframes - 1
+    frame = model.frames[frame_id]
+    rng = np.random.default_rng(1)
+    N, n = model.njoints, model.nv
+    for _ in range(5):
+        q, dq = rng.uniform(-2, 2, n), rng.uniform(-3, 3, n)
+        oR, op, S, v, Sd, Y = (np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6)), np.empty((N, 6)),
+                               np.empty((N, 6)), np.empty((N, 6, 6)))  # fmt: skip
+        _motion(chain.P, chain.T, q, dq, oR, op, S, v, Sd, Y)
+        x, J6, dJ6 = np.empty(3), np.empty((6, n)), np.empty((6, n))
+        _loop.frame_jacobians(chain.P, frame.parentJoint, np.array(frame.placement.translation), op, oR, S, v, Sd, x,
+                              J6, dJ6)  # fmt: skip
+        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+        placement = pin.updateFramePlacement(model, data, frame_id)
+        J = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
+        dJ = pin.getFrameJacobianTimeVariation(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
+        np.testing.assert_allclose(x, placement.translation, atol=1e-12)
+        np.testing.assert_allclose(J6, J, atol=1e-12 * max(1.0, np.abs(J).max()))
+        np.testing.assert_allclose(dJ6, dJ, atol=1e-12 * max(1.0, np.abs(dJ).max()))
+
+
+def test_paper_fig2_runs_as_the_per_step_loop():
+    """paper-fig2, force strategy, compiled dynamics: every logged array and metric of the compiled loop as the
+    per-step loop's, the joint trajectory to 1e-11 rad."""
+    scenario = load_scenario().with_overrides(sim={"dynamics": "compiled"})
+    fused, per_step = _both(scenario)
+    assert fused.metrics()["steps"] == 9000 and fused.meta["status"] == "ok"
+    assert np.nanmax(fused.arrays["n_critical"]) > 0  # the obstacles were avoided, not far away
+    _compare(fused, per_step)
+
+
+def test_many_critical_points_saturation_euler_and_no_criterion():
+    """More critical points than the log's first columns (it widens), robot–obstacle pairs overlapping at the start,
+    saturated torques, semi-implicit Euler with substeps and no manipulability term: as the per-step loop."""
+    base = load_scenario()
+    angles = np.cumsum(base.config["robot"]["q0"])  # a sphere beside each 1 m link at q0, the first overlapping it
+    joints = np.vstack([[0.0, 0.0], np.cumsum(np.c_[np.cos(angles), np.sin(angles)], axis=0)])
+    obstacles = []
+    for i, angle in enumerate(angles):
+        centre = joints[i] + 0.5 * np.array([np.cos(angle), np.sin(angle)])
+        centre += (0.1 if i == 0 else 0.22) * np.array([-np.sin(angle), np.cos(angle)])
+        obstacles.append({"name": f"s{i}", "shape": "sphere", "radius": 0.1, "position": [*centre.tolist(), 0.0]})
+    scenario = base.with_overrides(
+        sim={"dynamics": "compiled", "duration": 0.6, "integrator": "semi-implicit-euler", "substeps": 2},
+        control={"Km": 0.0, "Kprox": 0.3},
+        robot={"saturate": True},
+    )
+    scenario = scenario_from_dict({**scenario.config, "obstacles": obstacles}, base_dir=scenario.base_dir)
+    fused, per_step = _both(scenario)
+    assert fused.arrays["critical_pairs"].shape[1] > 8
+    assert np.nanmin(fused.arrays["clearance"]) < 0.0
+    assert "phi_dot_manipulability" not in fused.arrays
+    _compare(fused, per_step)
+
+
+def test_streamed_decimated_run_and_progress(tmp_path):
+    """A streamed, decimated run (blocks of the buffer, log_every) calls progress at the same steps and logs the
+    same rows as the per-step loop."""
+    scenario = load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 1.3, "log_every": 3})
+    sim = build_simulation(scenario)
+    sim.chunk_steps = 400
+    calls: dict[str, list] = {"fused": [], "per-step": []}
+    fused = sim.run(progress=lambda k, n: calls["fused"].append(k), progress_every=170, log_dir=tmp_path / "a")
+    per_step = sim.run(progress=lambda k, n: calls["per-step"].append(k), progress_every=170, observe=_noop,
+                       log_dir=tmp_path / "b")  # fmt: skip
+    assert calls["fused"] == calls["per-step"] and calls["fused"][-1] == 1300
+    _compare(fused, per_step)
+
+
+def test_divergence_and_interrupt_keep_the_same_steps():
+    """A run stopped by its kinetic-energy bound raises the same error at the same step with the same completed
+    rows; an interrupt from the progress callback keeps the steps done before it."""
+    scenario = load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 2.0,
+                                                   "max_kinetic_energy": 12.0})  # fmt: skip
+    sim = build_simulation(scenario)
+    errors = []
+    for observe in (None, _noop):
+        with pytest.raises(SimulationDiverged) as info:
+            sim.run(observe=observe)
+        errors.append(info.value)
+    assert str(errors[0]) == str(errors[1]) and errors[0].step == errors[1].step > 0
+    _compare(errors[0].result, errors[1].result)
+
+    def interrupt(k: int, n: int) -> None:
+        if k == 500:
+            raise KeyboardInterrupt
+
+    sim = build_simulation(load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 1.0}))
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(progress=interrupt, progress_every=250)
+    partial = sim.partial_result
+    assert partial is not None and partial.meta["status"] == "interrupted" and partial.arrays["q"].shape[0] == 500
+
+
+@pytest.mark.parametrize(
+    ("overrides", "strategy", "reason"),
+    [
+        ({}, None, "Pinocchio"),
+        ({"sim": {"dynamics": "compiled"}}, "velocity-mk", "null-space term"),
+        ({"sim": {"dynamics": "compiled"}, "control": {"K_posture": 1.0}}, None, "null-space term"),
+    ],
+)
+def test_what_the_compiled_loop_does_not_cover_runs_per_step(overrides, strategy, reason):
+    scenario = load_scenario().with_overrides(**{**overrides, "sim": {**overrides.get("sim", {}), "duration": 0.05}})
+    sim = build_simulation(scenario, strategy)
+    loop, why = fused_loop(sim)
+    assert loop is None and reason in why
+    assert sim.run().meta["loop"] == "per-step"
