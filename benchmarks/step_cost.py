@@ -4,7 +4,9 @@ Runs the default scene with N = 1, 5, 20, 100 sphere obstacles (the paper's thre
 from the arm's sweep, then the first N), a 50-R chain (the paper's arm, 0.2 m links) among 20 spheres in its
 workspace, and the realtime factor of full `Simulation.run` calls for the force and none strategies on
 `paper-fig2`, all in one process so the figures compare side by side; the 5-sphere scene, the 50-R chain and
-`paper-fig2` also on the compiled dynamics (``sim.dynamics = "compiled"``) beside Pinocchio's (the default).
+`paper-fig2` also on the compiled dynamics (``sim.dynamics = "compiled"``) beside Pinocchio's (the default): split
+per phase in the per-step loop, and as whole runs of the compiled loop (``sim/fused.py``, "loop" rows), which the
+compiled dynamics run where the scene allows it.
 Targets (issue 9): ≤ 40 µs a step with 5 spheres, ≤ 300 µs for the 50-R chain, `paper-fig2` ≥ 30× real time.
 
     python benchmarks/step_cost.py [--steps 3000]
@@ -92,6 +94,18 @@ def main() -> None:
             row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], sum(cost.values()))
             label = "50-R, 20" if dynamics == "pinocchio" else "50-R, comp."
             print(f"{label:>11} {sim.distances.n_pairs:11d} " + " ".join(f"{v:11.1f}" for v in row))
+        # the compiled loop (sim/fused.py): whole `Simulation.run` calls, the log included; its total only
+        dt = load_scenario().config["control"]["dt"]
+        for label, compiled in (("5, loop", scene_with(5, args.steps, dt)), ("50-R, loop", scene)):
+            sim = build_simulation(compiled.with_overrides(sim={"dynamics": "compiled"}))
+            result = sim.run()
+            assert result.meta["loop"] == "compiled", label
+            total = result.meta["wall_time_s"] / result.metrics()["steps"] * 1e6
+            print(
+                f"{label:>11} {sim.distances.n_pairs:11d} "
+                + " ".join(f"{'':>11}" for _ in range(4))
+                + f" {total:11.1f}"
+            )
     print()
     scenario = load_scenario()
     for strategy, dynamics in (("force", "compiled"), ("force", "pinocchio"), ("none", "compiled"),
@@ -99,8 +113,8 @@ def main() -> None:
         result = build_simulation(scenario.with_overrides(sim={"dynamics": dynamics}), strategy).run()
         m = result.metrics()
         print(
-            f"paper-fig2 --strategy {strategy:5s} ({dynamics:9s}): {m['steps']} steps, sim {m['sim_time_s']:.1f} s in "
-            f"{m['wall_time_s']:.2f} s wall, realtime factor {m['realtime_factor']:.1f}, "
+            f"paper-fig2 --strategy {strategy:5s} ({dynamics:9s}, {result.meta['loop']:8s} loop): {m['steps']} steps, "
+            f"sim {m['sim_time_s']:.1f} s in {m['wall_time_s']:.2f} s wall, realtime {m['realtime_factor']:.1f}×, "
             f"{m['wall_time_s'] / m['steps'] * 1e6:.0f} µs/step"
         )
 

@@ -207,3 +207,16 @@ def test_what_the_compiled_loop_does_not_cover_runs_per_step(overrides, strategy
     loop, why = fused_loop(sim)
     assert loop is None and reason in why
     assert sim.run().meta["loop"] == "per-step"
+
+
+def test_a_task_frame_no_joint_moves_stops_both_loops_alike():
+    """The task moved to the fixed base (the scenario loader refuses it up front): JH⁻¹Jᵀ is zero at the first step;
+    both loops stop with the same error."""
+    sim = build_simulation(load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 0.1}))
+    sim.controller.task.frame_id = sim.state.model.getFrameId("base")
+    messages = []
+    for observe in (None, _noop):
+        with pytest.raises(SimulationDiverged, match="no joint moves the task frame") as info:
+            sim.run(observe=observe)
+        messages.append((str(info.value), info.value.step, info.value.result.arrays["q"].shape[0]))
+    assert messages[0] == messages[1] == (messages[0][0], 0, 0)
