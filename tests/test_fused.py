@@ -53,40 +53,83 @@ def _both(scenario, strategy: str | None = None, **run):
     return sim.run(**run), sim.run(observe=_noop, **run)
 
 
-def test_sphere_capsule_distances_are_coals():
-    """Capsule–sphere (either order) and sphere–sphere pairs, apart and overlapping: distance, both nearest points
-    and the normal as coal's, to 1e-14 m."""
-    rng = np.random.default_rng(7)
-    worst = 0.0
-    overlapping = 0
-    for trial in range(600):
-        shapes = [coal.Capsule(rng.uniform(0.02, 0.2), rng.uniform(0.05, 1.0)), coal.Sphere(rng.uniform(0.02, 0.3))]
-        if trial % 3 == 1:
-            shapes.reverse()
-        elif trial % 3 == 2:
-            shapes[0] = coal.Sphere(rng.uniform(0.02, 0.3))
-        G = np.zeros((2, 15))
-        placements = []
-        for g, shape in enumerate(shapes):
-            M = pin.SE3(pin.rpy.rpyToMatrix(*rng.uniform(-3, 3, 3)), rng.uniform(-0.6, 0.6, 3))
-            placements.append(M)
-            G[g, _loop.ROTATION : _loop.ROTATION + 9] = M.rotation.reshape(-1)
+def _coal_and_ours(shapes, placements) -> tuple[float, float, float]:
+    """(coal's distance, ours, the largest difference of the distance, nearest points and normal) of a pair."""
+    G = np.zeros((2, 16))
+    for g, (shape, M) in enumerate(zip(shapes, placements, strict=True)):
+        if isinstance(shape, coal.Halfspace):
+            G[g, _loop.KIND] = _loop.HALFSPACE
+            G[g, _loop.ROTATION : _loop.ROTATION + 3] = M.rotation @ shape.n
             G[g, _loop.TRANSLATION : _loop.TRANSLATION + 3] = M.translation
-            G[g, _loop.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
-            G[g, _loop.RADIUS] = shape.radius
-        ends = np.empty((2, 2, 3))
-        _loop.place(G, np.eye(3)[None], np.zeros((1, 3)), ends)
-        out = np.empty((3, 3))
-        d = _loop.pair_distance(ends, G, 0, 1, out)
-        result = coal.DistanceResult()
-        coal.distance(shapes[0], coal.Transform3s(placements[0].rotation, placements[0].translation), shapes[1],
-                      coal.Transform3s(placements[1].rotation, placements[1].translation), coal.DistanceRequest(),
-                      result)  # fmt: skip
-        overlapping += result.min_distance < 0.0
-        expected = np.array([result.getNearestPoint1(), result.getNearestPoint2(), result.normal])
-        worst = max(worst, abs(d - result.min_distance), float(np.abs(out - expected).max()))
+            G[g, _loop.HALF] = shape.d
+            continue
+        G[g, _loop.ROTATION : _loop.ROTATION + 9] = M.rotation.reshape(-1)
+        G[g, _loop.TRANSLATION : _loop.TRANSLATION + 3] = M.translation
+        G[g, _loop.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
+        G[g, _loop.RADIUS] = shape.radius
+    ends = np.zeros((2, 2, 3))
+    _loop.place(G, np.eye(3)[None], np.zeros((1, 3)), ends)
+    out = np.empty((3, 3))
+    d = _loop.pair_distance(ends, G, 0, 1, out)
+    result = coal.DistanceResult()
+    transforms = [coal.Transform3s(M.rotation, M.translation) for M in placements]
+    coal.distance(shapes[0], transforms[0], shapes[1], transforms[1], coal.DistanceRequest(), result)
+    expected = np.array([result.getNearestPoint1(), result.getNearestPoint2(), result.normal])
+    return result.min_distance, d, max(abs(d - result.min_distance), float(np.abs(out - expected).max()))
+
+
+def _random_placement(rng, spread: float = 0.6) -> pin.SE3:
+    return pin.SE3(pin.rpy.rpyToMatrix(*rng.uniform(-3, 3, 3)), rng.uniform(-spread, spread, 3))
+
+
+@pytest.mark.parametrize("kinds", ["capsule-sphere", "sphere-capsule", "sphere-sphere", "capsule-capsule",
+                                   "capsule-halfspace", "sphere-halfspace"])  # fmt: skip
+def test_closed_form_distances_are_coals(kinds):
+    """Every pair kind of the compiled loop, apart and overlapping, the capsules also parallel (where the nearest
+    points are not unique: coal's choice) and at right angles to a half-space's normal: the distance, both nearest
+    points and the normal as coal's, to 1e-12 m (capsule–capsule: coal's own arithmetic of the same algorithm)."""
+    rng = np.random.default_rng(7)
+    make = {"capsule": lambda: coal.Capsule(rng.uniform(0.02, 0.2), rng.uniform(0.05, 1.0)),
+            "sphere": lambda: coal.Sphere(rng.uniform(0.02, 0.3)),
+            "halfspace": lambda: coal.Halfspace(_unit(rng), rng.uniform(-0.2, 0.2))}  # fmt: skip
+    first, second = kinds.split("-")
+    worst, overlapping = 0.0, 0
+    for trial in range(400):
+        shapes = [make[first](), make[second]()]
+        placements = [_random_placement(rng, 0.4), _random_placement(rng, 0.4)]
+        if trial % 4 == 0 and kinds == "capsule-capsule":  # parallel axes
+            placements[1] = pin.SE3(placements[0].rotation, placements[1].translation)
+        if trial % 4 == 0 and second == "halfspace":  # the axis in the plane: coal takes the centre
+            R = placements[0].rotation
+            shapes[1] = coal.Halfspace(np.cross(R[:, 2], _unit(rng)) / 1.0, 0.05)
+            shapes[1] = coal.Halfspace(shapes[1].n / np.linalg.norm(shapes[1].n), 0.05)
+            placements[1] = pin.SE3.Identity()
+        distance, _ours, error = _coal_and_ours(shapes, placements)
+        overlapping += distance < 0.0
+        worst = max(worst, error)
     assert overlapping > 40  # the penetrating cases were exercised
-    assert worst < 1e-14
+    assert worst < 1e-12
+
+
+def _unit(rng) -> np.ndarray:
+    v = rng.normal(size=3)
+    return v / np.linalg.norm(v)
+
+
+def test_log3_is_pinocchios():
+    """The SO(3) logarithm of the pose task's error: pin.log3's to 1e-12 up to π − 10⁻³; nearer π (where θu and −θu
+    are nearly the same rotation and pin.log3 takes each component's sign apart) a logarithm of R to 1e-12."""
+    rng = np.random.default_rng(3)
+    out = np.empty(3)
+    for angle in [0.0, 1e-9, 1e-5, 9e-5, 2e-4, 0.1, 1.0, 2.5, np.pi - 2e-3, np.pi - 2e-4, np.pi - 1e-6, np.pi]:
+        for _ in range(20):
+            R = pin.exp3(angle * _unit(rng))
+            _loop.log3(R, out)
+            if angle < np.pi - 1e-3:
+                np.testing.assert_allclose(out, pin.log3(R), atol=1e-12)
+            else:
+                np.testing.assert_allclose(pin.exp3(out), R, atol=1e-12)
+                assert np.linalg.norm(out) == pytest.approx(angle, abs=1e-9)
 
 
 @pytest.mark.parametrize("name", ["planar10", "panda", "ur5"])
@@ -108,14 +151,15 @@ def test_frame_jacobians_are_pinocchios(name):
         oR, op, S, v, Sd, Y = (np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6)), np.empty((N, 6)),
                                np.empty((N, 6)), np.empty((N, 6, 6)))  # fmt: skip
         _motion(chain.P, chain.T, q, dq, oR, op, S, v, Sd, Y)
-        x, J6, dJ6 = np.empty(3), np.empty((6, n)), np.empty((6, n))
-        _loop.frame_jacobians(chain.P, frame.parentJoint, np.array(frame.placement.translation), op, oR, S, v, Sd, x,
-                              J6, dJ6)  # fmt: skip
+        x, R, J6, dJ6 = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty((6, n))
+        table = np.vstack([frame.placement.rotation, frame.placement.translation])
+        _loop.frame_jacobians(chain.P, frame.parentJoint, table, op, oR, S, v, Sd, x, R, J6, dJ6)
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         placement = pin.updateFramePlacement(model, data, frame_id)
         J = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
         dJ = pin.getFrameJacobianTimeVariation(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
         np.testing.assert_allclose(x, placement.translation, atol=1e-12)
+        np.testing.assert_allclose(R, placement.rotation, atol=1e-12)
         np.testing.assert_allclose(J6, J, atol=1e-12 * max(1.0, np.abs(J).max()))
         np.testing.assert_allclose(dJ6, dJ, atol=1e-12 * max(1.0, np.abs(dJ).max()))
 
@@ -198,11 +242,40 @@ def test_divergence_and_interrupt_keep_the_same_steps():
     [
         ({}, None, "Pinocchio"),
         ({"sim": {"dynamics": "compiled"}}, "velocity-mk", "null-space term"),
-        ({"sim": {"dynamics": "compiled"}, "control": {"K_posture": 1.0}}, None, "null-space term"),
+        ({"sim": {"dynamics": "compiled"}, "control": {"Kd_o": 5.0}}, None, "torque term"),
+        (
+            {
+                "sim": {"dynamics": "compiled"},
+                "obstacles": [{"name": "crate", "shape": "box", "position": [3, 1, 0], "size": [0.3, 0.3, 0.3]}],
+            },
+            None,
+            "geometry",
+        ),
+        (
+            {
+                "sim": {"dynamics": "compiled"},
+                "obstacles": [
+                    {
+                        "name": "ball",
+                        "shape": "sphere",
+                        "position": [3, 1, 0],
+                        "radius": 0.2,
+                        "motion": {"kind": "linear", "velocity": [0.0, 0.1, 0.0]},
+                    }
+                ],
+            },
+            None,
+            "moving",
+        ),
     ],
 )
 def test_what_the_compiled_loop_does_not_cover_runs_per_step(overrides, strategy, reason):
-    scenario = load_scenario().with_overrides(**{**overrides, "sim": {**overrides.get("sim", {}), "duration": 0.05}})
+    """A scene with a part the compiled loop has no kernel for runs the per-step loop, and says why."""
+    base = load_scenario()
+    document = {**base.config, "obstacles": overrides.get("obstacles", base.config["obstacles"])}
+    scenario = scenario_from_dict(document, base_dir=base.base_dir)
+    sections = {key: value for key, value in overrides.items() if key != "obstacles"}
+    scenario = scenario.with_overrides(**{**sections, "sim": {**sections.get("sim", {}), "duration": 0.05}})
     sim = build_simulation(scenario, strategy)
     loop, why = fused_loop(sim)
     assert loop is None and reason in why

@@ -11,8 +11,10 @@ rate (:func:`frame_jacobians`, Pinocchio's to 1e-12); the manipulability gradien
 
 Tables (built by :class:`pinavoid.sim.fused.FusedLoop`):
 
-* ``G`` (geometries, 15): the parent joint (0: the world), the placement in its frame (rotation 1:10 row-major,
-  translation 10:13), the half-length of the segment (13; 0 for a sphere) and the radius (14) of every geometry.
+* ``G`` (geometries, 16): the parent joint (0: the world), the placement in its frame (rotation 1:10 row-major,
+  translation 10:13), the half-length of the segment (13; 0 for a sphere), the radius (14) and the kind (15:
+  :data:`SEGMENT` for a sphere or capsule, :data:`HALFSPACE` for a half-space fixed to the world, whose world normal
+  n is in 1:4, a point of its plane's origin in 10:13 and its offset d in 13: the solid is (x − t)·n ≤ d).
 * ``pairs`` (pairs, 2): the geometries of every pair (robot–obstacle pairs first, then robot–robot), the first one
   the robot's link (the normal points from it to the second, as coal's).
 """
@@ -28,73 +30,188 @@ from .._jit import matmul_bt, spd_inverse
 from ..control._kernels import priority_torques
 from ..distance._kernels import point_jacobians
 from ..dynamics._kernels import _motion, rk4, semi_implicit_euler, state_terms
+from ..limits._kernels import joint_limit_torques
 from ..strategies._kernels import force_torques
 from ..tasks._kernels import manipulability_terms, task_acceleration
 
 #: kernel statuses: every step done; the kinetic energy above its bound; no joint moves the task frame (JH⁻¹Jᵀ
 #: singular); a non-finite torque; a non-finite state after the step; more critical points than the log's columns
 OK, ENERGY, SINGULAR, TORQUE, STATE, WIDEN = 0, 1, 2, 3, 4, 5
-#: columns of the geometry table G
-JOINT, ROTATION, TRANSLATION, HALF, RADIUS = 0, 1, 10, 13, 14
+#: columns of the geometry table G, and its kinds
+JOINT, ROTATION, TRANSLATION, HALF, RADIUS, KIND = 0, 1, 10, 13, 14, 15
+SEGMENT, HALFSPACE = 0, 1
 #: the integrators (``sim.integrator``)
 RK4, EULER = 0, 1
+#: the controller's terms, in the order the scenario loader builds them (and their rows of ``ints`` and of the logs):
+#: null-space manipulability, posture, joint range; torque joint limits, obstacle forces, self-collision forces
+MANIPULABILITY, POSTURE, RANGE, LIMITS, OBSTACLE_FORCES, SELF_FORCES = 0, 1, 2, 3, 4, 5
+#: rows of the per-joint table ``joints``: posture gain and reference, range middle and half-range, limits, τ_max
+K_POSTURE, Q_POSTURE, MIDDLE, HALF_RANGE, LOWER, UPPER, EFFORT = 0, 1, 2, 3, 4, 5, 6
+#: columns of ``ints`` after the six term flags, and of ``reals``
+I_JOINT, I_M, I_P, I_OBSTACLE_PAIRS, I_INTEGRATOR, I_SUBSTEPS = 6, 7, 8, 9, 10, 11
+R_KM, R_EPS_M, R_EPS, R_KS_O, R_P_O, R_KS_S, R_P_S, R_ENERGY, R_H, R_K_LIMITS, R_MARGIN, R_K_RANGE = range(12)
+#: a capsule whose axis is within this of the plane of a half-space [-] (|n·z|) touches it with its centre (coal's
+#: support function: Eigen's dummy precision)
+_PARALLEL = 1e-12
+#: the SO(3) logarithm's Taylor branch: a rotation's quaternion with ‖v‖ below this × w [-]
+_LOG_SMALL = 1e-5
 
 
 @njit(cache=True, error_model="numpy")
 def place(G: np.ndarray, oR: np.ndarray, op: np.ndarray, ends: np.ndarray) -> None:
-    """The world segment of every geometry (its axis is its local z, as coal's capsule) into ``ends`` (g, 2, 3)."""
+    """The world segment of every sphere or capsule (its axis is its local z, as coal's) into ``ends`` (g, 2, 3): its
+    start p = c − d/2 and its direction d = 2 h z (a sphere: d = 0), coal's parametrization."""
     for g in range(G.shape[0]):
+        if G[g, KIND] != SEGMENT:
+            continue
         j = int(G[g, JOINT])
+        half = G[g, HALF]
         for a in range(3):
             c = op[j, a]
             z = 0.0
             for b in range(3):
                 c += oR[j, a, b] * G[g, TRANSLATION + b]
                 z += oR[j, a, b] * G[g, ROTATION + 3 * b + 2]
-            half = G[g, HALF]
-            ends[g, 0, a] = c - half * z
-            ends[g, 1, a] = c + half * z
+            d = 2.0 * half * z
+            ends[g, 0, a] = c - d / 2.0
+            ends[g, 1, a] = d
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _clamped(num: float, den: float) -> float:
+    """num / den clamped to [0, 1] (den ≥ 0)."""
+    if num <= 0.0:
+        return 0.0
+    if num >= den:
+        return 1.0
+    return num / den
+
+
+@njit(cache=True, error_model="numpy")
+def segments_nearest(ends: np.ndarray, first: int, second: int, w: np.ndarray) -> None:
+    """The nearest points of two segments (Ericson, Real-Time Collision Detection §5.1.9, with coal's treatment of
+    degenerate and parallel segments: the same points where the nearest pair is not unique) into ``w`` (2, 3)."""
+    eps = 100.0 * 2.220446049250313e-16
+    d1, d2 = ends[first, 1], ends[second, 1]
+    p1, p2 = ends[first, 0], ends[second, 0]
+    r0, r1, r2 = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+    c = d1[0] * r0 + d1[1] * r1 + d1[2] * r2
+    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+    f = d2[0] * r0 + d2[1] * r1 + d2[2] * r2
+    s, t = 0.0, 0.0  # parameters along d1 and d2, in [0, 1]
+    if a <= eps:
+        if e > eps:
+            t = _clamped(f, e)
+    elif e <= eps:
+        s = _clamped(-c, a)
+    else:
+        denom = max(a * e - b * b, 0.0)  # 0 for parallel segments
+        if denom > eps:
+            s = _clamped(b * f - c * e, denom)
+            u = b * s + f
+        else:
+            u = f
+        if u <= 0.0:
+            s, t = _clamped(-c, a), 0.0
+        elif u >= e:
+            s, t = _clamped(b - c, a), 1.0
+        else:
+            t = u / e
+    for k in range(3):
+        w[0, k] = p1[k] + s * d1[k] if s != 1.0 else p1[k] + d1[k]
+        w[1, k] = p2[k] + t * d2[k] if t != 1.0 else p2[k] + d2[k]
 
 
 @njit(cache=True, error_model="numpy")
 def pair_distance(ends: np.ndarray, G: np.ndarray, first: int, second: int, out: np.ndarray) -> float:
-    """Signed distance [m] of two geometries at least one of which is a sphere (a segment of length 0), and into
-    ``out`` (3, 3) the nearest point on the first, on the second and the unit normal from the first to the second
-    (coal's: inside each other the points are where each surface is deepest in the other)."""
-    point_first = G[first, HALF] == 0.0  # the sphere's centre against the other's segment
-    seg, centre = (second, first) if point_first else (first, second)
-    ax, ay, az = ends[seg, 0, 0], ends[seg, 0, 1], ends[seg, 0, 2]
-    ux, uy, uz = ends[seg, 1, 0] - ax, ends[seg, 1, 1] - ay, ends[seg, 1, 2] - az
-    cx, cy, cz = ends[centre, 0, 0], ends[centre, 0, 1], ends[centre, 0, 2]
-    length2 = ux * ux + uy * uy + uz * uz
-    s = 0.0
-    if length2 > 0.0:
-        s = min(max(((cx - ax) * ux + (cy - ay) * uy + (cz - az) * uz) / length2, 0.0), 1.0)
-    nx, ny, nz = ax + s * ux, ay + s * uy, az + s * uz  # the segment's nearest point
-    if point_first:  # from the first (the centre) to the second (the segment)
-        dx, dy, dz = nx - cx, ny - cy, nz - cz
-        p1x, p1y, p1z, p2x, p2y, p2z = cx, cy, cz, nx, ny, nz
-    else:
-        dx, dy, dz = cx - nx, cy - ny, cz - nz
-        p1x, p1y, p1z, p2x, p2y, p2z = nx, ny, nz, cx, cy, cz
-    gap = math.sqrt(dx * dx + dy * dy + dz * dz)
-    dx, dy, dz = dx / gap, dy / gap, dz / gap
-    r1, r2 = G[first, RADIUS], G[second, RADIUS]
-    out[0, 0], out[0, 1], out[0, 2] = p1x + r1 * dx, p1y + r1 * dy, p1z + r1 * dz
-    out[1, 0], out[1, 1], out[1, 2] = p2x - r2 * dx, p2y - r2 * dy, p2z - r2 * dz
+    """Signed distance [m] of two geometries (spheres, capsules; the second may be a half-space), and into ``out``
+    (3, 3) the nearest point on the first, on the second and the unit normal from the first to the second (coal's:
+    inside each other the points are where each surface is deepest in the other)."""
+    r1 = G[first, RADIUS]
+    if G[second, KIND] == HALFSPACE:  # the first's support point against the plane (its centre if parallel)
+        n0, n1, n2 = G[second, ROTATION], G[second, ROTATION + 1], G[second, ROTATION + 2]
+        p, d = ends[first, 0], ends[first, 1]
+        half = G[first, HALF]
+        along = -(n0 * d[0] + n1 * d[1] + n2 * d[2]) / (2.0 * half) if half > 0.0 else 0.0  # −n·z, as coal: its
+        s = 1.0 if along > _PARALLEL else (0.0 if along < -_PARALLEL else 0.5)  # support's end, or centre if ⟂ n
+        x0, x1, x2 = p[0] + s * d[0] - r1 * n0, p[1] + s * d[1] - r1 * n1, p[2] + s * d[2] - r1 * n2
+        gap = ((x0 - G[second, TRANSLATION]) * n0 + (x1 - G[second, TRANSLATION + 1]) * n1
+               + (x2 - G[second, TRANSLATION + 2]) * n2) - G[second, HALF]  # fmt: skip
+        out[0, 0], out[0, 1], out[0, 2] = x0, x1, x2
+        out[1, 0], out[1, 1], out[1, 2] = x0 - gap * n0, x1 - gap * n1, x2 - gap * n2
+        out[2, 0], out[2, 1], out[2, 2] = -n0, -n1, -n2
+        return gap
+    w = np.empty((2, 3))
+    segments_nearest(ends, first, second, w)
+    dx, dy, dz = w[1, 0] - w[0, 0], w[1, 1] - w[0, 1], w[1, 2] - w[0, 2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    dx, dy, dz = dx / length, dy / length, dz / length
+    r2 = G[second, RADIUS]
+    out[0, 0], out[0, 1], out[0, 2] = w[0, 0] + r1 * dx, w[0, 1] + r1 * dy, w[0, 2] + r1 * dz
+    out[1, 0], out[1, 1], out[1, 2] = w[1, 0] - r2 * dx, w[1, 1] - r2 * dy, w[1, 2] - r2 * dz
     out[2, 0], out[2, 1], out[2, 2] = dx, dy, dz
-    return gap - r1 - r2
+    return length - (r1 + r2)
+
+
+@njit(cache=True, error_model="numpy")
+def _lower_bound(ends: np.ndarray, G: np.ndarray, first: int, second: int) -> float:
+    """A lower bound of the pair's distance [m] from bounding spheres (the first's about its segment's middle)."""
+    p, d = ends[first, 0], ends[first, 1]
+    c0, c1, c2 = p[0] + 0.5 * d[0], p[1] + 0.5 * d[1], p[2] + 0.5 * d[2]
+    reach = G[first, HALF] + G[first, RADIUS]
+    if G[second, KIND] == HALFSPACE:
+        bound = ((c0 - G[second, TRANSLATION]) * G[second, ROTATION] + (c1 - G[second, TRANSLATION + 1])
+                 * G[second, ROTATION + 1] + (c2 - G[second, TRANSLATION + 2]) * G[second, ROTATION + 2]
+                 - G[second, HALF] - reach)  # fmt: skip
+    else:
+        q, e = ends[second, 0], ends[second, 1]
+        g0, g1, g2 = c0 - q[0] - 0.5 * e[0], c1 - q[1] - 0.5 * e[1], c2 - q[2] - 0.5 * e[2]
+        bound = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - reach - G[second, HALF] - G[second, RADIUS]
+    return bound - 1e-9 * (1.0 + abs(bound))  # below the distance whatever the rounding
+
+
+@njit(cache=True, error_model="numpy")
+def log3(R: np.ndarray, out: np.ndarray) -> None:
+    """The SO(3) logarithm of ``R`` (the rotation vector θ u, θ ∈ [0, π]) into ``out`` (3,), as ``pin.log3``: through
+    the unit quaternion (w, v) of R (Shepperd's branches, w ≥ 0), θ u = 2 atan2(‖v‖, w) v / ‖v‖, accurate at every
+    angle (at π, θu and −θu are the same rotation)."""
+    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    norm = math.sqrt(x * x + y * y + z * z)
+    # 2 atan(n/w)/n, with its series (2/w)(1 − n²/(3w²) + …) for tiny angles
+    k = 2.0 / w * (1.0 - norm * norm / (3.0 * w * w)) if norm < _LOG_SMALL * w else 2.0 * math.atan2(norm, w) / norm
+    out[0], out[1], out[2] = k * x, k * y, k * z
 
 
 @njit(cache=True, error_model="numpy")
 def frame_jacobians(P: np.ndarray, joint: int, frame: np.ndarray, op: np.ndarray, oR: np.ndarray, S: np.ndarray,
-                    v: np.ndarray, Sd: np.ndarray, x: np.ndarray, J6: np.ndarray, dJ6: np.ndarray) -> None:  # fmt: skip
-    """The world position ``x`` of a frame fixed to ``joint`` at ``frame`` (its translation in the joint frame), its
-    LOCAL_WORLD_ALIGNED Jacobian J6 (6, n) and J̇6 (Pinocchio's ``getFrameJacobian`` and
-    ``getFrameJacobianTimeVariation``): columns S_v + S_ω × x and Ṡ_v + Ṡ_ω × x + S_ω × ẋ of the joints supporting
-    it."""
+                    v: np.ndarray, Sd: np.ndarray, x: np.ndarray, R: np.ndarray, J6: np.ndarray,
+                    dJ6: np.ndarray) -> None:  # fmt: skip
+    """The world placement (``x``, ``R``) of a frame fixed to ``joint`` at ``frame`` (4, 3: its rotation, then its
+    translation in the joint frame), its LOCAL_WORLD_ALIGNED Jacobian J6 (6, n) and J̇6 (Pinocchio's
+    ``getFrameJacobian`` and ``getFrameJacobianTimeVariation``): columns S_v + S_ω × x and Ṡ_v + Ṡ_ω × x + S_ω × ẋ of
+    the joints supporting it."""
     for a in range(3):
-        x[a] = op[joint, a] + oR[joint, a, 0] * frame[0] + oR[joint, a, 1] * frame[1] + oR[joint, a, 2] * frame[2]
+        x[a] = (
+            op[joint, a] + oR[joint, a, 0] * frame[3, 0] + oR[joint, a, 1] * frame[3, 1] + oR[joint, a, 2] * frame[3, 2]
+        )
+        for b in range(3):
+            R[a, b] = oR[joint, a, 0] * frame[0, b] + oR[joint, a, 1] * frame[1, b] + oR[joint, a, 2] * frame[2, b]
     px, py, pz = x[0], x[1], x[2]
     w0, w1, w2 = v[joint, 3], v[joint, 4], v[joint, 5]
     vx = v[joint, 0] + w1 * pz - w2 * py  # ẋ = v + ω × x
@@ -123,45 +240,44 @@ def frame_jacobians(P: np.ndarray, joint: int, frame: np.ndarray, op: np.ndarray
 
 @njit(cache=True, error_model="numpy")
 def run_steps(
-    P: np.ndarray, T: np.ndarray, G: np.ndarray, pairs: np.ndarray, kinds: np.ndarray, kprox: np.ndarray,
-    masks: np.ndarray, other_masks: np.ndarray, relative: np.ndarray, frame: np.ndarray, ints: np.ndarray,
-    reals: np.ndarray, rows: np.ndarray, Kp: np.ndarray, Kv: np.ndarray, Kn: np.ndarray, friction: np.ndarray,
-    plant_friction: np.ndarray, effort: np.ndarray, before: np.ndarray, q: np.ndarray, dq: np.ndarray,
-    start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray, xd_ddot: np.ndarray, log_q: np.ndarray,
-    log_dq: np.ndarray, log_x: np.ndarray, log_phi: np.ndarray, log_pairs: np.ndarray, log_critical: np.ndarray,
-    scalars: np.ndarray, terms: np.ndarray, log_gradient: np.ndarray, log_obstacle: np.ndarray,
-    log_self: np.ndarray,
+    P: np.ndarray, T: np.ndarray, G: np.ndarray, pairs: np.ndarray, kprox: np.ndarray, masks: np.ndarray,
+    other_masks: np.ndarray, relative: np.ndarray, frame: np.ndarray, ints: np.ndarray, reals: np.ndarray,
+    rows: np.ndarray, Kp: np.ndarray, Kv: np.ndarray, Kn: np.ndarray, friction: np.ndarray,
+    plant_friction: np.ndarray, joints: np.ndarray, before: np.ndarray, q: np.ndarray, dq: np.ndarray,
+    start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray, xd_ddot: np.ndarray, Rd: np.ndarray,
+    log_q: np.ndarray, log_dq: np.ndarray, log_x: np.ndarray, log_orientation: np.ndarray, log_phi: np.ndarray,
+    log_pairs: np.ndarray, log_critical: np.ndarray, scalars: np.ndarray, terms: np.ndarray,
+    term_logs: np.ndarray,
 ) -> tuple[int, int]:  # fmt: skip
     """Steps of rows ``start`` .. ``stop − 1`` of the log from (``q``, ``dq``) (updated in place to the state after
     the last step done); returns (status, the row it stopped at: ``stop`` when OK; the row of the failed step
     otherwise, written up to its failure).
 
-    ``ints``: (the task frame's joint, task rows m, position rows p, manipulability term (1/0), obstacle force term,
-    self-collision force term, robot–obstacle pairs, integrator, substeps). ``reals``: (K_m, the manipulability's ε,
-    the controller's ε, K_s and p of the obstacle forces, of the self-collision forces, the kinetic energy bound,
-    the integration step h). The logs are the simulator's arrays (rows of the buffer); ``log_gradient``,
-    ``log_obstacle``, ``log_self``: each term's value (ignored without it).
+    ``ints``: the six term flags (:data:`MANIPULABILITY` …), then the task frame's joint, the task rows m, its
+    position rows p, the robot–obstacle pairs, the integrator and its substeps. ``reals``: K_m, the criterion's ε, the
+    controller's ε, K_s and p of the obstacle forces and of the self-collision forces, the kinetic energy bound, the
+    integration step h, K_lim and ρ of the joint limits, K of the joint range. ``joints`` (7, n): the per-joint
+    values (:data:`K_POSTURE` …). ``Rd``: the reference orientations (rows, 3, 3; a pose task's). The logs are the
+    simulator's arrays (rows of its buffer); ``term_logs`` (6, rows, n): each term's value, by term.
     """
     n, N = q.shape[0], P.shape[0]
-    joint, m, p, has_manipulability = ints[0], ints[1], ints[2], ints[3]
-    has_obstacle, has_self, n_obstacle_pairs, integrator, substeps = ints[4], ints[5], ints[6], ints[7], ints[8]
-    Km, singular_m, singular, Ks_o, p_o = reals[0], reals[1], reals[2], reals[3], reals[4]
-    Ks_s, p_s, max_energy, h = reals[5], reals[6], reals[7], reals[8]
+    joint, m, p, n_obstacle_pairs = ints[I_JOINT], ints[I_M], ints[I_P], ints[I_OBSTACLE_PAIRS]
+    integrator, substeps = ints[I_INTEGRATOR], ints[I_SUBSTEPS]
+    Km, max_energy, h = reals[R_KM], reals[R_ENERGY], reals[R_H]
     count = pairs.shape[0]
     st = np.empty((3 * n + 1, n))
     oR, op = np.empty((N, 3, 3)), np.empty((N, 3))
     S, v, Sd, Y = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6))
-    ends = np.empty((G.shape[0], 2, 3))
+    ends = np.zeros((G.shape[0], 2, 3))
     values = np.empty(count)
     nearest = np.empty((count, 3, 3))
     near = np.empty(count, dtype=np.int64)
-    x = np.empty(3)
+    x, Rf, E, rotvec = np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty(3)
     J6, dJ6, J_world = np.empty((6, n)), np.empty((6, n)), np.empty((6, n))
     J, dJ = np.empty((m, n)), np.empty((m, n))
     e, xc, a, dx = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-    zero = np.zeros(n)
-    tau_o = np.empty(n)
-    applied = np.empty(n)
+    phi_dot, phi_ddot, tau_o, applied = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    value, rate = np.empty(n), np.empty(n)
     state = np.empty((2, n))
     width = log_pairs.shape[1]
     for j in range(start, stop):
@@ -172,20 +288,15 @@ def run_steps(
         H, H_inv, C, nle = st[:n], st[n : 2 * n], st[2 * n : 3 * n], st[3 * n]
         _motion(P, T, q, dq, oR, op, S, v, Sd, Y)
         place(G, oR, op, ends)
-        # every pair within its K_prox, and each kind's smallest distance: a pair whose bounding spheres are farther
-        # apart than both is not computed
-        best_o, best_s, k = np.inf, np.inf, 0
+        # every pair within its K_prox, then each kind's nearest: a pair whose bound is not below both is not computed
+        best_o, best_s = np.inf, np.inf
         for sweep in range(2):
             for i in range(count):
                 if sweep == 1 and values[i] == values[i]:  # computed in the first sweep
                     continue
                 f, s = pairs[i, 0], pairs[i, 1]
                 best = best_o if i < n_obstacle_pairs else best_s
-                gx = 0.5 * (ends[f, 0, 0] + ends[f, 1, 0] - ends[s, 0, 0] - ends[s, 1, 0])
-                gy = 0.5 * (ends[f, 0, 1] + ends[f, 1, 1] - ends[s, 0, 1] - ends[s, 1, 1])
-                gz = 0.5 * (ends[f, 0, 2] + ends[f, 1, 2] - ends[s, 0, 2] - ends[s, 1, 2])
-                bound = math.sqrt(gx * gx + gy * gy + gz * gz) - G[f, HALF] - G[f, RADIUS] - G[s, HALF] - G[s, RADIUS]
-                bound -= 1e-9 * (1.0 + abs(bound))  # below the distance whatever the rounding
+                bound = _lower_bound(ends, G, f, s)
                 if bound >= kprox[i] and (sweep == 0 or bound >= best):
                     values[i] = np.nan
                     continue
@@ -195,6 +306,7 @@ def run_steps(
                     best_o = min(best_o, d)
                 else:
                     best_s = min(best_s, d)
+        k = 0
         for i in range(count):
             if values[i] < kprox[i]:
                 near[k] = i
@@ -219,47 +331,81 @@ def run_steps(
             for r in range(6):
                 J_world[r, c] = S[c + 1, r]
         jacobians = point_jacobians(J_world, p_robot, p_other, masks, other_masks, relative, critical)
-        # the task (Eq. 12)
-        frame_jacobians(P, joint, frame, op, oR, S, v, Sd, x, J6, dJ6)
+        # the task (Eq. 12): position rows x_d − x, orientation rows log₃(R_d Rᵀ)
+        frame_jacobians(P, joint, frame, op, oR, S, v, Sd, x, Rf, J6, dJ6)
         for i in range(m):
             r = rows[i]
             for c in range(n):
                 J[i, c] = J6[r, c]
                 dJ[i, c] = dJ6[r, c]
-            e[i] = xd[j, i] - x[r]
+        for i in range(p):
+            e[i] = xd[j, i] - x[rows[i]]
+        if p < m:
+            for r in range(3):
+                for c in range(3):
+                    E[r, c] = Rd[j, r, 0] * Rf[c, 0] + Rd[j, r, 1] * Rf[c, 1] + Rd[j, r, 2] * Rf[c, 2]
+            log3(E, rotvec)
+            for i in range(3):
+                e[p + i] = rotvec[i]
         task_acceleration(J, dJ, dq, e, xd_dot[j], xd_ddot[j], Kp, Kv, xc, a, dx)
-        # the null-space terms (Eq. 17) and the torque terms (Eq. 9, 16)
-        if has_manipulability:
-            pm, phi_dot, phi_ddot = manipulability_terms(J6, dJ6, rows, before, dq, Km, singular_m)
-            manipulability = pm / Km if Km > 0.0 else 0.0
-        else:
-            phi_dot, phi_ddot = zero, zero
+        # the null-space terms (Eq. 13, 17), summed in the controller's order
+        manipulability = 0.0
+        first = True
+        for term in range(3):
+            if not ints[term]:
+                continue
+            if term == MANIPULABILITY:
+                pm, grad, grad_rate = manipulability_terms(J6, dJ6, rows, before, dq, Km, reals[R_EPS_M])
+                manipulability = pm / Km if Km > 0.0 else 0.0
+                for c in range(n):
+                    value[c], rate[c] = grad[c], grad_rate[c]
+            elif term == POSTURE:
+                for c in range(n):
+                    K = joints[K_POSTURE, c]
+                    value[c], rate[c] = K * (joints[Q_POSTURE, c] - q[c]), -K * dq[c]
+            else:
+                K = -reals[R_K_RANGE]
+                for c in range(n):
+                    half = joints[HALF_RANGE, c]
+                    value[c], rate[c] = K * (q[c] - joints[MIDDLE, c]) / half, K * dq[c] / half
+            for c in range(n):
+                term_logs[term, j, c] = value[c]
+                phi_dot[c] = value[c] if first else phi_dot[c] + value[c]
+                phi_ddot[c] = rate[c] if first else phi_ddot[c] + rate[c]
+            first = False
+        if first:
+            for c in range(n):
+                phi_dot[c], phi_ddot[c] = 0.0, 0.0
+        if not ints[MANIPULABILITY]:
             manipulability = math.sqrt(max(spd_inverse(matmul_bt(J, J))[1], 0.0))  # √det(JJᵀ)
-        for c in range(n):
-            tau_o[c] = 0.0
+        # the torque terms (Eq. 9, 16; joint limits)
         largest = 0.0
-        if has_obstacle:
-            if n_obs:
-                tau_obs, _, largest = force_torques(distances[:n_obs], normals[:n_obs], jacobians[:n_obs], Ks_o,
-                                                    kp[:n_obs], p_o)  # fmt: skip
+        first = True
+        for term in range(3, 6):
+            if not ints[term]:
+                continue
+            if term == LIMITS:
+                tau = joint_limit_torques(q, joints[LOWER], joints[UPPER], reals[R_K_LIMITS], reals[R_MARGIN])
             else:
-                tau_obs = zero
+                lo, hi = (0, n_obs) if term == OBSTACLE_FORCES else (n_obs, k)
+                Ks, exponent = (reals[R_KS_O], reals[R_P_O]) if term == OBSTACLE_FORCES else (reals[R_KS_S],
+                                                                                          reals[R_P_S])  # fmt: skip
+                if hi > lo:
+                    tau, _, big = force_torques(distances[lo:hi], normals[lo:hi], jacobians[lo:hi], Ks, kp[lo:hi],
+                                                exponent)  # fmt: skip
+                    largest = max(largest, big)
+                else:
+                    tau = np.zeros(n)
             for c in range(n):
-                tau_o[c] = tau_obs[c]
-                log_obstacle[j, c] = tau_obs[c]
-        if has_self:
-            if k > n_obs:
-                tau_self, _, big = force_torques(distances[n_obs:], normals[n_obs:], jacobians[n_obs:], Ks_s,
-                                                 kp[n_obs:], p_s)  # fmt: skip
-                largest = max(largest, big)
-            else:
-                tau_self = zero
+                term_logs[term, j, c] = tau[c]
+                tau_o[c] = tau[c] if first else tau_o[c] + tau[c]
+            first = False
+        if first:
             for c in range(n):
-                tau_o[c] = tau_self[c] if not has_obstacle else tau_o[c] + tau_self[c]
-                log_self[j, c] = tau_self[c]
+                tau_o[c] = 0.0
         out = terms[j]
         status = priority_torques(H, H_inv, J, dJ, C, nle, dq, dx, a, Kn, friction, phi_dot, phi_ddot, tau_o, out,
-                                  singular, p)  # fmt: skip
+                                  reals[R_EPS], p)  # fmt: skip
         if not status:
             return SINGULAR, j
         damped = 1.0 if status == 2 else 0.0  # the task-space inertia was damped (the controller's DAMPED)
@@ -268,10 +414,13 @@ def run_steps(
             log_q[j, c] = q[c]
             log_dq[j, c] = dq[c]
             log_phi[j, c] = phi_dot[c]
-            if has_manipulability:
-                log_gradient[j, c] = phi_dot[c]
-        for i in range(p):
-            log_x[j, i] = x[rows[i]]
+        if p == m:
+            for i in range(p):
+                log_x[j, i] = x[rows[i]]
+        else:
+            for i in range(3):
+                log_x[j, i] = x[i]
+                log_orientation[j, i] = e[p + i]
         for c in range(k):
             log_pairs[j, c] = critical[c]
             log_critical[j, c] = distances[c]
@@ -284,7 +433,7 @@ def run_steps(
         if not math.isfinite(total):
             return TORQUE, j
         for c in range(n):
-            applied[c] = min(max(out[0, c], -effort[c]), effort[c])
+            applied[c] = min(max(out[0, c], -joints[EFFORT, c]), joints[EFFORT, c])
         if integrator == RK4:
             rk4(P, T, q, dq, applied, plant_friction, h, substeps, state)
         else:

@@ -19,16 +19,18 @@ point clouds, capsule–capsule pairs, a sensor, contact, MuJoCo) runs the per-s
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any
 
 import coal
 import numpy as np
 
 from ..control import PriorityController
 from ..distance import OBSTACLE, SELF
+from ..limits.joint_limits import JointLimitTorque
 from ..strategies.force import ArtificialForces
-from ..tasks import PositionTask
+from ..tasks import PoseTask, PositionTask
 from ..tasks.manipulability import Manipulability, ancestry
+from ..tasks.posture import JointRange, Posture
 from . import _loop
 
 if TYPE_CHECKING:
@@ -52,24 +54,42 @@ def _unsupported(sim: Simulation) -> str:
         return "the plant is an external engine or has contact or disturbances"
     if sim.sensor is not None:
         return "the obstacles are sensed"
-    if type(controller) is not PriorityController or type(controller.task) is not PositionTask:
-        return "the task is not a position task"
-    if any(type(term) is not Manipulability for term in controller.null_terms) or len(controller.null_terms) > 1:
-        return "a null-space term other than the manipulability criterion"
-    kinds = [getattr(term, "kind", None) for term in controller.torque_terms]
-    if (any(type(term) is not ArtificialForces or term.Kd != 0.0 for term in controller.torque_terms)
-            or len(set(kinds)) != len(kinds)):  # fmt: skip
-        return "a torque term other than the force strategy's undamped forces"
+    if type(controller) is not PriorityController or type(controller.task) not in (PositionTask, PoseTask):
+        return "the task is neither a position nor a pose task"
+    if _term_flags(controller) is None:
+        return (
+            "a null-space term other than the manipulability criterion, posture and joint range, or a torque term "
+            "other than the joint limits and the force strategy's undamped forces (or in another order)"
+        )
     if distances._clouds is not None or distances.moving:
         return "a point cloud or a moving obstacle"
     geoms = distances.geometry_model.geometryObjects
-    if any(not isinstance(g.geometry, (coal.Sphere, coal.Capsule)) for g in geoms):
-        return "a geometry other than a sphere or a capsule"
     for pair in distances.geometry_model.collisionPairs:
-        if isinstance(geoms[pair.first].geometry, coal.Capsule) and isinstance(geoms[pair.second].geometry,
-                                                                                 coal.Capsule):  # fmt: skip
-            return "a capsule–capsule pair"
+        first, second = geoms[pair.first].geometry, geoms[pair.second].geometry
+        if not isinstance(first, (coal.Sphere, coal.Capsule)) or not isinstance(second, _SHAPES):
+            return "a geometry other than a sphere, a capsule or a half-space"
     return ""
+
+
+#: the obstacle geometries the compiled loop computes in closed form (the links': spheres and capsules)
+_SHAPES = (coal.Sphere, coal.Capsule, coal.Halfspace)
+#: the controller terms the compiled loop computes, in the order of :data:`pinavoid.sim._loop.MANIPULABILITY` …
+_TERMS = ((Manipulability, None), (Posture, None), (JointRange, None), (JointLimitTorque, None),
+          (ArtificialForces, OBSTACLE), (ArtificialForces, SELF))  # fmt: skip
+
+
+def _term_flags(controller: PriorityController) -> list[Any] | None:
+    """The controller's terms in the compiled loop's slots (None where absent), or None when one has no slot (or the
+    terms are in another order than the slots')."""
+    slots: list[Any] = [None] * len(_TERMS)
+    last = -1
+    for term in (*controller.null_terms, *controller.torque_terms):
+        kind = getattr(term, "kind", None)
+        slot = next((i for i, (cls, pair) in enumerate(_TERMS) if type(term) is cls and pair in (None, kind)), None)
+        if slot is None or slot <= last or (isinstance(term, ArtificialForces) and term.Kd != 0.0):
+            return None
+        slots[slot], last = term, slot
+    return slots
 
 
 class FusedLoop:
@@ -79,33 +99,37 @@ class FusedLoop:
     def __init__(self, sim: Simulation) -> None:
         state, plant, controller, distances = sim.state, sim.plant, sim.controller, sim.distances
         chain, task = state.dynamics, controller.task
-        assert chain is not None and isinstance(task, PositionTask)
+        slots = _term_flags(controller)
+        assert chain is not None and slots is not None
         model, nv = state.model, state.nv
         self.P, self.T = chain.P, chain.T
         gm = distances.geometry_model
-        self.G = np.zeros((len(gm.geometryObjects), 15))
+        self.G = np.zeros((len(gm.geometryObjects), 16))
         for g, go in enumerate(gm.geometryObjects):
-            shape = go.geometry
-            self.G[g, _loop.JOINT] = go.parentJoint
-            self.G[g, _loop.ROTATION : _loop.ROTATION + 9] = go.placement.rotation.reshape(-1)
-            self.G[g, _loop.TRANSLATION : _loop.TRANSLATION + 3] = go.placement.translation
-            self.G[g, _loop.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
-            self.G[g, _loop.RADIUS] = shape.radius
+            shape, placement, row = go.geometry, go.placement, self.G[g]
+            row[_loop.JOINT] = go.parentJoint
+            if isinstance(shape, coal.Halfspace):  # fixed to the world: its normal and plane there
+                row[_loop.KIND] = _loop.HALFSPACE
+                row[_loop.ROTATION : _loop.ROTATION + 3] = placement.rotation @ shape.n
+                row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = placement.translation
+                row[_loop.HALF] = shape.d
+                continue
+            row[_loop.ROTATION : _loop.ROTATION + 9] = placement.rotation.reshape(-1)
+            row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = placement.translation
+            row[_loop.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
+            row[_loop.RADIUS] = shape.radius
         self.pairs = np.array([(cp.first, cp.second) for cp in gm.collisionPairs], dtype=np.int64).reshape(-1, 2)
-        self.kinds = np.ascontiguousarray(distances.kinds, dtype=np.int64)
         self.kprox = np.ascontiguousarray(distances._kprox, dtype=float)
         self.masks = np.ascontiguousarray(distances._masks, dtype=float)
         self.other_masks = np.ascontiguousarray(distances._other_masks, dtype=float)
         self.relative = np.ascontiguousarray(distances._relative, dtype=np.bool_)
         frame = model.frames[task.frame_id]
-        self.frame = np.array(frame.placement.translation, dtype=float)
-        manipulability = cast(Manipulability, controller.null_terms[0]) if controller.null_terms else None
-        forces = {term.kind: term for term in cast(tuple[ArtificialForces, ...], controller.torque_terms)}
-        obstacle, self_forces = forces.get(OBSTACLE), forces.get(SELF)
+        self.frame = np.vstack([frame.placement.rotation, frame.placement.translation])
+        manipulability, posture, joint_range, limits, obstacle, self_forces = slots
         integrator = _loop.RK4 if plant.integrator == "rk4" else _loop.EULER
-        self.ints = np.array([frame.parentJoint, task.m, task.p, manipulability is not None, obstacle is not None,
-                              self_forces is not None, distances.n_obstacle_pairs, integrator, plant.substeps],
-                             dtype=np.int64)  # fmt: skip
+        flags = [term is not None for term in slots]
+        self.ints = np.array([*flags, frame.parentJoint, task.m, task.p, distances.n_obstacle_pairs, integrator,
+                              plant.substeps], dtype=np.int64)  # fmt: skip
         self.reals = np.array([
             0.0 if manipulability is None else manipulability.Km,
             0.0 if manipulability is None else manipulability.singular,
@@ -113,37 +137,52 @@ class FusedLoop:
             0.0 if obstacle is None else obstacle.Ks, 1.0 if obstacle is None else obstacle.p,
             0.0 if self_forces is None else self_forces.Ks, 1.0 if self_forces is None else self_forces.p,
             sim.max_kinetic_energy, sim.dt / plant.substeps,
+            0.0 if limits is None else limits.K, 0.0 if limits is None else limits.margin,
+            0.0 if joint_range is None else joint_range.K,
         ])  # fmt: skip
+        self.joints = np.zeros((7, nv))
+        if posture is not None:
+            self.joints[_loop.K_POSTURE] = np.broadcast_to(posture.K, (nv,))
+            self.joints[_loop.Q_POSTURE] = posture.q_ref
+        if joint_range is not None:
+            self.joints[_loop.MIDDLE], self.joints[_loop.HALF_RANGE] = joint_range.middle, joint_range.half_range
+        if limits is not None:
+            self.joints[_loop.LOWER], self.joints[_loop.UPPER] = limits.lower, limits.upper
+        self.joints[_loop.EFFORT] = np.inf if plant.effort_limit is None else plant.effort_limit
         self.rows = np.ascontiguousarray(task.rows, dtype=np.int64)
         self.Kp, self.Kv = task.Kp.copy(), task.Kv.copy()
         self.Kn, self.friction = controller.Kn.copy(), controller._friction.copy()
         self.plant_friction = plant.friction.astype(float)
-        self.effort = np.full(nv, np.inf) if plant.effort_limit is None else plant.effort_limit.astype(float)
         self.before = ancestry(model)
-        #: the term logs the kernel writes: the manipulability gradient's, the obstacle and self-collision forces'
-        self.term_names = (None if manipulability is None else manipulability.name,
-                           None if obstacle is None else obstacle.name,
-                           None if self_forces is None else self_forces.name)  # fmt: skip
+        #: the simulator's log of each slot's term (None: no such term)
+        self.term_logs = [None if term is None else f"{'phi_dot' if i < 3 else 'tau_o'}_{term.name}"
+                          for i, term in enumerate(slots)]  # fmt: skip
         self._spare = np.empty((1, nv))
+        self._no_rotation = np.empty((1, 3, 3))
+        self._terms = np.empty((6, 0, nv))
         if not _WARM[0]:  # compiled (once a machine: ~10 s) or loaded now, not in the timed loop
             empty, q = np.empty((1, 3)), np.zeros(nv)
-            self.steps(q, q.copy(), 0, 0, empty, empty, empty, {}, np.empty((1, 11)), np.empty((1, 6, nv)))
+            self.steps(q, q.copy(), 0, 0, empty, empty, empty, None, {}, np.empty((1, 11)), np.empty((1, 6, nv)))
             _WARM[0] = True
 
     def steps(self, q: np.ndarray, dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray,
-              xd_ddot: np.ndarray, arrays: dict[str, np.ndarray], scalars: np.ndarray,
+              xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
               terms: np.ndarray) -> tuple[int, int]:  # fmt: skip
         """Rows ``start`` .. ``stop − 1`` of the simulator's buffer (``arrays``, ``scalars``, ``terms``) from
         (``q``, ``dq``), which are updated in place; (status, row), see :func:`pinavoid.sim._loop.run_steps`."""
         spare, a = self._spare, arrays.get
-        logs = [spare if name is None else a(f"{'phi_dot' if i == 0 else 'tau_o'}_{name}", spare)
-                for i, name in enumerate(self.term_names)]  # fmt: skip
+        if self._terms.shape[1] < terms.shape[0]:  # each term's rows, copied to its log after the call
+            self._terms = np.empty((6, terms.shape[0], q.shape[0]))
         status, row = _loop.run_steps(
-            self.P, self.T, self.G, self.pairs, self.kinds, self.kprox, self.masks, self.other_masks, self.relative,
-            self.frame, self.ints, self.reals, self.rows, self.Kp, self.Kv, self.Kn, self.friction,
-            self.plant_friction, self.effort, self.before, q, dq, start, stop, np.ascontiguousarray(xd),
-            np.ascontiguousarray(xd_dot), np.ascontiguousarray(xd_ddot), a("q", spare), a("dq", spare),
-            a("x", spare), a("phi_dot", spare), a("critical_pairs", np.empty((1, 1), dtype=np.int64)),
-            a("critical_distances", spare), scalars, terms, *logs,
+            self.P, self.T, self.G, self.pairs, self.kprox, self.masks, self.other_masks, self.relative, self.frame,
+            self.ints, self.reals, self.rows, self.Kp, self.Kv, self.Kn, self.friction, self.plant_friction,
+            self.joints, self.before, q, dq, start, stop, np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot),
+            np.ascontiguousarray(xd_ddot), self._no_rotation if Rd is None else np.ascontiguousarray(Rd),
+            a("q", spare), a("dq", spare), a("x", spare), a("orientation_error", spare), a("phi_dot", spare),
+            a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
+            self._terms,
         )  # fmt: skip
+        for slot, name in enumerate(self.term_logs):
+            if name is not None and name in arrays:
+                arrays[name][start:row] = self._terms[slot, start:row]
         return int(status), int(row)

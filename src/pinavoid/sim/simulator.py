@@ -259,7 +259,7 @@ class Simulation:
                 stop = min(n, base + B)
                 if progress is not None:
                     stop = min(stop, (k // progress_every + 1) * progress_every)
-                status, row = fused.steps(q, dq, j, j + stop - k, xd, xd_dot, xd_ddot, arrays, scalars, terms)
+                status, row = fused.steps(q, dq, j, j + stop - k, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms)
                 k, t = base + row, (base + row) * dt
                 if status == WIDEN:  # more critical points than ever before: a wider log, and the step again
                     _widen(arrays, "critical_pairs", arrays["critical_pairs"].shape[1] + 1)
