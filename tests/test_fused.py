@@ -293,3 +293,22 @@ def test_a_task_frame_no_joint_moves_stops_both_loops_alike():
             sim.run(observe=observe)
         messages.append((str(info.value), info.value.step, info.value.result.arrays["q"].shape[0]))
     assert messages[0] == messages[1] == (messages[0][0], 0, 0)
+
+
+def test_panda_pose_task_self_collision_and_half_space_run_as_the_per_step_loop():
+    """The Panda as capsules, a pose task (orientation held then turned), posture, joint limits, self-collision
+    (capsule–capsule pairs) and a ball, a bar and a table top (sphere, capsule, half-space): as the per-step loop."""
+    base = load_scenario("panda-pose-ball")
+    extra = [{"name": "bar", "shape": "capsule", "position": [0.3, 0.0, 0.75], "rpy": [1.5708, 0.0, 0.0],
+              "radius": 0.03, "length": 0.8},
+             {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.05}]  # fmt: skip
+    document = {**base.config, "obstacles": [*base.config["obstacles"], *extra],
+                "robot": {**base.config["robot"], "collision": "capsules", "self_collision": True},
+                "control": {**base.config["control"], "Kprox_self": 0.1},
+                "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 1.5}}  # fmt: skip
+    scenario = scenario_from_dict(document, base_dir=base.base_dir)
+    fused, per_step = _both(scenario)
+    assert fused.meta["status"] == "ok"
+    assert np.nanmax(fused.arrays["n_self_critical"]) > 0 and np.nanmax(fused.arrays["n_critical"]) > 0
+    assert fused.arrays["orientation_error"].shape[1] == 3
+    _compare(fused, per_step)
