@@ -55,7 +55,7 @@ def _both(scenario, strategy: str | None = None, **run):
 
 def _coal_and_ours(shapes, placements) -> tuple[float, float, float]:
     """(coal's distance, ours, the largest difference of the distance, nearest points and normal) of a pair."""
-    G = np.zeros((2, 16))
+    G = np.zeros((2, 20))
     for g, (shape, M) in enumerate(zip(shapes, placements, strict=True)):
         if isinstance(shape, coal.Halfspace):
             G[g, _loop.KIND] = _loop.HALFSPACE
@@ -68,7 +68,7 @@ def _coal_and_ours(shapes, placements) -> tuple[float, float, float]:
         G[g, _loop.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
         G[g, _loop.RADIUS] = shape.radius
     ends = np.zeros((2, 2, 3))
-    _loop.place(G, np.eye(3)[None], np.zeros((1, 3)), ends)
+    _loop.place(G, np.eye(3)[None], np.zeros((1, 3)), ends, np.zeros((2, 4, 3)))
     out = np.empty((3, 3))
     d = _loop.pair_distance(ends, G, 0, 1, out)
     result = coal.DistanceResult()
@@ -246,14 +246,6 @@ def test_divergence_and_interrupt_keep_the_same_steps():
         (
             {
                 "sim": {"dynamics": "compiled"},
-                "obstacles": [{"name": "crate", "shape": "box", "position": [3, 1, 0], "size": [0.3, 0.3, 0.3]}],
-            },
-            None,
-            "geometry",
-        ),
-        (
-            {
-                "sim": {"dynamics": "compiled"},
                 "obstacles": [
                     {
                         "name": "ball",
@@ -312,3 +304,30 @@ def test_panda_pose_task_self_collision_and_half_space_run_as_the_per_step_loop(
     assert np.nanmax(fused.arrays["n_self_critical"]) > 0 and np.nanmax(fused.arrays["n_critical"]) > 0
     assert fused.arrays["orientation_error"].shape[1] == 3
     _compare(fused, per_step)
+
+
+def test_shapes_only_coal_computes_go_to_coal_between_kernel_calls():
+    """The arm3d benchmark's scene: the Panda as capsules with a hanging cylinder and a box beside its sphere, capsule
+    and half-space, self-collision on. The cylinder and box pairs go to coal (the same calls as the per-step loop's,
+    at poses equal to round-off); GJK's tolerance turns that round-off into up to ~1e-8 m, so the runs agree to
+    5e-8 rad and the critical pairs step for step."""
+    base = load_scenario("panda-pole")
+    extra = [{"name": "ball", "shape": "sphere", "position": [0.45, -0.30, 0.55], "radius": 0.06},
+             {"name": "crate", "shape": "box", "position": [0.55, 0.45, 0.15], "size": [0.2, 0.2, 0.3]},
+             {"name": "bar", "shape": "capsule", "position": [-0.35, 0.0, 0.9], "rpy": [1.5708, 0.0, 0.0],
+              "radius": 0.03, "length": 0.8},
+             {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.0}]  # fmt: skip
+    document = {**base.config, "obstacles": [*base.config["obstacles"], *extra],
+                "robot": {**base.config["robot"], "collision": "capsules", "self_collision": True},
+                "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 2.0}}  # fmt: skip
+    sim = build_simulation(scenario_from_dict(document, base_dir=base.base_dir))
+    loop, why = fused_loop(sim)
+    assert loop is not None, why
+    assert (
+        loop.pairs[:, 2] == _loop.COAL
+    ).sum() == 2 * sim.distances.n_obstacle_pairs // 5  # the pole and the crate, every link
+    fused, per_step = sim.run(), sim.run(observe=_noop)
+    assert np.nanmin(fused.arrays["clearance"]) < sim.distances.Kprox  # the pole was avoided
+    np.testing.assert_array_equal(fused.arrays["critical_pairs"], per_step.arrays["critical_pairs"])
+    assert np.abs(fused.arrays["q"] - per_step.arrays["q"]).max() < 5e-8
+    assert fused.metrics()["min_clearance_m"] == pytest.approx(per_step.metrics()["min_clearance_m"], abs=1e-7)

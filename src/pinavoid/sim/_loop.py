@@ -11,10 +11,12 @@ rate (:func:`frame_jacobians`, Pinocchio's to 1e-12); the manipulability gradien
 
 Tables (built by :class:`pinavoid.sim.fused.FusedLoop`):
 
-* ``G`` (geometries, 16): the parent joint (0: the world), the placement in its frame (rotation 1:10 row-major,
-  translation 10:13), the half-length of the segment (13; 0 for a sphere), the radius (14) and the kind (15:
-  :data:`SEGMENT` for a sphere or capsule, :data:`HALFSPACE` for a half-space fixed to the world, whose world normal
-  n is in 1:4, a point of its plane's origin in 10:13 and its offset d in 13: the solid is (x − t)·n ≤ d).
+* ``G`` (geometries, 23): the parent joint (0: the world), the placement in its frame (rotation 1:10 row-major,
+  translation 10:13), the half-length of the segment (13; 0 for a sphere), the radius (14), the kind (15:
+  :data:`SEGMENT` for a sphere or capsule; :data:`HALFSPACE` for a half-space fixed to the world, whose world normal
+  n is in 1:4, a point of its plane's origin in 10:13 and its offset d in 13: the solid is (x − t)·n ≤ d;
+  :data:`COAL` for a shape only coal computes, whose 13 and 14 are those of a capsule holding it, centred at 16:19
+  along 20:23 in its frame), and a sphere holding it (centre 16:19 in its frame, radius 19).
 * ``pairs`` (pairs, 2): the geometries of every pair (robot–obstacle pairs first, then robot–robot), the first one
   the robot's link (the normal points from it to the second, as coal's).
 """
@@ -35,11 +37,12 @@ from ..strategies._kernels import force_torques
 from ..tasks._kernels import manipulability_terms, task_acceleration
 
 #: kernel statuses: every step done; the kinetic energy above its bound; no joint moves the task frame (JH⁻¹Jᵀ
-#: singular); a non-finite torque; a non-finite state after the step; more critical points than the log's columns
-OK, ENERGY, SINGULAR, TORQUE, STATE, WIDEN = 0, 1, 2, 3, 4, 5
-#: columns of the geometry table G, and its kinds
-JOINT, ROTATION, TRANSLATION, HALF, RADIUS, KIND = 0, 1, 10, 13, 14, 15
-SEGMENT, HALFSPACE = 0, 1
+#: singular); a non-finite torque; a non-finite state after the step; more critical points than the log's columns;
+#: pairs for coal (``need``): the step stopped after its kinematics, to be resumed once their results are in
+OK, ENERGY, SINGULAR, TORQUE, STATE, WIDEN, COAL_PAIRS = 0, 1, 2, 3, 4, 5, 6
+#: columns of the geometry table G, and its kinds: a sphere or capsule, a half-space, a shape only coal computes
+JOINT, ROTATION, TRANSLATION, HALF, RADIUS, KIND, CENTRE, BOUND, AXIS = 0, 1, 10, 13, 14, 15, 16, 19, 20
+SEGMENT, HALFSPACE, COAL = 0, 1, 2
 #: the integrators (``sim.integrator``)
 RK4, EULER = 0, 1
 #: the controller's terms, in the order the scenario loader builds them (and their rows of ``ints`` and of the logs):
@@ -58,23 +61,38 @@ _LOG_SMALL = 1e-5
 
 
 @njit(cache=True, error_model="numpy")
-def place(G: np.ndarray, oR: np.ndarray, op: np.ndarray, ends: np.ndarray) -> None:
-    """The world segment of every sphere or capsule (its axis is its local z, as coal's) into ``ends`` (g, 2, 3): its
-    start p = c − d/2 and its direction d = 2 h z (a sphere: d = 0), coal's parametrization."""
+def place(G: np.ndarray, oR: np.ndarray, op: np.ndarray, ends: np.ndarray, poses: np.ndarray) -> None:
+    """The world pose of every geometry but the half-spaces into ``poses`` (g, 4, 3: rotation, then translation) and
+    the world segment of every sphere or capsule (its axis is its local z, as coal's) into ``ends`` (g, 2, 3): its
+    start p = c − d/2 and its direction d = 2 h z (a sphere: d = 0), coal's parametrization; for a :data:`COAL`
+    shape, the segment of the capsule holding it."""
     for g in range(G.shape[0]):
-        if G[g, KIND] != SEGMENT:
+        if G[g, KIND] == HALFSPACE:
             continue
         j = int(G[g, JOINT])
-        half = G[g, HALF]
         for a in range(3):
             c = op[j, a]
-            z = 0.0
             for b in range(3):
                 c += oR[j, a, b] * G[g, TRANSLATION + b]
-                z += oR[j, a, b] * G[g, ROTATION + 3 * b + 2]
-            d = 2.0 * half * z
-            ends[g, 0, a] = c - d / 2.0
-            ends[g, 1, a] = d
+                r = 0.0
+                for k in range(3):
+                    r += oR[j, a, k] * G[g, ROTATION + 3 * k + b]
+                poses[g, a, b] = r
+            poses[g, 3, a] = c
+        half = G[g, HALF]
+        if G[g, KIND] == SEGMENT:
+            for a in range(3):
+                d = 2.0 * half * poses[g, a, 2]
+                ends[g, 0, a] = poses[g, 3, a] - d / 2.0
+                ends[g, 1, a] = d
+        else:  # the capsule holding it: the bound of its pairs
+            for a in range(3):
+                c, z = poses[g, 3, a], 0.0
+                for b in range(3):
+                    c += poses[g, a, b] * G[g, CENTRE + b]
+                    z += poses[g, a, b] * G[g, AXIS + b]
+                ends[g, 0, a] = c - half * z
+                ends[g, 1, a] = 2.0 * half * z
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -156,19 +174,20 @@ def pair_distance(ends: np.ndarray, G: np.ndarray, first: int, second: int, out:
 
 
 @njit(cache=True, error_model="numpy")
-def _lower_bound(ends: np.ndarray, G: np.ndarray, first: int, second: int) -> float:
-    """A lower bound of the pair's distance [m] from bounding spheres (the first's about its segment's middle)."""
-    p, d = ends[first, 0], ends[first, 1]
-    c0, c1, c2 = p[0] + 0.5 * d[0], p[1] + 0.5 * d[1], p[2] + 0.5 * d[2]
-    reach = G[first, HALF] + G[first, RADIUS]
+def _lower_bound(poses: np.ndarray, G: np.ndarray, first: int, second: int) -> float:
+    """A lower bound of the pair's distance [m] from each geometry's bounding sphere (a half-space's plane)."""
+    c = np.empty((2, 3))
+    for k, g in enumerate((first, second)):
+        for a in range(3):
+            c[k, a] = (poses[g, 3, a] + poses[g, a, 0] * G[g, CENTRE] + poses[g, a, 1] * G[g, CENTRE + 1]
+                       + poses[g, a, 2] * G[g, CENTRE + 2])  # fmt: skip
     if G[second, KIND] == HALFSPACE:
-        bound = ((c0 - G[second, TRANSLATION]) * G[second, ROTATION] + (c1 - G[second, TRANSLATION + 1])
-                 * G[second, ROTATION + 1] + (c2 - G[second, TRANSLATION + 2]) * G[second, ROTATION + 2]
-                 - G[second, HALF] - reach)  # fmt: skip
+        bound = ((c[0, 0] - G[second, TRANSLATION]) * G[second, ROTATION] + (c[0, 1] - G[second, TRANSLATION + 1])
+                 * G[second, ROTATION + 1] + (c[0, 2] - G[second, TRANSLATION + 2]) * G[second, ROTATION + 2]
+                 - G[second, HALF] - G[first, BOUND])  # fmt: skip
     else:
-        q, e = ends[second, 0], ends[second, 1]
-        g0, g1, g2 = c0 - q[0] - 0.5 * e[0], c1 - q[1] - 0.5 * e[1], c2 - q[2] - 0.5 * e[2]
-        bound = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - reach - G[second, HALF] - G[second, RADIUS]
+        g0, g1, g2 = c[0, 0] - c[1, 0], c[0, 1] - c[1, 1], c[0, 2] - c[1, 2]
+        bound = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - G[first, BOUND] - G[second, BOUND]
     return bound - 1e-9 * (1.0 + abs(bound))  # below the distance whatever the rounding
 
 
@@ -239,6 +258,19 @@ def frame_jacobians(P: np.ndarray, joint: int, frame: np.ndarray, op: np.ndarray
 
 
 @njit(cache=True, error_model="numpy")
+def _nearest(values: np.ndarray, split: int) -> tuple[float, float]:
+    """The smallest computed (not NaN) robot–obstacle (pairs before ``split``) and robot–robot distances [m]."""
+    best_o, best_s = np.inf, np.inf
+    for i in range(values.shape[0]):
+        if values[i] == values[i]:
+            if i < split:
+                best_o = min(best_o, values[i])
+            else:
+                best_s = min(best_s, values[i])
+    return best_o, best_s
+
+
+@njit(cache=True, error_model="numpy")
 def run_steps(
     P: np.ndarray, T: np.ndarray, G: np.ndarray, pairs: np.ndarray, kprox: np.ndarray, masks: np.ndarray,
     other_masks: np.ndarray, relative: np.ndarray, frame: np.ndarray, ints: np.ndarray, reals: np.ndarray,
@@ -247,7 +279,9 @@ def run_steps(
     start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray, xd_ddot: np.ndarray, Rd: np.ndarray,
     log_q: np.ndarray, log_dq: np.ndarray, log_x: np.ndarray, log_orientation: np.ndarray, log_phi: np.ndarray,
     log_pairs: np.ndarray, log_critical: np.ndarray, scalars: np.ndarray, terms: np.ndarray,
-    term_logs: np.ndarray,
+    term_logs: np.ndarray, st: np.ndarray, oR: np.ndarray, op: np.ndarray, S: np.ndarray, v: np.ndarray,
+    Sd: np.ndarray, Y: np.ndarray, ends: np.ndarray, poses: np.ndarray, values: np.ndarray, nearest: np.ndarray,
+    need: np.ndarray, resume: bool,
 ) -> tuple[int, int]:  # fmt: skip
     """Steps of rows ``start`` .. ``stop − 1`` of the log from (``q``, ``dq``) (updated in place to the state after
     the last step done); returns (status, the row it stopped at: ``stop`` when OK; the row of the failed step
@@ -259,18 +293,18 @@ def run_steps(
     integration step h, K_lim and ρ of the joint limits, K of the joint range. ``joints`` (7, n): the per-joint
     values (:data:`K_POSTURE` …). ``Rd``: the reference orientations (rows, 3, 3; a pose task's). The logs are the
     simulator's arrays (rows of its buffer); ``term_logs`` (6, rows, n): each term's value, by term.
+
+    ``st`` … ``nearest``: the step's workspace (the state's terms, the kinematics, the geometries' poses, every pair's
+    distance (NaN: not computed), nearest points and normal). A pair with a geometry of kind :data:`COAL`
+    (``pairs[:, 2]``) that may be within its K_prox or nearer than its kind's nearest is listed in ``need`` (its
+    count in ``need[-1]``) and the call returns :data:`COAL_PAIRS` at that step, its kinematics done: the caller
+    writes those pairs' ``values`` and ``nearest`` (coal's) and calls again from that row with ``resume``.
     """
-    n, N = q.shape[0], P.shape[0]
+    n = q.shape[0]
     joint, m, p, n_obstacle_pairs = ints[I_JOINT], ints[I_M], ints[I_P], ints[I_OBSTACLE_PAIRS]
     integrator, substeps = ints[I_INTEGRATOR], ints[I_SUBSTEPS]
     Km, max_energy, h = reals[R_KM], reals[R_ENERGY], reals[R_H]
     count = pairs.shape[0]
-    st = np.empty((3 * n + 1, n))
-    oR, op = np.empty((N, 3, 3)), np.empty((N, 3))
-    S, v, Sd, Y = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6))
-    ends = np.zeros((G.shape[0], 2, 3))
-    values = np.empty(count)
-    nearest = np.empty((count, 3, 3))
     near = np.empty(count, dtype=np.int64)
     x, Rf, E, rotvec = np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty(3)
     J6, dJ6, J_world = np.empty((6, n)), np.empty((6, n)), np.empty((6, n))
@@ -281,31 +315,62 @@ def run_steps(
     state = np.empty((2, n))
     width = log_pairs.shape[1]
     for j in range(start, stop):
-        energy = state_terms(P, T, q, dq, st)
-        if not energy <= max_energy:
+        resumed = resume and j == start  # the step's kinematics and distances are in the workspace, coal's added
+        if not resumed:
+            energy = state_terms(P, T, q, dq, st)
             scalars[j, 9] = energy
-            return ENERGY, j
+            if not energy <= max_energy:
+                return ENERGY, j
+            _motion(P, T, q, dq, oR, op, S, v, Sd, Y)
+            place(G, oR, op, ends, poses)
+        energy = scalars[j, 9]
         H, H_inv, C, nle = st[:n], st[n : 2 * n], st[2 * n : 3 * n], st[3 * n]
-        _motion(P, T, q, dq, oR, op, S, v, Sd, Y)
-        place(G, oR, op, ends)
         # every pair within its K_prox, then each kind's nearest: a pair whose bound is not below both is not computed
-        best_o, best_s = np.inf, np.inf
-        for sweep in range(2):
+        if not resumed:
             for i in range(count):
-                if sweep == 1 and values[i] == values[i]:  # computed in the first sweep
-                    continue
-                f, s = pairs[i, 0], pairs[i, 1]
-                best = best_o if i < n_obstacle_pairs else best_s
-                bound = _lower_bound(ends, G, f, s)
-                if bound >= kprox[i] and (sweep == 0 or bound >= best):
-                    values[i] = np.nan
-                    continue
-                d = pair_distance(ends, G, f, s, nearest[i])
-                values[i] = d
-                if i < n_obstacle_pairs:
-                    best_o = min(best_o, d)
-                else:
-                    best_s = min(best_s, d)
+                values[i] = np.nan
+            for sweep in range(2):  # the closed-form pairs: those within K_prox, then those below their kind's nearest
+                best_o, best_s = _nearest(values, n_obstacle_pairs)
+                for i in range(count):
+                    if pairs[i, 2] == COAL or (sweep == 1 and values[i] == values[i]):
+                        continue
+                    bound = _lower_bound(poses, G, pairs[i, 0], pairs[i, 1])
+                    best = best_o if i < n_obstacle_pairs else best_s
+                    if bound >= kprox[i] and (sweep == 0 or bound >= best):
+                        continue
+                    values[i] = pair_distance(ends, G, pairs[i, 0], pairs[i, 1], nearest[i])
+                    if i < n_obstacle_pairs:
+                        best_o = min(best_o, values[i])
+                    else:
+                        best_s = min(best_s, values[i])
+        # the coal pairs within K_prox or below their kind's nearest so far (a kind with none so far: the pair of
+        # the smallest bound first); coal's results come back with `resume`, and this is asked again until none is left
+        best_o, best_s = _nearest(values, n_obstacle_pairs)
+        wanted = 0
+        listed = np.zeros(2, dtype=np.bool_)  # a pair of each kind listed
+        least, lowest = np.empty(2, dtype=np.int64), np.empty(2)  # each kind's unlisted pair of least bound
+        least[0], least[1], lowest[0], lowest[1] = -1, -1, np.inf, np.inf
+        scratch = np.empty((3, 3))
+        for i in range(count):
+            if pairs[i, 2] != COAL or values[i] == values[i]:
+                continue
+            kind = 0 if i < n_obstacle_pairs else 1
+            bound = pair_distance(ends, G, pairs[i, 0], pairs[i, 1], scratch)  # of the capsules holding them
+            bound -= 1e-9 * (1.0 + abs(bound))
+            if (not resumed and bound < kprox[i]) or bound < (best_o if kind == 0 else best_s):
+                need[wanted] = i
+                wanted += 1
+                listed[kind] = True
+            elif bound < lowest[kind]:
+                least[kind], lowest[kind] = i, bound
+        for kind in range(2):
+            if not listed[kind] and least[kind] >= 0 and (best_o if kind == 0 else best_s) == np.inf:
+                need[wanted] = least[kind]
+                wanted += 1
+        if wanted:
+            need[need.shape[0] - 1] = wanted
+            return COAL_PAIRS, j
+        best_o, best_s = _nearest(values, n_obstacle_pairs)
         k = 0
         for i in range(count):
             if values[i] < kprox[i]:

@@ -26,7 +26,9 @@ import numpy as np
 
 from ..control import PriorityController
 from ..distance import OBSTACLE, SELF
+from ..distance.proximity import _bounding_sphere
 from ..limits.joint_limits import JointLimitTorque
+from ..model.geometry import bounding_capsule
 from ..strategies.force import ArtificialForces
 from ..tasks import PoseTask, PositionTask
 from ..tasks.manipulability import Manipulability, ancestry
@@ -64,15 +66,15 @@ def _unsupported(sim: Simulation) -> str:
     if distances._clouds is not None or distances.moving:
         return "a point cloud or a moving obstacle"
     geoms = distances.geometry_model.geometryObjects
-    for pair in distances.geometry_model.collisionPairs:
-        first, second = geoms[pair.first].geometry, geoms[pair.second].geometry
-        if not isinstance(first, (coal.Sphere, coal.Capsule)) or not isinstance(second, _SHAPES):
-            return "a geometry other than a sphere, a capsule or a half-space"
+    if any(isinstance(geoms[pair.first].geometry, coal.Halfspace) for pair in distances.geometry_model.collisionPairs):
+        return "a robot geometry that is a half-space"
     return ""
 
 
-#: the obstacle geometries the compiled loop computes in closed form (the links': spheres and capsules)
-_SHAPES = (coal.Sphere, coal.Capsule, coal.Halfspace)
+#: the geometries the compiled loop computes in closed form (others go to coal between two calls of the kernel)
+_SEGMENTS = (coal.Sphere, coal.Capsule)
+
+
 #: the controller terms the compiled loop computes, in the order of :data:`pinavoid.sim._loop.MANIPULABILITY` …
 _TERMS = ((Manipulability, None), (Posture, None), (JointRange, None), (JointLimitTorque, None),
           (ArtificialForces, OBSTACLE), (ArtificialForces, SELF))  # fmt: skip
@@ -92,6 +94,26 @@ def _term_flags(controller: PriorityController) -> list[Any] | None:
     return slots
 
 
+def _holding_capsule(shape: coal.CollisionGeometry) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """A capsule holding ``shape`` (half-length, radius [m], centre and unit axis in the shape's frame): the distance
+    between two such capsules bounds that of the shapes from below (a little larger than needed: ×(1 + 1e-9))."""
+    grow = 1.0 + 1e-9
+    z = np.array([0.0, 0.0, 1.0])
+    if isinstance(shape, (coal.Cylinder, coal.Cone)):
+        return float(shape.halfLength), float(shape.radius) * grow, np.zeros(3), z
+    if isinstance(shape, coal.Box):
+        half = np.asarray(shape.halfSide, dtype=float)
+        k = int(np.argmax(half))
+        return float(half[k]), float(np.hypot(*np.delete(half, k))) * grow, np.zeros(3), np.eye(3)[k]
+    try:
+        capsule, placement = bounding_capsule(shape)
+        return (float(capsule.halfLength), float(capsule.radius) * grow, np.array(placement.translation),
+                np.array(placement.rotation[:, 2]))  # fmt: skip
+    except Exception:  # a shape without vertices: its bounding sphere
+        centre, radius = _bounding_sphere(shape)
+        return 0.0, float(radius) * grow, np.asarray(centre, dtype=float), z
+
+
 class FusedLoop:
     """The tables of one :class:`~pinavoid.sim.Simulation` for :func:`pinavoid.sim._loop.run_steps` (build it with
     :func:`fused_loop`). They are a copy: build a new one after changing the simulation's parts."""
@@ -104,7 +126,7 @@ class FusedLoop:
         model, nv = state.model, state.nv
         self.P, self.T = chain.P, chain.T
         gm = distances.geometry_model
-        self.G = np.zeros((len(gm.geometryObjects), 16))
+        self.G = np.zeros((len(gm.geometryObjects), 23))
         for g, go in enumerate(gm.geometryObjects):
             shape, placement, row = go.geometry, go.placement, self.G[g]
             row[_loop.JOINT] = go.parentJoint
@@ -114,11 +136,34 @@ class FusedLoop:
                 row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = placement.translation
                 row[_loop.HALF] = shape.d
                 continue
+            row[_loop.KIND] = _loop.SEGMENT if isinstance(shape, _SEGMENTS) else _loop.COAL
             row[_loop.ROTATION : _loop.ROTATION + 9] = placement.rotation.reshape(-1)
             row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = placement.translation
-            row[_loop.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
-            row[_loop.RADIUS] = shape.radius
-        self.pairs = np.array([(cp.first, cp.second) for cp in gm.collisionPairs], dtype=np.int64).reshape(-1, 2)
+            if isinstance(shape, _SEGMENTS):
+                row[_loop.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
+                row[_loop.RADIUS] = shape.radius
+                row[_loop.BOUND] = row[_loop.HALF] + row[_loop.RADIUS]
+            else:
+                half, radius, centre, axis = _holding_capsule(shape)
+                row[_loop.HALF], row[_loop.RADIUS] = half, radius
+                row[_loop.CENTRE : _loop.CENTRE + 3], row[_loop.AXIS : _loop.AXIS + 3] = centre, axis
+        kinds = self.G[:, _loop.KIND]
+        # each pair's geometries and how it is computed (in closed form, or coal's: a COAL geometry in it)
+        self.pairs = np.array(
+            [
+                (
+                    cp.first,
+                    cp.second,
+                    _loop.COAL if _loop.COAL in (kinds[cp.first], kinds[cp.second]) else _loop.SEGMENT,
+                )
+                for cp in gm.collisionPairs
+            ],
+            dtype=np.int64,
+        ).reshape(-1, 3)
+        #: the coal pairs' shapes, requests (the distances' own: the same GJK start) and results
+        self._shapes = [g.geometry for g in gm.geometryObjects]
+        self._requests = list(distances.geometry_data.distanceRequests)
+        self._results = [coal.DistanceResult() for _ in self._requests]
         self.kprox = np.ascontiguousarray(distances._kprox, dtype=float)
         self.masks = np.ascontiguousarray(distances._masks, dtype=float)
         self.other_masks = np.ascontiguousarray(distances._other_masks, dtype=float)
@@ -160,7 +205,18 @@ class FusedLoop:
         self._spare = np.empty((1, nv))
         self._no_rotation = np.empty((1, 3, 3))
         self._terms = np.empty((6, 0, nv))
-        if not _WARM[0]:  # compiled (once a machine: ~10 s) or loaded now, not in the timed loop
+        N, count = model.njoints, len(self.pairs)
+        #: the step's workspace (see run_steps)
+        self.work = (np.empty((3 * nv + 1, nv)), np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6)),
+                     np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6)), np.zeros((len(self.G), 2, 3)),
+                     np.zeros((len(self.G), 4, 3)), np.full(count, np.nan), np.zeros((count, 3, 3)),
+                     np.zeros(count + 1, dtype=np.int64))  # fmt: skip
+        self._tables = (self.P, self.T, self.G, self.pairs, self.kprox, self.masks, self.other_masks, self.relative,
+                        self.frame, self.ints, self.reals, self.rows, self.Kp, self.Kv, self.Kn, self.friction,
+                        self.plant_friction, self.joints, self.before)  # fmt: skip
+        #: coal calls made by the runs of this loop (its pairs of shapes it has no closed form for)
+        self.coal_calls = 0
+        if not _WARM[0]:  # compiled (once a machine: ~15 s) or loaded now, not in the timed loop
             empty, q = np.empty((1, 3)), np.zeros(nv)
             self.steps(q, q.copy(), 0, 0, empty, empty, empty, None, {}, np.empty((1, 11)), np.empty((1, 6, nv)))
             _WARM[0] = True
@@ -169,20 +225,39 @@ class FusedLoop:
               xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
               terms: np.ndarray) -> tuple[int, int]:  # fmt: skip
         """Rows ``start`` .. ``stop − 1`` of the simulator's buffer (``arrays``, ``scalars``, ``terms``) from
-        (``q``, ``dq``), which are updated in place; (status, row), see :func:`pinavoid.sim._loop.run_steps`."""
+        (``q``, ``dq``), which are updated in place; (status, row), see :func:`pinavoid.sim._loop.run_steps`.
+        The pairs only coal computes are computed here when the kernel asks for them."""
         spare, a = self._spare, arrays.get
         if self._terms.shape[1] < terms.shape[0]:  # each term's rows, copied to its log after the call
             self._terms = np.empty((6, terms.shape[0], q.shape[0]))
-        status, row = _loop.run_steps(
-            self.P, self.T, self.G, self.pairs, self.kprox, self.masks, self.other_masks, self.relative, self.frame,
-            self.ints, self.reals, self.rows, self.Kp, self.Kv, self.Kn, self.friction, self.plant_friction,
-            self.joints, self.before, q, dq, start, stop, np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot),
-            np.ascontiguousarray(xd_ddot), self._no_rotation if Rd is None else np.ascontiguousarray(Rd),
-            a("q", spare), a("dq", spare), a("x", spare), a("orientation_error", spare), a("phi_dot", spare),
-            a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
-            self._terms,
-        )  # fmt: skip
+        logs = (np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot), np.ascontiguousarray(xd_ddot),
+                self._no_rotation if Rd is None else np.ascontiguousarray(Rd), a("q", spare), a("dq", spare),
+                a("x", spare), a("orientation_error", spare), a("phi_dot", spare),
+                a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
+                self._terms, *self.work)  # fmt: skip
+        row, resume = start, False
+        while True:
+            status, row = _loop.run_steps(*self._tables, q, dq, row, stop, *logs, resume)
+            if status != _loop.COAL_PAIRS:
+                break
+            self._coal(row)
+            resume = True
         for slot, name in enumerate(self.term_logs):
             if name is not None and name in arrays:
                 arrays[name][start:row] = self._terms[slot, start:row]
         return int(status), int(row)
+
+    def _coal(self, row: int) -> None:
+        """coal's distance, nearest points and normal of the pairs the kernel listed (``need``), at its poses."""
+        poses, values, nearest, need = self.work[8], self.work[9], self.work[10], self.work[11]
+        shapes, pairs = self._shapes, self.pairs
+        for i in need[: need[-1]].tolist():
+            f, s = pairs[i, 0], pairs[i, 1]
+            result = self._results[i]
+            result.clear()
+            coal.distance(shapes[f], coal.Transform3s(poses[f, :3], poses[f, 3]), shapes[s],
+                          coal.Transform3s(poses[s, :3], poses[s, 3]), self._requests[i], result)  # fmt: skip
+            values[i] = result.min_distance
+            nearest[i, 0], nearest[i, 1], nearest[i, 2] = (result.getNearestPoint1(), result.getNearestPoint2(),
+                                                           result.normal)  # fmt: skip
+        self.coal_calls += int(need[-1])
