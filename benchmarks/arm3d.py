@@ -1,6 +1,7 @@
 """µs per control step and realtime factor of a 3-D arm: the Panda (7 joints) with 5 obstacles and self-collision on,
 its collision meshes as convex hulls and as bounding capsules (and the capsules on the compiled dynamics,
-``sim.dynamics = "compiled"``), side by side in one run.
+``sim.dynamics = "compiled"``, whose `Simulation.run` is the compiled loop of ``sim/fused.py``: the pole's and the
+crate's pairs go to coal between its calls), side by side in one run.
 
 Each configuration is the built-in ``panda-pole`` scene with four more obstacles around the arm (a ball, a box, a
 capsule and a table top), the force strategy and self-collision on (44 robot–robot pairs), run for 5 s simulated at
@@ -60,24 +61,29 @@ def main() -> None:
         d = sim.distances
         print(f"{collision}: {d.n_obstacle_pairs} robot–obstacle pairs, {d.n_self_pairs} robot–robot pairs")
     factors: dict[str, list[float]] = {c: [] for c in sims}
-    metrics = {}
+    run_costs: dict[str, list[float]] = {c: [] for c in sims}
+    metrics, loops = {}, {}
     for _ in range(args.repeat):  # round-robin, so both see the same machine load
         for collision in sims:
             result = build_simulation(scene(collision)).run()
             m = result.metrics()
             factors[collision].append(m["realtime_factor"])
-            metrics[collision] = m
-    header = ("config", "dynamics", "distances", "controller", "integration", "total", "realtime ×")
+            run_costs[collision].append(m["wall_time_s"] / m["steps"] * 1e6)
+            metrics[collision], loops[collision] = m, result.meta["loop"]
+    header = ("config", "dynamics", "distances", "controller", "integration", "total", "run", "realtime ×")
     print(
         f"{header[0]:>13} " + " ".join(f"{h:>11}" for h in header[1:]),
-        " [µs/step]; realtime factor of Simulation.run: median (min–max)",
+        " [µs/step]: the per-step loop's phases; `run`: Simulation.run (its loop: see below), median; its realtime "
+        "factor: median (min–max)",
     )
     for collision in sims:
         cost = split_costs(collision, 2000)
         f = np.array(factors[collision])
-        row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], sum(cost.values()))
+        row = (cost["dynamics"], cost["distances"], cost["controller"], cost["integration"], sum(cost.values()),
+               float(np.median(run_costs[collision])))  # fmt: skip
         print(f"{collision:>13} " + " ".join(f"{v:11.1f}" for v in row)
               + f" {np.median(f):7.1f} ({f.min():.1f}–{f.max():.1f})")  # fmt: skip
+    print("Simulation.run's loop: " + ", ".join(f"{c} {loop}" for c, loop in loops.items()))
     for collision, m in metrics.items():
         error = m["max_tracking_error_m"] * 1e3
         print(f"{collision}: min clearance {m['min_clearance_m']:+.4f} m, min self-clearance "
