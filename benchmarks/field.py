@@ -128,12 +128,11 @@ def pinavoid_row(n_obstacles: int, collision: str, ahead: bool = True, dynamics:
 
     def step(s: Sample) -> int:
         controller.step(s.t, s.q, s.dq, s.obstacles[:n_obstacles], target=s.target if ahead else None)
-        assert controller.proximity is not None
-        return controller.proximity.n_points
+        return controller.n_critical
 
     note = f"{d.n_obstacle_pairs} + {d.n_self_pairs} pairs" + ("" if ahead else "; path evaluated in the step")
     if dynamics != "pinocchio":
-        note += f"; sim.dynamics = {dynamics}"
+        note += f"; sim.dynamics = {dynamics}" + (" (compiled step)" if controller.compiled else "")
     return Row(f"pinavoid ({collision})", n_obstacles, "on", step, note)
 
 

@@ -28,6 +28,8 @@ from ..state import RobotState
 from ..tasks import Target
 from .controller import ControlOutput, PriorityController
 
+SINGULAR = 2  # the compiled kernel's status of a task frame no joint moves (pinavoid.sim._loop.SINGULAR)
+
 
 def _state(entry: Any, where: str, obstacle: Any = None) -> ObstacleState:
     if isinstance(entry, ObstacleState):
@@ -55,16 +57,63 @@ class AvoidanceController:
         controller: the Eq. 15 controller (its task and terms).
         distances: the collision pairs it watches.
         state: the robot state it updates (default: its own).
+        compiled: step in one compiled call (:mod:`pinavoid.sim.fused`, the simulator's compiled kernel without the
+            plant) when the state has the compiled dynamics (``sim.dynamics = "compiled"``) and the controller's
+            terms and shapes have kernels (:func:`pinavoid.sim.fused.unsupported`); the torques are the per-step
+            path's to round-off, and :attr:`last` and :attr:`proximity` are then computed on demand by that path from
+            the same inputs. :meth:`from_scenario` turns it on.
     """
 
-    def __init__(self, controller: PriorityController, distances: Distances, state: RobotState | None = None) -> None:
+    def __init__(self, controller: PriorityController, distances: Distances, state: RobotState | None = None, *,
+                 compiled: bool = False) -> None:  # fmt: skip
         self.controller = controller
         self.distances = distances
         self.state = state if state is not None else RobotState(distances.robot)
         self.nv = self.state.nv
-        #: the last step's output (every term) and distances as the controller saw them, or None before the first call
-        self.last: ControlOutput | None = None
-        self.proximity: Proximity | None = None
+        self._last: ControlOutput | None = None
+        self._proximity: Proximity | None = None
+        self._pending: tuple | None = None  # a compiled step's inputs, for `last` and `proximity` on demand
+        self._fused = None
+        if compiled:
+            from ..sim.fused import FusedLoop, unsupported
+
+            if not unsupported(self.state, controller, distances):
+                self._fused = FusedLoop(self.state, controller, distances, None, 0.0)
+        self._displaced = False
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`step` runs the compiled kernel."""
+        return self._fused is not None
+
+    @property
+    def last(self) -> ControlOutput | None:
+        """The last step's output (every term), or None before the first call."""
+        self._catch_up()
+        return self._last
+
+    @property
+    def proximity(self) -> Proximity | None:
+        """The last step's distances as the controller saw them, or None before the first call."""
+        self._catch_up()
+        return self._proximity
+
+    @property
+    def n_critical(self) -> int:
+        """The last step's number of critical points (0 before the first call)."""
+        if self._pending is not None and self._fused is not None:
+            scalars = self._fused.row[1]
+            return int(scalars[0, 2] + scalars[0, 3])
+        return 0 if self._proximity is None else self._proximity.n_points
+
+    def _catch_up(self) -> None:
+        """A compiled step's output and distances, by the per-step path from its inputs."""
+        if self._pending is not None:
+            t, q, dq, sensed, target = self._pending
+            self._pending = None
+            state = self.state.update(q, dq)
+            self._proximity = self.distances.compute(state.data, t, sensed, q)
+            self._last = self.controller.compute(t, state, self._proximity, target)
 
     @classmethod
     def from_scenario(cls, scenario: Any, strategy: str | None = None) -> AvoidanceController:
@@ -74,14 +123,14 @@ class AvoidanceController:
         sim = build_simulation(scenario, strategy)
         d = sim.distances
         own = Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs, d.Kprox_self)
-        return cls(sim.controller, own, sim.state)  # its state: the scenario's sim.dynamics
+        return cls(sim.controller, own, sim.state, compiled=True)  # its state: the scenario's sim.dynamics
 
     def reset(self) -> None:
         """Start again: forget what the terms remember over time (the tactile skin's touches) and the distance
         queries' warm starts, as a new run of the simulator does."""
         self.controller.reset()
         self.distances.reset()
-        self.last = self.proximity = None
+        self._last = self._proximity = self._pending = None
 
     def step(self, t: float, q: np.ndarray, dq: np.ndarray,
              obstacles: Sequence[ObstacleState | pin.SE3 | np.ndarray] | None = None, *, target: Target | None = None,
@@ -103,7 +152,37 @@ class AvoidanceController:
                               f"{len(obstacles)}")  # fmt: skip
         sensed = None if obstacles is None else [_state(o, f"obstacles[{i}]", self.distances.obstacles[i])
                                                  for i, o in enumerate(obstacles)]  # fmt: skip
+        if self._fused is not None and out is None:
+            return self._compiled_step(t, q, dq, sensed, target)
         state = self.state.update(q, dq)
-        proximity = self.proximity = self.distances.compute(state.data, t, sensed, q)
-        self.last = self.controller.compute(t, state, proximity, target, out)
-        return self.last.tau
+        proximity = self._proximity = self.distances.compute(state.data, t, sensed, q)
+        self._pending = None
+        self._last = self.controller.compute(t, state, proximity, target, out)
+        return self._last.tau
+
+    def _compiled_step(self, t: float, q: np.ndarray, dq: np.ndarray, sensed: list[ObstacleState] | None,
+                       target: Target | None) -> np.ndarray:  # fmt: skip
+        fused, obstacles = self._fused, self.distances.obstacles
+        assert fused is not None
+        if sensed is not None:
+            for j, state in enumerate(sensed):
+                fused.place_obstacle(j, state.rotation, state.position)
+            self._displaced = True
+        else:
+            if self._displaced:  # back where the scenario puts them
+                for j, obstacle in enumerate(obstacles):
+                    placement = obstacle.placement()
+                    fused.place_obstacle(j, placement.rotation, placement.translation)
+                self._displaced = False
+            for j, _ in self.distances._moving:
+                state = obstacles[j].state(t)
+                fused.place_obstacle(j, state.rotation, state.position)
+        if target is None:
+            if self.controller.reference is None:
+                raise ConfigError("target", "the controller has no reference: pass the step's target")
+            target = self.controller.reference(t)
+        status, tau = fused.control_step(q, dq, target)
+        self._pending, self._last, self._proximity = (t, q.copy(), dq.copy(), sensed, target), None, None
+        if status == SINGULAR:
+            raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
+        return tau

@@ -51,7 +51,7 @@ MANIPULABILITY, POSTURE, RANGE, LIMITS, OBSTACLE_FORCES, SELF_FORCES = 0, 1, 2, 
 #: rows of the per-joint table ``joints``: posture gain and reference, range middle and half-range, limits, τ_max
 K_POSTURE, Q_POSTURE, MIDDLE, HALF_RANGE, LOWER, UPPER, EFFORT = 0, 1, 2, 3, 4, 5, 6
 #: columns of ``ints`` after the six term flags, and of ``reals``
-I_JOINT, I_M, I_P, I_OBSTACLE_PAIRS, I_INTEGRATOR, I_SUBSTEPS = 6, 7, 8, 9, 10, 11
+I_JOINT, I_M, I_P, I_OBSTACLE_PAIRS, I_INTEGRATOR, I_SUBSTEPS, I_PLANT = 6, 7, 8, 9, 10, 11, 12
 R_KM, R_EPS_M, R_EPS, R_KS_O, R_P_O, R_KS_S, R_P_S, R_ENERGY, R_H, R_K_LIMITS, R_MARGIN, R_K_RANGE = range(12)
 #: a capsule whose axis is within this of the plane of a half-space [-] (|n·z|) touches it with its centre (coal's
 #: support function: Eigen's dummy precision)
@@ -288,7 +288,8 @@ def run_steps(
     otherwise, written up to its failure).
 
     ``ints``: the six term flags (:data:`MANIPULABILITY` …), then the task frame's joint, the task rows m, its
-    position rows p, the robot–obstacle pairs, the integrator and its substeps. ``reals``: K_m, the criterion's ε, the
+    position rows p, the robot–obstacle pairs, the integrator, its substeps and whether to integrate (0: the
+    torques of one step only; ``q``, ``dq`` stay). ``reals``: K_m, the criterion's ε, the
     controller's ε, K_s and p of the obstacle forces and of the self-collision forces, the kinetic energy bound, the
     integration step h, K_lim and ρ of the joint limits, K of the joint range. ``joints`` (7, n): the per-joint
     values (:data:`K_POSTURE` …). ``Rd``: the reference orientations (rows, 3, 3; a pose task's). The logs are the
@@ -497,6 +498,8 @@ def run_steps(
             total += out[0, c]
         if not math.isfinite(total):
             return TORQUE, j
+        if not ints[I_PLANT]:
+            continue
         for c in range(n):
             applied[c] = min(max(out[0, c], -joints[EFFORT, c]), joints[EFFORT, c])
         if integrator == RK4:

@@ -36,6 +36,10 @@ from ..tasks.posture import JointRange, Posture
 from . import _loop
 
 if TYPE_CHECKING:
+    from ..distance import Distances
+    from ..state import RobotState
+    from ..tasks import Target
+    from .plant import Plant
     from .simulator import Simulation
 
 #: whether this process has loaded (or compiled) the loop's kernel
@@ -44,18 +48,27 @@ _WARM = [False]
 
 def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
     """The :class:`FusedLoop` of ``sim`` and ``""``, or None and why its steps need the per-step loop."""
-    why = _unsupported(sim)
-    return (None, why) if why else (FusedLoop(sim), "")
+    plant = sim.plant
+    if getattr(plant, "dynamics", None) is None:
+        why = "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
+    elif plant.external or plant.world is not None:
+        why = "the plant is an external engine or has contact or disturbances"
+    elif sim.sensor is not None:
+        why = "the obstacles are sensed"
+    elif sim.distances.moving:
+        why = "a moving obstacle"
+    else:
+        why = unsupported(sim.state, sim.controller, sim.distances)
+    if why:
+        return None, why
+    return FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy), ""
 
 
-def _unsupported(sim: Simulation) -> str:
-    state, plant, controller, distances = sim.state, sim.plant, sim.controller, sim.distances
-    if state.dynamics is None or getattr(plant, "dynamics", None) is None:
+def unsupported(state: RobotState, controller: PriorityController, distances: Distances) -> str:
+    """Why the compiled kernel cannot compute this controller's steps ("" when it can): the parts of a step without
+    the plant (:class:`~pinavoid.control.AvoidanceController` steps it with the obstacles as sensed)."""
+    if state.dynamics is None:
         return "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
-    if plant.external or plant.world is not None:
-        return "the plant is an external engine or has contact or disturbances"
-    if sim.sensor is not None:
-        return "the obstacles are sensed"
     if type(controller) is not PriorityController or type(controller.task) not in (PositionTask, PoseTask):
         return "the task is neither a position nor a pose task"
     if _term_flags(controller) is None:
@@ -63,8 +76,8 @@ def _unsupported(sim: Simulation) -> str:
             "a null-space term other than the manipulability criterion, posture and joint range, or a torque term "
             "other than the joint limits and the force strategy's undamped forces (or in another order)"
         )
-    if distances._clouds is not None or distances.moving:
-        return "a point cloud or a moving obstacle"
+    if distances._clouds is not None:
+        return "a point cloud"
     geoms = distances.geometry_model.geometryObjects
     if any(isinstance(geoms[pair.first].geometry, coal.Halfspace) for pair in distances.geometry_model.collisionPairs):
         return "a robot geometry that is a half-space"
@@ -115,11 +128,12 @@ def _holding_capsule(shape: coal.CollisionGeometry) -> tuple[float, float, np.nd
 
 
 class FusedLoop:
-    """The tables of one :class:`~pinavoid.sim.Simulation` for :func:`pinavoid.sim._loop.run_steps` (build it with
-    :func:`fused_loop`). They are a copy: build a new one after changing the simulation's parts."""
+    """The tables of a simulation's parts for :func:`pinavoid.sim._loop.run_steps` (a simulation's: build it with
+    :func:`fused_loop`). They are a copy: build a new one after changing the parts. Without a ``plant`` a call
+    computes the controller's torques of one step and does not integrate (:meth:`control_step`)."""
 
-    def __init__(self, sim: Simulation) -> None:
-        state, plant, controller, distances = sim.state, sim.plant, sim.controller, sim.distances
+    def __init__(self, state: RobotState, controller: PriorityController, distances: Distances, plant: Plant | None,
+                 dt: float, max_kinetic_energy: float = np.inf) -> None:  # fmt: skip
         chain, task = state.dynamics, controller.task
         slots = _term_flags(controller)
         assert chain is not None and slots is not None
@@ -164,6 +178,11 @@ class FusedLoop:
         self._shapes = [g.geometry for g in gm.geometryObjects]
         self._requests = list(distances.geometry_data.distanceRequests)
         self._results = [coal.DistanceResult() for _ in self._requests]
+        #: each obstacle's geometry (None: a point cloud) and a half-space's normal and offset in its own frame
+        self._obstacle_geometry = list(distances._obstacle_ids)
+        planes = [g for g in self._obstacle_geometry if g is not None and isinstance(self._shapes[g], coal.Halfspace)]
+        self._planes = {g: (np.array(self._shapes[g].n, dtype=float), float(self._shapes[g].d)) for g in planes}
+        self._one: tuple | None = None  # the buffers of control_step, made at its first call
         self.kprox = np.ascontiguousarray(distances._kprox, dtype=float)
         self.masks = np.ascontiguousarray(distances._masks, dtype=float)
         self.other_masks = np.ascontiguousarray(distances._other_masks, dtype=float)
@@ -171,17 +190,17 @@ class FusedLoop:
         frame = model.frames[task.frame_id]
         self.frame = np.vstack([frame.placement.rotation, frame.placement.translation])
         manipulability, posture, joint_range, limits, obstacle, self_forces = slots
-        integrator = _loop.RK4 if plant.integrator == "rk4" else _loop.EULER
+        integrator = _loop.RK4 if plant is None or plant.integrator == "rk4" else _loop.EULER
         flags = [term is not None for term in slots]
         self.ints = np.array([*flags, frame.parentJoint, task.m, task.p, distances.n_obstacle_pairs, integrator,
-                              plant.substeps], dtype=np.int64)  # fmt: skip
+                              1 if plant is None else plant.substeps, plant is not None], dtype=np.int64)  # fmt: skip
         self.reals = np.array([
             0.0 if manipulability is None else manipulability.Km,
             0.0 if manipulability is None else manipulability.singular,
             controller.singular,
             0.0 if obstacle is None else obstacle.Ks, 1.0 if obstacle is None else obstacle.p,
             0.0 if self_forces is None else self_forces.Ks, 1.0 if self_forces is None else self_forces.p,
-            sim.max_kinetic_energy, sim.dt / plant.substeps,
+            max_kinetic_energy, dt / (1 if plant is None else plant.substeps),
             0.0 if limits is None else limits.K, 0.0 if limits is None else limits.margin,
             0.0 if joint_range is None else joint_range.K,
         ])  # fmt: skip
@@ -193,11 +212,11 @@ class FusedLoop:
             self.joints[_loop.MIDDLE], self.joints[_loop.HALF_RANGE] = joint_range.middle, joint_range.half_range
         if limits is not None:
             self.joints[_loop.LOWER], self.joints[_loop.UPPER] = limits.lower, limits.upper
-        self.joints[_loop.EFFORT] = np.inf if plant.effort_limit is None else plant.effort_limit
+        self.joints[_loop.EFFORT] = np.inf if plant is None or plant.effort_limit is None else plant.effort_limit
         self.rows = np.ascontiguousarray(task.rows, dtype=np.int64)
         self.Kp, self.Kv = task.Kp.copy(), task.Kv.copy()
         self.Kn, self.friction = controller.Kn.copy(), controller._friction.copy()
-        self.plant_friction = plant.friction.astype(float)
+        self.plant_friction = np.zeros(nv) if plant is None else plant.friction.astype(float)
         self.before = ancestry(model)
         #: the simulator's log of each slot's term (None: no such term)
         self.term_logs = [None if term is None else f"{'phi_dot' if i < 3 else 'tau_o'}_{term.name}"
@@ -246,6 +265,41 @@ class FusedLoop:
             if name is not None and name in arrays:
                 arrays[name][start:row] = self._terms[slot, start:row]
         return int(status), int(row)
+
+    def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
+        """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the
+        next calls (as ``Distances`` places a sensed or moving obstacle)."""
+        g = self._obstacle_geometry[index]
+        if g is None:
+            return
+        row = self.G[g]
+        plane = self._planes.get(g)
+        if plane is not None:
+            row[_loop.ROTATION : _loop.ROTATION + 3] = rotation @ plane[0]
+        else:
+            row[_loop.ROTATION : _loop.ROTATION + 9] = np.asarray(rotation, dtype=float).reshape(-1)
+        row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = position
+
+    def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target) -> tuple[int, np.ndarray]:
+        """The controller's torques τ [N m] at (q, q̇) for ``target``, the obstacles where last placed (the kernel's
+        status, τ: a fresh array); the step's row (its critical points, scalars, terms) stays in :attr:`row`."""
+        nv = q.shape[0]
+        if self._one is None:
+            width = max(len(self.pairs), 1)
+            arrays = {name: np.full((1, size), np.nan) for name, size in
+                      (("q", nv), ("dq", nv), ("x", 3), ("orientation_error", 3), ("phi_dot", nv),
+                       ("critical_distances", width))}  # fmt: skip
+            arrays["critical_pairs"] = np.full((1, width), -1, dtype=np.int64)
+            self._one = (arrays, np.full((1, 11), np.nan), np.full((1, 6, nv), np.nan))
+        arrays, scalars, terms = self._one
+        #: the last control step's row: its arrays (q … critical_pairs), scalars (the simulator's columns) and the
+        #: controller's (6, nv) terms
+        self.row = self._one
+        xd, xd_dot, xd_ddot = (np.asarray(a, dtype=float)[None] for a in (target.x, target.dx, target.ddx))
+        Rd = None if target.R is None else np.asarray(target.R, dtype=float)[None]
+        q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
+        status, _ = self.steps(q, dq, 0, 1, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms)
+        return status, terms[0, 0].copy()
 
     def _coal(self, row: int) -> None:
         """coal's distance, nearest points and normal of the pairs the kernel listed (``need``), at its poses."""
