@@ -331,3 +331,49 @@ def test_shapes_only_coal_computes_go_to_coal_between_kernel_calls():
     np.testing.assert_array_equal(fused.arrays["critical_pairs"], per_step.arrays["critical_pairs"])
     assert np.abs(fused.arrays["q"] - per_step.arrays["q"]).max() < 5e-8
     assert fused.metrics()["min_clearance_m"] == pytest.approx(per_step.metrics()["min_clearance_m"], abs=1e-7)
+
+
+def test_the_compiled_controller_step_is_the_per_step_one():
+    """AvoidanceController.step on the compiled kernel (from_scenario with sim.dynamics = "compiled"): the torques
+    of the per-step path to round-off with the obstacles as sensed (moved, a half-space turned), from the scenario's
+    motion (obstacles=None: a moving ball) and back where the scenario puts them; `last` and `proximity` on demand."""
+    base = load_scenario("panda-pose-ball")
+    obstacles = [*base.config["obstacles"],
+                 {"name": "orbit", "shape": "sphere", "position": [0.3, -0.3, 0.5], "radius": 0.05,
+                  "motion": {"kind": "linear", "velocity": [0.0, 0.3, 0.0]}},
+                 {"name": "crate", "shape": "box", "position": [0.5, 0.3, 0.2], "size": [0.2, 0.2, 0.3]},
+                 {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.02}]  # fmt: skip
+    document = {**base.config, "obstacles": obstacles,
+                "robot": {**base.config["robot"], "collision": "capsules", "self_collision": True},
+                "control": {**base.config["control"], "Kprox": 0.3, "Kprox_self": 0.1}}  # fmt: skip
+    scenario = scenario_from_dict(document, base_dir=base.base_dir)
+    from pinavoid.control import AvoidanceController
+
+    fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
+    plain = AvoidanceController.from_scenario(scenario)
+    assert fast.compiled and not plain.compiled
+    rng = np.random.default_rng(5)
+    q0 = build_simulation(scenario).q0
+    counts = []
+    for k in range(40):
+        t = 0.05 * k
+        q, dq = q0 + rng.normal(0.0, 0.3, 7), rng.normal(0.0, 0.5, 7)
+        sensed = None
+        if k % 3 == 1:  # as sensed: every obstacle moved a little, the table tilted
+            sensed = []
+            for obstacle in fast.distances.obstacles:
+                state = obstacle.state(t)
+                tilt = pin.exp3(rng.normal(0.0, 0.05, 3))
+                sensed.append(state._replace(position=state.position + rng.normal(0.0, 0.02, 3),
+                                             rotation=tilt @ state.rotation))  # fmt: skip
+        tau_fast = fast.step(t, q, dq, sensed)
+        tau_plain = plain.step(t, q, dq, sensed)
+        assert fast.n_critical == plain.n_critical
+        counts.append(fast.n_critical)
+        np.testing.assert_allclose(tau_fast, tau_plain, rtol=0, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
+        if k % 5 == 0:  # the per-step path's output and distances for the same inputs
+            np.testing.assert_allclose(fast.last.tau, tau_fast, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
+            np.testing.assert_array_equal(fast.proximity.pair_index, plain.proximity.pair_index)
+    assert max(counts) > 3 and min(counts) < max(counts)
+    fast.reset()
+    assert fast.last is None and fast.proximity is None and fast.n_critical == 0
