@@ -349,7 +349,7 @@ def main() -> None:
     print("s/sim s: one simulated second at 1 kHz (1000 steps); active: distance constraints or critical points "
           "per step (pink: every pair is a barrier row)")  # fmt: skip
     neo5 = next((i for i, r in enumerate(rows) if r.controller.startswith("NEO") and r.n_obstacles == 5), None)
-    compiled = next(i for i, r in enumerate(rows) if r.note.endswith("sim.dynamics = compiled"))
+    compiled = next(i for i, r in enumerate(rows) if "sim.dynamics = compiled" in r.note)
     if neo5 in costs:
         print(f"NEO (5 obstacles) / pinavoid (capsules, self-collision on, 5 obstacles): "
               f"{costs[neo5][0] / ref:.1f}× (target ≥ 30×); with sim.dynamics = compiled: "
