@@ -48,6 +48,24 @@ def test_default_run_from_the_console_script(tmp_path):
         assert (out / f"{png}.png").stat().st_size > 10_000
 
 
+def test_dynamics_override_runs_the_compiled_loop(tmp_path, capsys):
+    """`--dynamics compiled` runs the compiled loop (the same run as the default to round-off); a bad value is
+    refused with one line and exit 2."""
+    scene = write_scene(tmp_path, short())
+    runs = {}
+    for dynamics in ("compiled", None):
+        out = tmp_path / str(dynamics)
+        extra = [] if dynamics is None else ["--dynamics", dynamics]
+        assert main(["run", str(scene), "--quiet", "--no-plots", "--out", str(out), *extra]) == 0
+        runs[dynamics] = json.loads((out / "metrics.json").read_text())
+        with np.load(out / "trajectory.npz") as data:
+            runs[dynamics]["q"] = data["q"]
+    np.testing.assert_allclose(runs["compiled"]["q"], runs[None]["q"], atol=1e-11)
+    assert runs["compiled"]["min_clearance_m"] == pytest.approx(runs[None]["min_clearance_m"], abs=1e-12)
+    assert main(["run", str(scene), "--dynamics", "numpy", "--out", str(tmp_path / "bad")]) == 2
+    assert "sim.dynamics: unknown value 'numpy'; allowed: pinocchio, compiled" in capsys.readouterr().err
+
+
 def test_strategy_override_and_summary(tmp_path, capsys):
     scene = write_scene(tmp_path, short())
     out = tmp_path / "none"

@@ -20,6 +20,7 @@ from ..model import write_planar_urdf
 from ..scenarios import (
     DEFAULT_SCENARIO,
     STRATEGY_NAMES,
+    Scenario,
     build_simulation,
     builtin_scenarios,
     check_strategies,
@@ -49,6 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--view", action="store_true", help="show the run live in a browser (meshcat on 127.0.0.1)")
     run.add_argument("--fast", action="store_true", help="with --view: as fast as possible, not in real time")
     run.add_argument("--replay", action="store_true", help="also write replay.html, a standalone 3-D animation")
+    run.add_argument("--dynamics", help=_DYNAMICS_HELP)
 
     compare = sub.add_parser("compare", help="run several strategies on one scene and write tables and overlays")
     compare.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="a built-in scenario or a TOML file")
@@ -58,6 +60,7 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     compare.add_argument("--out", type=Path, help="output folder (default runs/compare-<scenario>-<time>)")
     compare.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
+    compare.add_argument("--dynamics", help=_DYNAMICS_HELP)
 
     sweep = sub.add_parser("sweep", help="run a grid of parameters x strategies on Dask; table and heat maps")
     sweep.add_argument("scenario", help="a built-in scenario or a TOML file")
@@ -107,10 +110,23 @@ def _check_out(path: Path, field: str = "--out", folder: bool = True) -> None:
         raise ConfigError(field, f"{target} is not writable")
 
 
+#: the --dynamics option of run and compare
+_DYNAMICS_HELP = ("override sim.dynamics: pinocchio (Pinocchio's calls, the default) | compiled (pinavoid's kernels "
+                  "and, where the scene allows it, the compiled loop: several times faster, the same run to "
+                  "round-off; ~10 s more of compilation on a new machine)")  # fmt: skip
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    """The scenario the command names, with ``--dynamics`` applied."""
+    scenario = load_scenario(args.scenario)
+    dynamics = getattr(args, "dynamics", None)
+    return scenario if dynamics is None else scenario.with_overrides(sim={"dynamics": dynamics})
+
+
 def _run(args: argparse.Namespace) -> int:
     from ..results import write_run
 
-    scenario = load_scenario(args.scenario)
+    scenario = _scenario(args)
     sim = build_simulation(scenario, args.strategy)
     strategy = sim.meta["strategy"]
     out = args.out or Path("runs") / f"{scenario.name}-{strategy}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -199,7 +215,7 @@ def summary(name: str, strategy: str, m: dict, out: Path) -> str:
 def _compare(args: argparse.Namespace) -> int:
     from ..experiments.compare import run_strategies, write_comparison
 
-    scenario = load_scenario(args.scenario)
+    scenario = _scenario(args)
     strategies = check_strategies(args.strategies)
     out = args.out or Path("runs") / f"compare-{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     _check_out(out)
