@@ -61,7 +61,7 @@ class AvoidanceController:
             plant) when the state has the compiled dynamics (``sim.dynamics = "compiled"``) and the controller's
             terms and shapes have kernels (:func:`pinavoid.sim.fused.unsupported`); the torques are the per-step
             path's to round-off, and :attr:`last` and :attr:`proximity` are then computed on demand by that path from
-            the same inputs. :meth:`from_scenario` turns it on.
+            the same inputs (a call given ``out`` takes the per-step path). :meth:`from_scenario` turns it on.
     """
 
     def __init__(self, controller: PriorityController, distances: Distances, state: RobotState | None = None, *,

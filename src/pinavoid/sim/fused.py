@@ -3,18 +3,20 @@
 A step of :meth:`Simulation.run` makes some forty calls from Python into Pinocchio, coal and the compiled kernels,
 each ~0.5–2 µs of dispatch at the sizes of a control step (a 10-R arm, a few obstacles): most of its ~60 µs. When
 the scene is one the kernels cover, :class:`FusedLoop` runs the same steps in one compiled call per block of steps
-(:func:`pinavoid.sim._loop.run_steps`, the same kernels in the same order), with the distances of its sphere and
-capsule pairs in closed form, and writes the same log; Python keeps the buffer, the progress callback (between
-blocks of ``progress_every`` steps), interrupts (at the end of the current block) and the errors.
+(:func:`pinavoid.sim._loop.run_steps`, the same kernels in the same order) and writes the same log; Python keeps the
+buffer, the progress callback (between blocks of ``progress_every`` steps), interrupts (at the end of the current
+block), the errors, and coal's distances of the pairs the kernel has no closed form for (between two of its calls).
 
-It is what ``sim.dynamics = "compiled"`` runs when the scene allows it (:func:`fused_loop`, the reason otherwise);
-the result is the per-step loop's to round-off (tests/test_fused.py compares whole runs, to 1e-11 rad on
-`paper-fig2`). It covers: the compiled dynamics (:class:`~pinavoid.dynamics.ChainDynamics`) in the plant and the
-state, pinavoid's own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-implicit-euler``),
-a position task, the manipulability criterion, the force strategy without damping (Eq. 9, 16), static sphere and
-capsule obstacles and link geometries with a sphere in every pair, perfect sensing and no live viewer. Anything else
-(pose tasks, the velocity strategies, joint-limit, posture and range terms, moving obstacles, boxes, meshes,
-point clouds, capsule–capsule pairs, a sensor, contact, MuJoCo) runs the per-step loop.
+It is what ``sim.dynamics = "compiled"`` runs when the scene allows it (:func:`fused_loop`; the reason otherwise);
+the result is the per-step loop's to round-off (tests/test_fused.py compares whole runs: `paper-fig2` to 1e-11 rad).
+It covers the compiled dynamics (:class:`~pinavoid.dynamics.ChainDynamics`) in the plant and the state; pinavoid's
+own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-implicit-euler``); a position or pose
+task; the manipulability criterion, posture, joint range and joint limits; the force strategy without damping
+(Eq. 9, 16); static obstacles of any shape (spheres, capsules and half-spaces in closed form, as coal computes them;
+the other shapes by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step loop);
+perfect sensing; no live viewer. Anything else (the velocity and tactile strategies, damped forces, moving or sensed
+obstacles, point clouds, contact, MuJoCo) runs the per-step loop. :class:`~pinavoid.control.AvoidanceController`
+steps the same kernel without the plant, the obstacles placed as sensed (:meth:`FusedLoop.control_step`).
 """
 
 from __future__ import annotations
