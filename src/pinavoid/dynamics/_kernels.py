@@ -305,10 +305,20 @@ def state_terms(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, out
     B = ½ (v×* Y − Y v× + (Y v)×*-as-a-map-of-v), Ṡ = v × S.
     """
     N = P.shape[0]
-    n = N - 1
     oR, op, S = np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6))
-    v, acc, F, Sd = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
-    Yc, Bc = np.empty((N, 6, 6)), np.empty((N, 6, 6))
+    v, Sd, Yc = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6))
+    return _state_terms(P, T, q, dq, out, oR, op, S, v, Sd, Yc)
+
+
+@njit(cache=True, error_model="numpy")
+def _state_terms(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, out: np.ndarray, oR: np.ndarray,
+                 op: np.ndarray, S: np.ndarray, v: np.ndarray, Sd: np.ndarray, Yc: np.ndarray) -> float:  # fmt: skip
+    """:func:`state_terms` in the caller's buffers, which keep the kinematics of :func:`_motion` (``oR`` … ``Sd``;
+    ``Yc`` ends holding the composite inertias)."""
+    N = P.shape[0]
+    n = N - 1
+    acc, F = np.empty((N, 6)), np.empty((N, 6))
+    Bc = np.empty((N, 6, 6))
     _motion(P, T, q, dq, oR, op, S, v, Sd, Yc)  # Yc: each body's own inertia until the composites below
     Z = np.empty((6, 6))
     h, t = np.empty(6), np.empty(6)

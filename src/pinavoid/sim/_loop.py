@@ -1,12 +1,13 @@
 """The compiled closed loop of :mod:`pinavoid.sim.fused`: whole control steps in one compiled call.
 
 One step is the simulator's (:meth:`pinavoid.sim.Simulation.run`), in the same order and through the same kernels:
-the state's dynamic terms (``dynamics._kernels.state_terms``); the distances of every sphere/capsule pair in closed
-form (coal's to 1e-15, tests/test_fused.py); the critical points' Jacobians (``distance._kernels.point_jacobians``);
-the task of Eq. 12 (``tasks._kernels.task_acceleration``) on the task frame's LOCAL_WORLD_ALIGNED Jacobian and its
-rate (:func:`frame_jacobians`, Pinocchio's to 1e-12); the manipulability gradient of Eq. 17
-(``tasks._kernels.manipulability_terms``); the artificial forces of Eq. 9 and 16
-(``strategies._kernels.force_torques``); Eq. 15 (``control._kernels.priority_torques``); the plant's step
+the state's dynamic terms and the kinematics (``dynamics._kernels._state_terms``); the distances of the sphere,
+capsule and half-space pairs in closed form (coal's, tests/test_fused.py), coal's own for the other shapes (the
+caller's, between two calls); the critical points' Jacobians (``distance._kernels.point_jacobians``); the task of
+Eq. 12 (``tasks._kernels.task_acceleration``) on the task frame's LOCAL_WORLD_ALIGNED Jacobian and its rate
+(:func:`frame_jacobians`, Pinocchio's to 1e-12); the null-space terms (Eq. 17's ``tasks._kernels.manipulability_terms``,
+posture, joint range) and the torque terms (joint limits, the artificial forces of Eq. 9 and 16,
+``strategies._kernels.force_torques``); Eq. 15 (``control._kernels.priority_torques``); the plant's step
 (``dynamics._kernels.rk4`` or ``semi_implicit_euler``). Each step's row of the log goes where the simulator puts it.
 
 Tables (built by :class:`pinavoid.sim.fused.FusedLoop`):
@@ -31,7 +32,7 @@ from numba import njit
 from .._jit import matmul_bt, spd_inverse
 from ..control._kernels import priority_torques
 from ..distance._kernels import point_jacobians
-from ..dynamics._kernels import _motion, rk4, semi_implicit_euler, state_terms
+from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
 from ..limits._kernels import joint_limit_torques
 from ..strategies._kernels import force_torques
 from ..tasks._kernels import manipulability_terms, task_acceleration
@@ -161,32 +162,36 @@ def pair_distance(ends: np.ndarray, G: np.ndarray, first: int, second: int, out:
         out[1, 0], out[1, 1], out[1, 2] = x0 - gap * n0, x1 - gap * n1, x2 - gap * n2
         out[2, 0], out[2, 1], out[2, 2] = -n0, -n1, -n2
         return gap
-    w = np.empty((2, 3))
-    segments_nearest(ends, first, second, w)
-    dx, dy, dz = w[1, 0] - w[0, 0], w[1, 1] - w[0, 1], w[1, 2] - w[0, 2]
+    segments_nearest(ends, first, second, out)  # the segments' nearest points into rows 0 and 1 first
+    dx, dy, dz = out[1, 0] - out[0, 0], out[1, 1] - out[0, 1], out[1, 2] - out[0, 2]
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     dx, dy, dz = dx / length, dy / length, dz / length
     r2 = G[second, RADIUS]
-    out[0, 0], out[0, 1], out[0, 2] = w[0, 0] + r1 * dx, w[0, 1] + r1 * dy, w[0, 2] + r1 * dz
-    out[1, 0], out[1, 1], out[1, 2] = w[1, 0] - r2 * dx, w[1, 1] - r2 * dy, w[1, 2] - r2 * dz
+    out[0, 0], out[0, 1], out[0, 2] = out[0, 0] + r1 * dx, out[0, 1] + r1 * dy, out[0, 2] + r1 * dz
+    out[1, 0], out[1, 1], out[1, 2] = out[1, 0] - r2 * dx, out[1, 1] - r2 * dy, out[1, 2] - r2 * dz
     out[2, 0], out[2, 1], out[2, 2] = dx, dy, dz
     return length - (r1 + r2)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _centre(poses: np.ndarray, G: np.ndarray, g: int, a: int) -> float:
+    """World coordinate ``a`` of geometry ``g``'s bounding-sphere centre."""
+    return (poses[g, 3, a] + poses[g, a, 0] * G[g, CENTRE] + poses[g, a, 1] * G[g, CENTRE + 1]
+            + poses[g, a, 2] * G[g, CENTRE + 2])  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
 def _lower_bound(poses: np.ndarray, G: np.ndarray, first: int, second: int) -> float:
     """A lower bound of the pair's distance [m] from each geometry's bounding sphere (a half-space's plane)."""
-    c = np.empty((2, 3))
-    for k, g in enumerate((first, second)):
-        for a in range(3):
-            c[k, a] = (poses[g, 3, a] + poses[g, a, 0] * G[g, CENTRE] + poses[g, a, 1] * G[g, CENTRE + 1]
-                       + poses[g, a, 2] * G[g, CENTRE + 2])  # fmt: skip
+    f0, f1, f2 = _centre(poses, G, first, 0), _centre(poses, G, first, 1), _centre(poses, G, first, 2)
     if G[second, KIND] == HALFSPACE:
-        bound = ((c[0, 0] - G[second, TRANSLATION]) * G[second, ROTATION] + (c[0, 1] - G[second, TRANSLATION + 1])
-                 * G[second, ROTATION + 1] + (c[0, 2] - G[second, TRANSLATION + 2]) * G[second, ROTATION + 2]
+        bound = ((f0 - G[second, TRANSLATION]) * G[second, ROTATION] + (f1 - G[second, TRANSLATION + 1])
+                 * G[second, ROTATION + 1] + (f2 - G[second, TRANSLATION + 2]) * G[second, ROTATION + 2]
                  - G[second, HALF] - G[first, BOUND])  # fmt: skip
     else:
-        g0, g1, g2 = c[0, 0] - c[1, 0], c[0, 1] - c[1, 1], c[0, 2] - c[1, 2]
+        g0 = f0 - _centre(poses, G, second, 0)
+        g1 = f1 - _centre(poses, G, second, 1)
+        g2 = f2 - _centre(poses, G, second, 2)
         bound = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - G[first, BOUND] - G[second, BOUND]
     return bound - 1e-9 * (1.0 + abs(bound))  # below the distance whatever the rounding
 
@@ -318,11 +323,10 @@ def run_steps(
     for j in range(start, stop):
         resumed = resume and j == start  # the step's kinematics and distances are in the workspace, coal's added
         if not resumed:
-            energy = state_terms(P, T, q, dq, st)
+            energy = _state_terms(P, T, q, dq, st, oR, op, S, v, Sd, Y)  # and the kinematics (Y: scratch)
             scalars[j, 9] = energy
             if not energy <= max_energy:
                 return ENERGY, j
-            _motion(P, T, q, dq, oR, op, S, v, Sd, Y)
             place(G, oR, op, ends, poses)
         energy = scalars[j, 9]
         H, H_inv, C, nle = st[:n], st[n : 2 * n], st[2 * n : 3 * n], st[3 * n]
