@@ -389,3 +389,19 @@ def test_the_compiled_controller_step_is_the_per_step_one():
     assert max(counts) > 3 and min(counts) < max(counts)
     fast.reset()
     assert fast.last is None and fast.proximity is None and fast.n_critical == 0
+
+
+def test_the_compiled_controller_step_refuses_a_task_frame_no_joint_moves():
+    """As PriorityController.compute: numpy.linalg.LinAlgError when JH⁻¹Jᵀ is zero."""
+    from pinavoid.control import AvoidanceController
+    from pinavoid.distance import Distances
+
+    sim = build_simulation(load_scenario().with_overrides(sim={"dynamics": "compiled"}))
+    sim.controller.task.frame_id = sim.state.model.getFrameId("base")
+    d = sim.distances
+    for compiled in (True, False):
+        own = Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs, d.Kprox_self)
+        controller = AvoidanceController(sim.controller, own, sim.state, compiled=compiled)
+        assert controller.compiled is compiled
+        with pytest.raises(np.linalg.LinAlgError, match="no joint moves the task frame"):
+            controller.step(0.0, sim.q0, np.zeros(sim.state.nv))

@@ -28,8 +28,6 @@ from ..state import RobotState
 from ..tasks import Target
 from .controller import ControlOutput, PriorityController
 
-SINGULAR = 2  # the compiled kernel's status of a task frame no joint moves (pinavoid.sim._loop.SINGULAR)
-
 
 def _state(entry: Any, where: str, obstacle: Any = None) -> ObstacleState:
     if isinstance(entry, ObstacleState):
@@ -181,8 +179,5 @@ class AvoidanceController:
             if self.controller.reference is None:
                 raise ConfigError("target", "the controller has no reference: pass the step's target")
             target = self.controller.reference(t)
-        status, tau = fused.control_step(q, dq, target)
         self._pending, self._last, self._proximity = (t, q.copy(), dq.copy(), sensed, target), None, None
-        if status == SINGULAR:
-            raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
-        return tau
+        return fused.control_step(q, dq, target)

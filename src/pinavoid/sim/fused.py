@@ -282,9 +282,13 @@ class FusedLoop:
             row[_loop.ROTATION : _loop.ROTATION + 9] = np.asarray(rotation, dtype=float).reshape(-1)
         row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = position
 
-    def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target) -> tuple[int, np.ndarray]:
-        """The controller's torques τ [N m] at (q, q̇) for ``target``, the obstacles where last placed (the kernel's
-        status, τ: a fresh array); the step's row (its critical points, scalars, terms) stays in :attr:`row`."""
+    def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target) -> np.ndarray:
+        """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles where last
+        placed; the step's row (its critical points, scalars, terms) stays in :attr:`row`.
+
+        Raises:
+            numpy.linalg.LinAlgError: JH⁻¹Jᵀ is zero (no joint moves the task frame), as the controller's compute.
+        """
         nv = q.shape[0]
         if self._one is None:
             width = max(len(self.pairs), 1)
@@ -301,7 +305,9 @@ class FusedLoop:
         Rd = None if target.R is None else np.asarray(target.R, dtype=float)[None]
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         status, _ = self.steps(q, dq, 0, 1, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms)
-        return status, terms[0, 0].copy()
+        if status == _loop.SINGULAR:
+            raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
+        return terms[0, 0].copy()
 
     def _coal(self, row: int) -> None:
         """coal's distance, nearest points and normal of the pairs the kernel listed (``need``), at its poses."""

@@ -242,14 +242,12 @@ class Simulation:
             self.plant.world.reset()
         warm_up()  # numba's start-up is not part of the loop's wall time
         # the compiled loop where the scene allows it (the live viewer needs every step: the per-step loop)
-        fused, self._loop = (fused_loop(self)[0], "compiled") if observe is None else (None, "")
-        if fused is None:
-            self._loop = "per-step"
+        fused = fused_loop(self)[0] if observe is None else None
+        self._loop = "per-step" if fused is None else "compiled"
         start = time.perf_counter()
         try:
-            while (
-                fused is not None and k < n
-            ):  # blocks of steps in one compiled call each; the loop below then has none
+            # blocks of steps in one compiled call each (the per-step loop below then has none left)
+            while fused is not None and k < n:
                 j = k - base
                 if j == B:
                     with _deferred_signals():
