@@ -405,3 +405,22 @@ def test_the_compiled_controller_step_refuses_a_task_frame_no_joint_moves():
         assert controller.compiled is compiled
         with pytest.raises(np.linalg.LinAlgError, match="no joint moves the task frame"):
             controller.step(0.0, sim.q0, np.zeros(sim.state.nv))
+
+
+def test_convex_links_and_a_half_space_go_to_coal_at_the_right_poses():
+    """The Panda's convex hulls (coal for every pair) with a table top and a ball: coal's pairs of a hull and the
+    half-space at the half-space's own pose; the run as the per-step loop's (critical pairs step for step)."""
+    base = load_scenario("panda-pole")
+    extra = [{"name": "ball", "shape": "sphere", "position": [0.45, -0.30, 0.55], "radius": 0.06},
+             {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.05}]  # fmt: skip
+    document = {**base.config, "obstacles": [*base.config["obstacles"], *extra],
+                "control": {**base.config["control"], "Kprox": 0.2},
+                "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 1.0}}  # fmt: skip
+    sim = build_simulation(scenario_from_dict(document, base_dir=base.base_dir))
+    loop, why = fused_loop(sim)
+    assert loop is not None, why
+    fused, per_step = sim.run(), sim.run(observe=_noop)
+    table = [i for i, (_, other) in enumerate(sim.distances.pairs) if other == "table"]
+    assert np.isin(fused.arrays["critical_pairs"], table).any()  # the table was within K_prox of a hull
+    np.testing.assert_array_equal(fused.arrays["critical_pairs"], per_step.arrays["critical_pairs"])
+    assert np.abs(fused.arrays["q"] - per_step.arrays["q"]).max() < 5e-8

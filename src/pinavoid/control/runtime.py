@@ -99,7 +99,7 @@ class AvoidanceController:
     @property
     def n_critical(self) -> int:
         """The last step's number of critical points (0 before the first call)."""
-        if self._pending is not None and self._fused is not None:
+        if self._pending is not None and self._fused is not None and self._fused.row is not None:
             scalars = self._fused.row[1]
             return int(scalars[0, 2] + scalars[0, 3])
         return 0 if self._proximity is None else self._proximity.n_points

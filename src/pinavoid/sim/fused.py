@@ -235,8 +235,14 @@ class FusedLoop:
         self._tables = (self.P, self.T, self.G, self.pairs, self.kprox, self.masks, self.other_masks, self.relative,
                         self.frame, self.ints, self.reals, self.rows, self.Kp, self.Kv, self.Kn, self.friction,
                         self.plant_friction, self.joints, self.before)  # fmt: skip
+        for g, go in enumerate(gm.geometryObjects):  # a half-space's pose for coal (the kernel skips it)
+            if isinstance(go.geometry, coal.Halfspace):
+                self.work[8][g, :3], self.work[8][g, 3] = go.placement.rotation, go.placement.translation
         #: coal calls made by the runs of this loop (its pairs of shapes it has no closed form for)
         self.coal_calls = 0
+        #: the last control_step's row: its arrays (q … critical_pairs), scalars (the simulator's columns) and the
+        #: controller's (6, nv) terms (None before the first)
+        self.row: tuple | None = None
         if not _WARM[0]:  # compiled (once a machine: ~15 s) or loaded now, not in the timed loop
             empty, q = np.empty((1, 3)), np.zeros(nv)
             self.steps(q, q.copy(), 0, 0, empty, empty, empty, None, {}, np.empty((1, 11)), np.empty((1, 6, nv)))
@@ -278,6 +284,7 @@ class FusedLoop:
         plane = self._planes.get(g)
         if plane is not None:
             row[_loop.ROTATION : _loop.ROTATION + 3] = rotation @ plane[0]
+            self.work[8][g, :3], self.work[8][g, 3] = rotation, position  # its pose, for coal's pairs with it
         else:
             row[_loop.ROTATION : _loop.ROTATION + 9] = np.asarray(rotation, dtype=float).reshape(-1)
         row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = position
@@ -298,8 +305,6 @@ class FusedLoop:
             arrays["critical_pairs"] = np.full((1, width), -1, dtype=np.int64)
             self._one = (arrays, np.full((1, 11), np.nan), np.full((1, 6, nv), np.nan))
         arrays, scalars, terms = self._one
-        #: the last control step's row: its arrays (q … critical_pairs), scalars (the simulator's columns) and the
-        #: controller's (6, nv) terms
         self.row = self._one
         xd, xd_dot, xd_ddot = (np.asarray(a, dtype=float)[None] for a in (target.x, target.dx, target.ddx))
         Rd = None if target.R is None else np.asarray(target.R, dtype=float)[None]
