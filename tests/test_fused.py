@@ -93,7 +93,7 @@ def test_closed_form_distances_are_coals(kinds):
             "sphere": lambda: coal.Sphere(rng.uniform(0.02, 0.3)),
             "halfspace": lambda: coal.Halfspace(_unit(rng), rng.uniform(-0.2, 0.2))}  # fmt: skip
     first, second = kinds.split("-")
-    worst, overlapping = 0.0, 0
+    errors, overlapping = [], 0
     for trial in range(400):
         shapes = [make[first](), make[second]()]
         placements = [_random_placement(rng, 0.4), _random_placement(rng, 0.4)]
@@ -106,9 +106,9 @@ def test_closed_form_distances_are_coals(kinds):
             placements[1] = pin.SE3.Identity()
         distance, _ours, error = _coal_and_ours(shapes, placements)
         overlapping += distance < 0.0
-        worst = max(worst, error)
+        errors.append(error)
     assert overlapping > 40  # the penetrating cases were exercised
-    assert worst < 1e-12
+    assert np.all(np.array(errors) < 1e-12), np.nanmax(errors)  # (a NaN fails too)
 
 
 def _unit(rng) -> np.ndarray:
@@ -243,10 +243,14 @@ def test_divergence_and_interrupt_keep_the_same_steps():
             raise KeyboardInterrupt
 
     sim = build_simulation(load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 1.0}))
-    with pytest.raises(KeyboardInterrupt):
-        sim.run(progress=interrupt, progress_every=250)
-    partial = sim.partial_result
-    assert partial is not None and partial.meta["status"] == "interrupted" and partial.arrays["q"].shape[0] == 500
+    partials = []
+    for observe in (None, _noop):
+        with pytest.raises(KeyboardInterrupt):
+            sim.run(progress=interrupt, progress_every=250, observe=observe)
+        partials.append(sim.partial_result)
+        assert partials[-1] is not None and partials[-1].meta["status"] == "interrupted"
+        assert partials[-1].meta["error"] == "interrupted at t = 0.5000 s"  # the 500 steps done are kept
+    _compare(*partials)
 
 
 @pytest.mark.parametrize(
@@ -291,11 +295,14 @@ def test_a_task_frame_no_joint_moves_stops_both_loops_alike():
     both loops stop with the same error."""
     sim = build_simulation(load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 0.1}))
     sim.controller.task.frame_id = sim.state.model.getFrameId("base")
+    sim.controller.null_terms[0].frame_id = sim.controller.task.frame_id  # the criterion on the same frame
     messages = []
     for observe in (None, _noop):
         with pytest.raises(SimulationDiverged, match="no joint moves the task frame") as info:
             sim.run(observe=observe)
-        messages.append((str(info.value), info.value.step, info.value.result.arrays["q"].shape[0]))
+        result = info.value.result
+        messages.append((str(info.value), info.value.step, result.arrays["q"].shape[0]))
+        assert result.meta["loop"] == ("compiled" if observe is None else "per-step")
     assert messages[0] == messages[1] == (messages[0][0], 0, 0)
 
 
@@ -398,6 +405,7 @@ def test_the_compiled_controller_step_refuses_a_task_frame_no_joint_moves():
 
     sim = build_simulation(load_scenario().with_overrides(sim={"dynamics": "compiled"}))
     sim.controller.task.frame_id = sim.state.model.getFrameId("base")
+    sim.controller.null_terms[0].frame_id = sim.controller.task.frame_id  # the criterion on the same frame
     d = sim.distances
     for compiled in (True, False):
         own = Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs, d.Kprox_self)
@@ -424,3 +432,114 @@ def test_convex_links_and_a_half_space_go_to_coal_at_the_right_poses():
     assert np.isin(fused.arrays["critical_pairs"], table).any()  # the table was within K_prox of a hull
     np.testing.assert_array_equal(fused.arrays["critical_pairs"], per_step.arrays["critical_pairs"])
     assert np.abs(fused.arrays["q"] - per_step.arrays["q"]).max() < 5e-8
+
+
+def test_more_critical_points_than_the_log_has_columns_widen_it_as_the_per_step_loop():
+    """K_prox of 2 m: nearly all 30 pairs critical from the first step; the log widens to the same width."""
+    scenario = load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 0.05}, control={"Kprox": 2.0})
+    fused, per_step = _both(scenario)
+    assert fused.arrays["critical_pairs"].shape[1] > 16
+    _compare(fused, per_step)
+
+
+def test_a_sphere_centred_on_a_link_axis_goes_to_coal():
+    """The first link along x and a sphere centred on its axis: the nearest points coincide and the normal is coal's
+    (the closed form has none but round-off's); both loops run the same."""
+    base = load_scenario()
+    q0 = [0.0, *base.config["robot"]["q0"][1:]]
+    document = {**base.config, "robot": {**base.config["robot"], "q0": q0},
+                "obstacles": [{"name": "on-axis", "shape": "sphere", "position": [0.5, 0.0, 0.0], "radius": 0.1}],
+                "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 0.05}}  # fmt: skip
+    fused, per_step = _both(scenario_from_dict(document, base_dir=base.base_dir))
+    assert fused.meta["status"] == "ok" and np.isfinite(fused.arrays["tau"]).all()
+    _compare(fused, per_step)
+
+
+def test_a_non_finite_state_is_logged_alike():
+    """Kp = 1e150: the plant's state goes non-finite; the same error and step, and the failed step's row (kept) with
+    its term logs."""
+    scenario = load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 0.2}, control={"Kp": 1e150})
+    sim = build_simulation(scenario)
+    errors = []
+    for observe in (None, _noop):
+        with pytest.raises(SimulationDiverged, match="non-finite joint state") as info:
+            sim.run(observe=observe)
+        errors.append(info.value)
+    assert str(errors[0]) == str(errors[1]) and errors[0].step == errors[1].step
+    _compare(errors[0].result, errors[1].result)
+
+
+def test_a_plant_the_kernel_does_not_know_is_not_replaced_by_it():
+    """A Plant subclass or a replaced step runs the per-step loop; a plant on another model (model error: a heavier
+    tip) runs compiled on the plant's own model, as the per-step loop."""
+    from pinavoid.sim import Plant
+
+    class Pushed(Plant):
+        def step(self, q, dq, tau, dt, t=0.0):
+            return super().step(q, dq, tau + 5.0, dt, t)
+
+    scenario = load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 0.3})
+    sim = build_simulation(scenario)
+    plant = sim.plant
+    sim.plant = Pushed(sim.state.robot, plant.friction, dynamics="compiled")
+    assert fused_loop(sim)[0] is None and "subclass" in fused_loop(sim)[1]
+    sim.plant = plant
+    plant.step = lambda *args, **kwargs: Plant.step(plant, *args, **kwargs)
+    assert fused_loop(sim)[0] is None
+    del plant.step
+    heavier = plant.model.copy()
+    heavier.inertias[heavier.njoints - 1].mass *= 3.0
+    plant.dynamics = compile_chain(heavier)
+    fused, per_step = sim.run(), sim.run(observe=_noop)
+    reference = build_simulation(scenario).run()
+    assert np.abs(fused.arrays["q"] - reference.arrays["q"]).max() > 1e-3  # the plant's model acted
+    _compare(fused, per_step)
+
+
+def test_a_long_block_keeps_its_steps_on_ctrl_c():
+    """SIGINT during a long in-memory run without a progress callback: the interrupt lands within a block of steps
+    and the steps done are kept."""
+    import os
+    import signal
+    import threading
+
+    sim = build_simulation(load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 60.0}))
+    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sim.run()
+    finally:
+        timer.cancel()
+    partial = sim.partial_result
+    assert partial is not None and partial.meta["loop"] == "compiled"
+    rows = partial.arrays["q"].shape[0]
+    assert 0 < rows < sim.steps and np.isfinite(partial.arrays["q"]).all()
+
+
+def test_the_compiled_controller_step_uses_the_gains_as_they_are_now():
+    """Gains retuned in place (the task's Kp, the forces' K_s, the posture's K) act at the next compiled step, as in
+    the per-step path; a target of the wrong size is refused."""
+    from pinavoid import ConfigError
+    from pinavoid.control import AvoidanceController
+    from pinavoid.tasks import Target
+
+    base = load_scenario("panda-pose-ball")
+    fast = AvoidanceController.from_scenario(base.with_overrides(sim={"dynamics": "compiled"}))
+    plain = AvoidanceController.from_scenario(base)
+    assert fast.compiled
+    q, dq = build_simulation(base).q0, np.full(7, 0.1)
+    before = fast.step(0.1, q, dq)
+    for controller in (fast, plain):
+        controller.controller.task.Kp[:] = 10.0
+        for term in controller.controller.torque_terms:
+            if hasattr(term, "Ks"):
+                term.Ks = 0.0
+    after, expected = fast.step(0.1, q, dq), plain.step(0.1, q, dq)
+    assert np.abs(after - before).max() > 1.0
+    np.testing.assert_allclose(after, expected, atol=1e-9 * np.abs(expected).max())
+    target = fast.controller.reference(0.1)
+    with pytest.raises(ConfigError, match="target"):
+        fast.step(0.1, q, dq, target=Target(target.x[:2], target.dx, target.ddx, target.R))
+    with pytest.raises(ConfigError, match="target"):
+        fast.step(0.1, q, dq, target=Target(target.x, target.dx, target.ddx, None))

@@ -180,4 +180,5 @@ class AvoidanceController:
                 raise ConfigError("target", "the controller has no reference: pass the step's target")
             target = self.controller.reference(t)
         self._pending, self._last, self._proximity = (t, q.copy(), dq.copy(), sensed, target), None, None
+        fused.read_gains()  # as the per-step path, the gains as they are now
         return fused.control_step(q, dq, target)

@@ -57,6 +57,8 @@ R_KM, R_EPS_M, R_EPS, R_KS_O, R_P_O, R_KS_S, R_P_S, R_ENERGY, R_H, R_K_LIMITS, R
 #: a capsule whose axis is within this of the plane of a half-space [-] (|n·z|) touches it with its centre (coal's
 #: support function: Eigen's dummy precision)
 _PARALLEL = 1e-12
+#: nearest points of two segments closer than this [m] give no direction but round-off's: the pair goes to coal
+_COINCIDENT = 1e-12
 #: the SO(3) logarithm's Taylor branch: a rotation's quaternion with ‖v‖ below this × w [-]
 _LOG_SMALL = 1e-5
 
@@ -147,7 +149,9 @@ def segments_nearest(ends: np.ndarray, first: int, second: int, w: np.ndarray) -
 def pair_distance(ends: np.ndarray, G: np.ndarray, first: int, second: int, out: np.ndarray) -> float:
     """Signed distance [m] of two geometries (spheres, capsules; the second may be a half-space), and into ``out``
     (3, 3) the nearest point on the first, on the second and the unit normal from the first to the second (coal's:
-    inside each other the points are where each surface is deepest in the other)."""
+    inside each other the points are where each surface is deepest in the other). Segments whose nearest points
+    coincide (a sphere centred on a capsule's axis, crossing axes, concentric spheres) have no normal but
+    round-off's: it is NaN then, for the caller to ask coal."""
     r1 = G[first, RADIUS]
     if G[second, KIND] == HALFSPACE:  # the first's support point against the plane (its centre if parallel)
         n0, n1, n2 = G[second, ROTATION], G[second, ROTATION + 1], G[second, ROTATION + 2]
@@ -165,6 +169,9 @@ def pair_distance(ends: np.ndarray, G: np.ndarray, first: int, second: int, out:
     segments_nearest(ends, first, second, out)  # the segments' nearest points into rows 0 and 1 first
     dx, dy, dz = out[1, 0] - out[0, 0], out[1, 1] - out[0, 1], out[1, 2] - out[0, 2]
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not length > _COINCIDENT:  # no direction but round-off's: NaN normal (the caller asks coal)
+        out[2, 0], out[2, 1], out[2, 2] = np.nan, np.nan, np.nan
+        return length - (r1 + G[second, RADIUS])
     dx, dy, dz = dx / length, dy / length, dz / length
     r2 = G[second, RADIUS]
     out[0, 0], out[0, 1], out[0, 2] = out[0, 0] + r1 * dx, out[0, 1] + r1 * dy, out[0, 2] + r1 * dz
@@ -277,11 +284,11 @@ def _nearest(values: np.ndarray, split: int) -> tuple[float, float]:
 
 @njit(cache=True, error_model="numpy")
 def run_steps(
-    P: np.ndarray, T: np.ndarray, G: np.ndarray, pairs: np.ndarray, kprox: np.ndarray, masks: np.ndarray,
-    other_masks: np.ndarray, relative: np.ndarray, frame: np.ndarray, ints: np.ndarray, reals: np.ndarray,
-    rows: np.ndarray, Kp: np.ndarray, Kv: np.ndarray, Kn: np.ndarray, friction: np.ndarray,
-    plant_friction: np.ndarray, joints: np.ndarray, before: np.ndarray, q: np.ndarray, dq: np.ndarray,
-    start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray, xd_ddot: np.ndarray, Rd: np.ndarray,
+    P: np.ndarray, T: np.ndarray, plant_P: np.ndarray, plant_T: np.ndarray, G: np.ndarray, pairs: np.ndarray,
+    kprox: np.ndarray, masks: np.ndarray, other_masks: np.ndarray, relative: np.ndarray, frame: np.ndarray,
+    ints: np.ndarray, reals: np.ndarray, rows: np.ndarray, Kp: np.ndarray, Kv: np.ndarray, Kn: np.ndarray,
+    friction: np.ndarray, plant_friction: np.ndarray, joints: np.ndarray, before: np.ndarray, q: np.ndarray,
+    dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray, xd_ddot: np.ndarray, Rd: np.ndarray,
     log_q: np.ndarray, log_dq: np.ndarray, log_x: np.ndarray, log_orientation: np.ndarray, log_phi: np.ndarray,
     log_pairs: np.ndarray, log_critical: np.ndarray, scalars: np.ndarray, terms: np.ndarray,
     term_logs: np.ndarray, st: np.ndarray, oR: np.ndarray, op: np.ndarray, S: np.ndarray, v: np.ndarray,
@@ -290,7 +297,8 @@ def run_steps(
 ) -> tuple[int, int]:  # fmt: skip
     """Steps of rows ``start`` .. ``stop − 1`` of the log from (``q``, ``dq``) (updated in place to the state after
     the last step done); returns (status, the row it stopped at: ``stop`` when OK; the row of the failed step
-    otherwise, written up to its failure).
+    otherwise, written up to its failure). ``P``, ``T``: the controller's model (its state's dynamics and
+    kinematics); ``plant_P``, ``plant_T``: the plant's.
 
     ``ints``: the six term flags (:data:`MANIPULABILITY` …), then the task frame's joint, the task rows m, its
     position rows p, the robot–obstacle pairs, the integrator, its substeps and whether to integrate (0: the
@@ -325,12 +333,13 @@ def run_steps(
         if not resumed:
             energy = _state_terms(P, T, q, dq, st, oR, op, S, v, Sd, Y)  # and the kinematics (Y: scratch)
             scalars[j, 9] = energy
-            if not energy <= max_energy:
+            if ints[I_PLANT] and not energy <= max_energy:  # (the controller alone: its torques, as compute's)
                 return ENERGY, j
             place(G, oR, op, ends, poses)
         energy = scalars[j, 9]
         H, H_inv, C, nle = st[:n], st[n : 2 * n], st[2 * n : 3 * n], st[3 * n]
         # every pair within its K_prox, then each kind's nearest: a pair whose bound is not below both is not computed
+        wanted = 0  # the pairs for coal
         if not resumed:
             for i in range(count):
                 values[i] = np.nan
@@ -343,15 +352,23 @@ def run_steps(
                     best = best_o if i < n_obstacle_pairs else best_s
                     if bound >= kprox[i] and (sweep == 0 or bound >= best):
                         continue
-                    values[i] = pair_distance(ends, G, pairs[i, 0], pairs[i, 1], nearest[i])
+                    d = pair_distance(ends, G, pairs[i, 0], pairs[i, 1], nearest[i])
+                    if math.isnan(nearest[i, 2, 0]):  # coincident nearest points: coal's own choice
+                        need[wanted] = i
+                        wanted += 1
+                        values[i] = -np.inf  # (not NaN: not computed again; set by coal before it is read)
+                        continue
+                    values[i] = d
                     if i < n_obstacle_pairs:
-                        best_o = min(best_o, values[i])
+                        best_o = min(best_o, d)
                     else:
-                        best_s = min(best_s, values[i])
+                        best_s = min(best_s, d)
+            if wanted:
+                need[need.shape[0] - 1] = wanted
+                return COAL_PAIRS, j
         # the coal pairs within K_prox or below their kind's nearest so far (a kind with none so far: the pair of
         # the smallest bound first); coal's results come back with `resume`, and this is asked again until none is left
         best_o, best_s = _nearest(values, n_obstacle_pairs)
-        wanted = 0
         listed = np.zeros(2, dtype=np.bool_)  # a pair of each kind listed
         least, lowest = np.empty(2, dtype=np.int64), np.empty(2)  # each kind's unlisted pair of least bound
         least[0], least[1], lowest[0], lowest[1] = -1, -1, np.inf, np.inf
@@ -382,6 +399,7 @@ def run_steps(
                 near[k] = i
                 k += 1
         if k > width:
+            scalars[j, 2] = k  # how many columns the log needs
             return WIDEN, j
         critical = near[:k]
         n_obs = 0
@@ -506,10 +524,10 @@ def run_steps(
             continue
         for c in range(n):
             applied[c] = min(max(out[0, c], -joints[EFFORT, c]), joints[EFFORT, c])
-        if integrator == RK4:
-            rk4(P, T, q, dq, applied, plant_friction, h, substeps, state)
+        if integrator == RK4:  # the plant's own model (a controller's model may be another's)
+            rk4(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, state)
         else:
-            semi_implicit_euler(P, T, q, dq, applied, plant_friction, h, substeps, state)
+            semi_implicit_euler(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, state)
         total = 0.0
         for c in range(n):
             q[c], dq[c] = state[0, c], state[1, c]

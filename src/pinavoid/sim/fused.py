@@ -27,21 +27,21 @@ import coal
 import numpy as np
 
 from ..control import PriorityController
-from ..distance import OBSTACLE, SELF
+from ..distance import OBSTACLE, SELF, Distances
 from ..distance.proximity import _bounding_sphere
+from ..errors import ConfigError
 from ..limits.joint_limits import JointLimitTorque
 from ..model.geometry import bounding_capsule
+from ..state import RobotState
 from ..strategies.force import ArtificialForces
 from ..tasks import PoseTask, PositionTask
 from ..tasks.manipulability import Manipulability, ancestry
 from ..tasks.posture import JointRange, Posture
 from . import _loop
+from .plant import Plant
 
 if TYPE_CHECKING:
-    from ..distance import Distances
-    from ..state import RobotState
     from ..tasks import Target
-    from .plant import Plant
     from .simulator import Simulation
 
 #: whether this process has loaded (or compiled) the loop's kernel
@@ -51,10 +51,14 @@ _WARM = [False]
 def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
     """The :class:`FusedLoop` of ``sim`` and ``""``, or None and why its steps need the per-step loop."""
     plant = sim.plant
-    if getattr(plant, "dynamics", None) is None:
+    if type(plant) is not Plant or "step" in vars(plant):
+        why = "the plant is not pinavoid's Plant (an external engine, a subclass or its step replaced)"
+    elif plant.dynamics is None:
         why = "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
-    elif plant.external or plant.world is not None:
-        why = "the plant is an external engine or has contact or disturbances"
+    elif plant.world is not None:
+        why = "the plant has contact or disturbances"
+    elif plant.dynamics.nv != sim.state.nv:
+        why = "the plant's robot has another number of joints than the controller's"
     elif sim.sensor is not None:
         why = "the obstacles are sensed"
     elif sim.distances.moving:
@@ -71,8 +75,14 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
     the plant (:class:`~pinavoid.control.AvoidanceController` steps it with the obstacles as sensed)."""
     if state.dynamics is None:
         return "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
-    if type(controller) is not PriorityController or type(controller.task) not in (PositionTask, PoseTask):
+    task = controller.task
+    if type(controller) is not PriorityController or type(task) not in (PositionTask, PoseTask):
         return "the task is neither a position nor a pose task"
+    parts = ((state, "update"), (controller, "compute"), (task, "update"), (task, "error"), (distances, "compute"),
+             *((term, "compute") for term in (*controller.null_terms, *controller.torque_terms)))  # fmt: skip
+    if type(state) is not RobotState or type(distances) is not Distances or any(name in vars(part)
+                                                                                 for part, name in parts):  # fmt: skip
+        return "a part of the step is a subclass or has a method replaced"
     if _term_flags(controller) is None:
         return (
             "a null-space term other than the manipulability criterion, posture and joint range, or a torque term "
@@ -80,6 +90,11 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
         )
     if distances._clouds is not None:
         return "a point cloud"
+    for go in distances.geometry_model.geometryObjects:
+        shape = go.geometry
+        bounded = isinstance(shape, (*_SEGMENTS, coal.Halfspace, coal.Box, coal.Cylinder, coal.Cone))
+        if not bounded and not (hasattr(shape, "points") or hasattr(shape, "vertices")):
+            return f"a geometry the compiled loop cannot bound ({type(shape).__name__})"
     geoms = distances.geometry_model.geometryObjects
     if any(isinstance(geoms[pair.first].geometry, coal.Halfspace) for pair in distances.geometry_model.collisionPairs):
         return "a robot geometry that is a half-space"
@@ -100,11 +115,17 @@ def _term_flags(controller: PriorityController) -> list[Any] | None:
     terms are in another order than the slots')."""
     slots: list[Any] = [None] * len(_TERMS)
     last = -1
-    for term in (*controller.null_terms, *controller.torque_terms):
+    task = controller.task
+    for null, term in [(True, t) for t in controller.null_terms] + [(False, t) for t in controller.torque_terms]:
         kind = getattr(term, "kind", None)
         slot = next((i for i, (cls, pair) in enumerate(_TERMS) if type(term) is cls and pair in (None, kind)), None)
-        if slot is None or slot <= last or (isinstance(term, ArtificialForces) and term.Kd != 0.0):
+        if slot is None or slot <= last or (slot < 3) != null:
             return None
+        if isinstance(term, ArtificialForces) and term.Kd != 0.0:
+            return None
+        if isinstance(term, Manipulability) and (term.frame_id != task.frame_id
+                                                 or not np.array_equal(term.rows, task.rows)):  # fmt: skip
+            return None  # the criterion on another frame or rows than the task's
         slots[slot], last = term, slot
     return slots
 
@@ -141,6 +162,9 @@ class FusedLoop:
         assert chain is not None and slots is not None
         model, nv = state.model, state.nv
         self.P, self.T = chain.P, chain.T
+        plant_chain = chain if plant is None else plant.dynamics
+        assert plant_chain is not None
+        self.plant_P, self.plant_T = plant_chain.P, plant_chain.T
         gm = distances.geometry_model
         self.G = np.zeros((len(gm.geometryObjects), 23))
         for g, go in enumerate(gm.geometryObjects):
@@ -191,33 +215,15 @@ class FusedLoop:
         self.relative = np.ascontiguousarray(distances._relative, dtype=np.bool_)
         frame = model.frames[task.frame_id]
         self.frame = np.vstack([frame.placement.rotation, frame.placement.translation])
-        manipulability, posture, joint_range, limits, obstacle, self_forces = slots
         integrator = _loop.RK4 if plant is None or plant.integrator == "rk4" else _loop.EULER
         flags = [term is not None for term in slots]
         self.ints = np.array([*flags, frame.parentJoint, task.m, task.p, distances.n_obstacle_pairs, integrator,
                               1 if plant is None else plant.substeps, plant is not None], dtype=np.int64)  # fmt: skip
-        self.reals = np.array([
-            0.0 if manipulability is None else manipulability.Km,
-            0.0 if manipulability is None else manipulability.singular,
-            controller.singular,
-            0.0 if obstacle is None else obstacle.Ks, 1.0 if obstacle is None else obstacle.p,
-            0.0 if self_forces is None else self_forces.Ks, 1.0 if self_forces is None else self_forces.p,
-            max_kinetic_energy, dt / (1 if plant is None else plant.substeps),
-            0.0 if limits is None else limits.K, 0.0 if limits is None else limits.margin,
-            0.0 if joint_range is None else joint_range.K,
-        ])  # fmt: skip
-        self.joints = np.zeros((7, nv))
-        if posture is not None:
-            self.joints[_loop.K_POSTURE] = np.broadcast_to(posture.K, (nv,))
-            self.joints[_loop.Q_POSTURE] = posture.q_ref
-        if joint_range is not None:
-            self.joints[_loop.MIDDLE], self.joints[_loop.HALF_RANGE] = joint_range.middle, joint_range.half_range
-        if limits is not None:
-            self.joints[_loop.LOWER], self.joints[_loop.UPPER] = limits.lower, limits.upper
-        self.joints[_loop.EFFORT] = np.inf if plant is None or plant.effort_limit is None else plant.effort_limit
+        self.reals, self.joints = np.zeros(12), np.zeros((7, nv))
+        self.Kp, self.Kv, self.Kn, self.friction = np.zeros(task.m), np.zeros(task.m), np.zeros(nv), np.zeros(nv)
+        self._parts = (controller, slots, plant, dt, max_kinetic_energy)
+        self.read_gains()
         self.rows = np.ascontiguousarray(task.rows, dtype=np.int64)
-        self.Kp, self.Kv = task.Kp.copy(), task.Kv.copy()
-        self.Kn, self.friction = controller.Kn.copy(), controller._friction.copy()
         self.plant_friction = np.zeros(nv) if plant is None else plant.friction.astype(float)
         self.before = ancestry(model)
         #: the simulator's log of each slot's term (None: no such term)
@@ -232,9 +238,9 @@ class FusedLoop:
                      np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6)), np.zeros((len(self.G), 2, 3)),
                      np.zeros((len(self.G), 4, 3)), np.full(count, np.nan), np.zeros((count, 3, 3)),
                      np.zeros(count + 1, dtype=np.int64))  # fmt: skip
-        self._tables = (self.P, self.T, self.G, self.pairs, self.kprox, self.masks, self.other_masks, self.relative,
-                        self.frame, self.ints, self.reals, self.rows, self.Kp, self.Kv, self.Kn, self.friction,
-                        self.plant_friction, self.joints, self.before)  # fmt: skip
+        self._tables = (self.P, self.T, self.plant_P, self.plant_T, self.G, self.pairs, self.kprox, self.masks,
+                        self.other_masks, self.relative, self.frame, self.ints, self.reals, self.rows, self.Kp,
+                        self.Kv, self.Kn, self.friction, self.plant_friction, self.joints, self.before)  # fmt: skip
         for g, go in enumerate(gm.geometryObjects):  # a half-space's pose for coal (the kernel skips it)
             if isinstance(go.geometry, coal.Halfspace):
                 self.work[8][g, :3], self.work[8][g, 3] = go.placement.rotation, go.placement.translation
@@ -247,6 +253,33 @@ class FusedLoop:
             empty, q = np.empty((1, 3)), np.zeros(nv)
             self.steps(q, q.copy(), 0, 0, empty, empty, empty, None, {}, np.empty((1, 11)), np.empty((1, 6, nv)))
             _WARM[0] = True
+
+    def read_gains(self) -> None:
+        """Read the gains and limits of the controller and its terms again (into the tables, in place): what a step
+        uses is what they are now (:class:`~pinavoid.control.AvoidanceController` calls it before each step)."""
+        controller, slots, plant, dt, max_kinetic_energy = self._parts
+        manipulability, posture, joint_range, limits, obstacle, self_forces = slots
+        task = controller.task
+        self.reals[:] = (
+            0.0 if manipulability is None else manipulability.Km,
+            0.0 if manipulability is None else manipulability.singular,
+            controller.singular,
+            0.0 if obstacle is None else obstacle.Ks, 1.0 if obstacle is None else obstacle.p,
+            0.0 if self_forces is None else self_forces.Ks, 1.0 if self_forces is None else self_forces.p,
+            max_kinetic_energy, dt / (1 if plant is None else plant.substeps),
+            0.0 if limits is None else limits.K, 0.0 if limits is None else limits.margin,
+            0.0 if joint_range is None else joint_range.K,
+        )  # fmt: skip
+        joints = self.joints
+        if posture is not None:
+            joints[_loop.K_POSTURE] = posture.K
+            joints[_loop.Q_POSTURE] = posture.q_ref
+        if joint_range is not None:
+            joints[_loop.MIDDLE], joints[_loop.HALF_RANGE] = joint_range.middle, joint_range.half_range
+        if limits is not None:
+            joints[_loop.LOWER], joints[_loop.UPPER] = limits.lower, limits.upper
+        joints[_loop.EFFORT] = np.inf if plant is None or plant.effort_limit is None else plant.effort_limit
+        self.Kp[:], self.Kv[:], self.Kn[:], self.friction[:] = task.Kp, task.Kv, controller.Kn, controller._friction
 
     def steps(self, q: np.ndarray, dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray,
               xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
@@ -269,9 +302,10 @@ class FusedLoop:
                 break
             self._coal(row)
             resume = True
+        end = row + 1 if status == _loop.STATE else row  # a step the plant made non-finite is logged
         for slot, name in enumerate(self.term_logs):
             if name is not None and name in arrays:
-                arrays[name][start:row] = self._terms[slot, start:row]
+                arrays[name][start:end] = self._terms[slot, start:end]
         return int(status), int(row)
 
     def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
@@ -297,6 +331,12 @@ class FusedLoop:
             numpy.linalg.LinAlgError: JH⁻¹Jᵀ is zero (no joint moves the task frame), as the controller's compute.
         """
         nv = q.shape[0]
+        m, p = int(self.ints[_loop.I_M]), int(self.ints[_loop.I_P])
+        sizes = (np.size(target.x), np.size(target.dx), np.size(target.ddx))
+        rotation = () if target.R is None else np.shape(target.R)
+        if sizes != (p, m, m) or (p < m and rotation != (3, 3)):  # the kernel checks no bounds
+            raise ConfigError("target", f"expected x ({p},), dx and ddx ({m},) each{' and R (3, 3)' if p < m else ''}, "
+                              f"got sizes {sizes} and R of shape {rotation}")  # fmt: skip
         if self._one is None:
             width = max(len(self.pairs), 1)
             arrays = {name: np.full((1, size), np.nan) for name, size in

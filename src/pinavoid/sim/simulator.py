@@ -31,6 +31,8 @@ _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_v
 #: the per-step scalars, logged as one row of a (steps, 11) block (each array is a column view of it)
 _SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
             "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy", "sensed_clearance")  # fmt: skip
+#: steps per call of the compiled loop at most (a Ctrl-C waits for its end: ~5–50 ms)
+_BLOCK = 256
 #: disk a streamed run leaves free beyond its log's 5 % margin [bytes] (packing a short log into trajectory.npz, plots)
 _DISK_RESERVE = 320 * 2**20
 
@@ -234,7 +236,7 @@ class Simulation:
         sensor, true_distances, runtime = self.sensor, self.true_distances, self.runtime
         if true_distances is not None:
             true_distances.reset()
-        k = 0
+        k = done = 0  # the step under way, the steps complete
         self.partial_result = None
         self.distances.reset()  # the same run gives the same result, whatever was computed before
         self.controller.reset()
@@ -254,14 +256,17 @@ class Simulation:
                         cast(_Chunks, chunks).flush(k)
                     base, j = k, 0
                     xd, xd_dot, xd_ddot, Rd = self._reference(arrays, k, min(B, n - k))
-                stop = min(n, base + B)
+                stop = min(n, base + B, k + _BLOCK)  # (a signal waits for the block's end: ≤ _BLOCK steps)
                 if progress is not None:
                     stop = min(stop, (k // progress_every + 1) * progress_every)
-                status, row = fused.steps(q, dq, j, j + stop - k, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms)
-                k, t = base + row, (base + row) * dt
+                with _deferred_signals():  # a Ctrl-C lands once the block's steps are counted
+                    status, row = fused.steps(q, dq, j, j + stop - k, xd, xd_dot, xd_ddot, Rd, arrays, scalars,
+                                              terms)  # fmt: skip
+                    k = done = base + row
+                t = k * dt
                 if status == WIDEN:  # more critical points than ever before: a wider log, and the step again
-                    _widen(arrays, "critical_pairs", arrays["critical_pairs"].shape[1] + 1)
-                    _widen(arrays, "critical_distances", arrays["critical_distances"].shape[1] + 1)
+                    _widen(arrays, "critical_pairs", int(scalars[row, 2]))
+                    _widen(arrays, "critical_distances", int(scalars[row, 2]))
                 elif status == ENERGY:
                     raise SimulationDiverged(
                         f"simulation diverged at t = {t:.4f} s: kinetic energy {scalars[row, 9]:.3g} J exceeds "
@@ -273,6 +278,7 @@ class Simulation:
                 elif status == TORQUE:
                     raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
                 elif status == STATE:
+                    done = k + 1
                     raise SimulationDiverged(
                         f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1
                     )
@@ -340,6 +346,7 @@ class Simulation:
                     raise SimulationDiverged(
                         f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1
                     )
+                done = k + 1
                 if progress is not None and (k + 1) % progress_every == 0:
                     progress(k + 1, n)
         except SimulationDiverged as exc:
@@ -357,12 +364,12 @@ class Simulation:
                 cause = cause.__cause__ or cause.__context__
             if not isinstance(cause, (KeyboardInterrupt, SystemExit)):
                 raise
-            # rows 0..k-1 are complete; keep them for the caller before letting the interrupt through
-            error = f"interrupted at t = {k * dt:.4f} s"
+            # rows 0..done-1 are complete; keep them for the caller before letting the interrupt through
+            error = f"interrupted at t = {done * dt:.4f} s"
             if chunks is not None:
-                self.partial_result = self._finish(chunks, k, start, "interrupted", error)
+                self.partial_result = self._finish(chunks, done, start, "interrupted", error)
             else:
-                self.partial_result = self._result({name: a[:k].copy() for name, a in arrays.items()}, start,
+                self.partial_result = self._result({name: a[:done].copy() for name, a in arrays.items()}, start,
                                                    "interrupted", error)  # fmt: skip
             raise cause from None
         else:
