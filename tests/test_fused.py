@@ -390,7 +390,9 @@ def test_the_compiled_controller_step_is_the_per_step_one():
         assert fast.n_critical == plain.n_critical
         counts.append(fast.n_critical)
         np.testing.assert_allclose(tau_fast, tau_plain, rtol=0, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
-        if k % 5 == 0:  # the per-step path's output and distances for the same inputs
+        kernel = fast._fused.row[0]["critical_pairs"][0]  # the kernel's own critical pairs of the step
+        np.testing.assert_array_equal(kernel[: fast.n_critical], plain.proximity.pair_index)
+        if k % 5 == 0:  # `last` and `proximity` on demand: the per-step path's for the same inputs
             np.testing.assert_allclose(fast.last.tau, tau_fast, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
             np.testing.assert_array_equal(fast.proximity.pair_index, plain.proximity.pair_index)
     assert max(counts) > 3 and min(counts) < max(counts)
