@@ -446,14 +446,26 @@ def test_more_critical_points_than_the_log_has_columns_widen_it_as_the_per_step_
 
 def test_a_sphere_centred_on_a_link_axis_goes_to_coal():
     """The first link along x and a sphere centred on its axis: the nearest points coincide and the normal is coal's
-    (the closed form has none but round-off's); both loops run the same."""
+    (the closed form has none but round-off's), and a box within K_prox of another link at the same steps; both
+    loops run the same."""
     base = load_scenario()
     q0 = [0.0, *base.config["robot"]["q0"][1:]]
-    document = {**base.config, "robot": {**base.config["robot"], "q0": q0},
-                "obstacles": [{"name": "on-axis", "shape": "sphere", "position": [0.5, 0.0, 0.0], "radius": 0.1}],
+    angles = np.cumsum(q0)  # a box 0.1 m beside the fourth link's middle, within K_prox at the same steps
+    joints = np.vstack([[0.0, 0.0], np.cumsum(np.c_[np.cos(angles), np.sin(angles)], axis=0)])
+    beside = joints[3] + 0.5 * np.array([np.cos(angles[3]), np.sin(angles[3])])
+    beside += 0.2 * np.array([-np.sin(angles[3]), np.cos(angles[3])])
+    obstacles = [
+        {"name": "on-axis", "shape": "sphere", "position": [0.5, 0.0, 0.0], "radius": 0.1},
+        {"name": "crate", "shape": "box", "position": [*beside.tolist(), 0.0], "size": [0.2, 0.2, 0.2]},
+    ]
+    document = {**base.config, "robot": {**base.config["robot"], "q0": q0}, "obstacles": obstacles,
                 "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 0.05}}  # fmt: skip
     fused, per_step = _both(scenario_from_dict(document, base_dir=base.base_dir))
     assert fused.meta["status"] == "ok" and np.isfinite(fused.arrays["tau"]).all()
+    pairs = fused.meta["pairs"]
+    crate = [i for i, (_, other) in enumerate(pairs) if other == "crate"]
+    on_axis = next(i for i, (_, other) in enumerate(pairs) if other == "on-axis")  # the first link's
+    assert np.isin(fused.arrays["critical_pairs"][0], crate).any() and on_axis in fused.arrays["critical_pairs"][0]
     _compare(fused, per_step)
 
 

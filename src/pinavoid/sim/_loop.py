@@ -356,16 +356,13 @@ def run_steps(
                     if math.isnan(nearest[i, 2, 0]):  # coincident nearest points: coal's own choice
                         need[wanted] = i
                         wanted += 1
-                        values[i] = -np.inf  # (not NaN: not computed again; set by coal before it is read)
+                        values[i] = -np.inf  # (a placeholder below any bound; coal's value replaces it)
                         continue
                     values[i] = d
                     if i < n_obstacle_pairs:
                         best_o = min(best_o, d)
                     else:
                         best_s = min(best_s, d)
-            if wanted:
-                need[need.shape[0] - 1] = wanted
-                return COAL_PAIRS, j
         # the coal pairs within K_prox or below their kind's nearest so far (a kind with none so far: the pair of
         # the smallest bound first); coal's results come back with `resume`, and this is asked again until none is left
         best_o, best_s = _nearest(values, n_obstacle_pairs)
