@@ -120,9 +120,10 @@ def test_an_interrupted_streamed_run_keeps_its_steps_and_says_so(tmp_path):
         with pytest.raises(KeyboardInterrupt):
             sim.run(progress=stop, progress_every=100, log_dir=log_dir)
     partial = streamed.partial_result
-    assert partial is not None and partial.meta["status"] == "interrupted" and partial.steps == 299
+    # progress(300) comes after step 299: the 300 steps complete are kept
+    assert partial is not None and partial.meta["status"] == "interrupted" and partial.steps == 300
     loaded = load_result(tmp_path / "log")
-    assert loaded.meta["status"] == "interrupted" and loaded.steps == 299
+    assert loaded.meta["status"] == "interrupted" and loaded.steps == 300
     assert same(untimed(loaded.metrics()), untimed(memory.partial_result.metrics()))
 
 

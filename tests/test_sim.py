@@ -104,7 +104,7 @@ def test_interrupted_run_keeps_completed_steps():
         sim.run(progress=stop, progress_every=100)
     partial = sim.partial_result
     assert partial is not None and partial.meta["status"] == "interrupted"
-    assert partial.steps == 299  # rows 0..298 complete when step 299's progress call raised
+    assert partial.steps == 300  # progress(300) comes after step 299: rows 0..299 are complete, and kept
     assert np.all(np.isfinite(partial.tau))
 
 
