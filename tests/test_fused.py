@@ -259,22 +259,7 @@ def test_divergence_and_interrupt_keep_the_same_steps():
         ({}, None, "Pinocchio"),
         ({"sim": {"dynamics": "compiled"}}, "velocity-mk", "null-space term"),
         ({"sim": {"dynamics": "compiled"}, "control": {"Kd_o": 5.0}}, None, "torque term"),
-        (
-            {
-                "sim": {"dynamics": "compiled"},
-                "obstacles": [
-                    {
-                        "name": "ball",
-                        "shape": "sphere",
-                        "position": [3, 1, 0],
-                        "radius": 0.2,
-                        "motion": {"kind": "linear", "velocity": [0.0, 0.1, 0.0]},
-                    }
-                ],
-            },
-            None,
-            "moving",
-        ),
+        ({"sim": {"dynamics": "compiled"}, "sensor": {"noise": 0.001, "seed": 1}}, None, "sensed"),
     ],
 )
 def test_what_the_compiled_loop_does_not_cover_runs_per_step(overrides, strategy, reason):
@@ -557,3 +542,22 @@ def test_the_compiled_controller_step_uses_the_gains_as_they_are_now():
         fast.step(0.1, q, dq, target=Target(target.x[:2], target.dx, target.ddx, target.R))
     with pytest.raises(ConfigError, match="target"):
         fast.step(0.1, q, dq, target=Target(target.x, target.dx, target.ddx, None))
+
+
+def test_moving_obstacles_run_compiled_as_the_per_step_loop():
+    """`moving-obstacle` (a ball sweeping down across the arm; undamped forces) and a box circling and spinning near
+    the tip (its pairs by coal, at its moving poses): the obstacles placed at each step by their motion, as the
+    per-step loop places them."""
+    base = load_scenario("moving-obstacle")
+    turning = {"name": "crate", "shape": "box", "position": [5.2, -1.2, 0.0], "size": [0.3, 0.3, 0.3],
+               "motion": {"kind": "circle", "center": [4.9, -1.0, 0.0], "axis": [0.0, 0.0, 1.0],
+                          "angular_speed": 1.5, "angular_velocity": [0.0, 0.0, 2.0]}}  # fmt: skip
+    document = {**base.config, "obstacles": [*base.config["obstacles"], turning],
+                "control": {**base.config["control"], "Kd_o": 0.0},
+                "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 3.0}}  # fmt: skip
+    fused, per_step = _both(scenario_from_dict(document, base_dir=base.base_dir))
+    for name in ("ball", "crate"):  # each came within K_prox
+        pairs = [i for i, (_, other) in enumerate(fused.meta["pairs"]) if other == name]
+        assert np.isin(fused.arrays["critical_pairs"], pairs).any(), name
+    np.testing.assert_array_equal(fused.arrays["critical_pairs"], per_step.arrays["critical_pairs"])
+    assert np.abs(fused.arrays["q"] - per_step.arrays["q"]).max() < 5e-8  # (the box: GJK's tolerance)

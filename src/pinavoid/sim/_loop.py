@@ -98,6 +98,23 @@ def place(G: np.ndarray, oR: np.ndarray, op: np.ndarray, ends: np.ndarray, poses
                 ends[g, 1, a] = 2.0 * half * z
 
 
+@njit(cache=True, error_model="numpy")
+def _place_obstacle(G: np.ndarray, poses: np.ndarray, g: int, plane: np.ndarray, pose: np.ndarray) -> None:
+    """Geometry ``g`` (fixed to the world) at ``pose`` (12,: rotation row-major, position); a half-space
+    (``plane[3]``) gets its world normal R n (n = ``plane[:3]``, its own frame's) and its pose for coal."""
+    if plane[3] != 0.0:
+        for a in range(3):
+            G[g, ROTATION + a] = pose[3 * a] * plane[0] + pose[3 * a + 1] * plane[1] + pose[3 * a + 2] * plane[2]
+            for b in range(3):
+                poses[g, a, b] = pose[3 * a + b]
+            poses[g, 3, a] = pose[9 + a]
+    else:
+        for a in range(9):
+            G[g, ROTATION + a] = pose[a]
+    for a in range(3):
+        G[g, TRANSLATION + a] = pose[9 + a]
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _clamped(num: float, den: float) -> float:
     """num / den clamped to [0, 1] (den ≥ 0)."""
@@ -293,7 +310,7 @@ def run_steps(
     log_pairs: np.ndarray, log_critical: np.ndarray, scalars: np.ndarray, terms: np.ndarray,
     term_logs: np.ndarray, st: np.ndarray, oR: np.ndarray, op: np.ndarray, S: np.ndarray, v: np.ndarray,
     Sd: np.ndarray, Y: np.ndarray, ends: np.ndarray, poses: np.ndarray, values: np.ndarray, nearest: np.ndarray,
-    need: np.ndarray, resume: bool,
+    need: np.ndarray, moving: np.ndarray, planes: np.ndarray, motion: np.ndarray, resume: bool,
 ) -> tuple[int, int]:  # fmt: skip
     """Steps of rows ``start`` .. ``stop − 1`` of the log from (``q``, ``dq``) (updated in place to the state after
     the last step done); returns (status, the row it stopped at: ``stop`` when OK; the row of the failed step
@@ -313,6 +330,10 @@ def run_steps(
     (``pairs[:, 2]``) that may be within its K_prox or nearer than its kind's nearest is listed in ``need`` (its
     count in ``need[-1]``) and the call returns :data:`COAL_PAIRS` at that step, its kinematics done: the caller
     writes those pairs' ``values`` and ``nearest`` (coal's) and calls again from that row with ``resume``.
+
+    ``moving`` (k,): the geometries of the obstacles that move, placed at each step j by ``motion[j, i]`` (rotation
+    row-major, then position: the obstacle's state at that step's time); ``planes`` (k, 4): a half-space's normal in
+    its own frame and 1 (0 for other shapes).
     """
     n = q.shape[0]
     joint, m, p, n_obstacle_pairs = ints[I_JOINT], ints[I_M], ints[I_P], ints[I_OBSTACLE_PAIRS]
@@ -335,6 +356,8 @@ def run_steps(
             scalars[j, 9] = energy
             if ints[I_PLANT] and not energy <= max_energy:  # (the controller alone: its torques, as compute's)
                 return ENERGY, j
+            for i in range(moving.shape[0]):  # the moving obstacles where their motion puts them at this step
+                _place_obstacle(G, poses, moving[i], planes[i], motion[j, i])
             place(G, oR, op, ends, poses)
         energy = scalars[j, 9]
         H, H_inv, C, nle = st[:n], st[n : 2 * n], st[2 * n : 3 * n], st[3 * n]

@@ -14,8 +14,9 @@ own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-i
 task; the manipulability criterion, posture, joint range and joint limits; the force strategy without damping
 (Eq. 9, 16); static obstacles of any shape (spheres, capsules and half-spaces in closed form, as coal computes them;
 the other shapes by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step loop);
-perfect sensing; no live viewer. Anything else (the velocity and tactile strategies, damped forces, moving or sensed
-obstacles, point clouds, contact, MuJoCo) runs the per-step loop. :class:`~pinavoid.control.AvoidanceController`
+obstacles that move (placed at each step by their motion, evaluated in Python for the block ahead); perfect sensing;
+no live viewer. Anything else (the velocity and tactile strategies, damped forces, sensed obstacles, point clouds,
+contact, MuJoCo) runs the per-step loop. :class:`~pinavoid.control.AvoidanceController`
 steps the same kernel without the plant, the obstacles placed as sensed (:meth:`FusedLoop.control_step`).
 """
 
@@ -61,8 +62,6 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = "the plant's robot has another number of joints than the controller's"
     elif sim.sensor is not None:
         why = "the obstacles are sensed"
-    elif sim.distances.moving:
-        why = "a moving obstacle"
     else:
         why = unsupported(sim.state, sim.controller, sim.distances)
     if why:
@@ -209,6 +208,16 @@ class FusedLoop:
         planes = [g for g in self._obstacle_geometry if g is not None and isinstance(self._shapes[g], coal.Halfspace)]
         self._planes = {g: (np.array(self._shapes[g].n, dtype=float), float(self._shapes[g].d)) for g in planes}
         self._one: tuple | None = None  # the buffers of control_step, made at its first call
+        #: the obstacles that move (their index, their geometry), placed by the kernel from `motion` at each step
+        self._moving = [(j, g) for j, g in distances._moving]
+        self._obstacles = distances.obstacles
+        self.moving = np.array([g for _, g in self._moving], dtype=np.int64)
+        self.planes = np.zeros((len(self._moving), 4))
+        for i, (_, g) in enumerate(self._moving):
+            if g in self._planes:
+                self.planes[i, :3], self.planes[i, 3] = self._planes[g][0], 1.0
+        self._motion = np.zeros((0, len(self._moving), 12))
+        self._still = np.zeros(0, dtype=np.int64)  # no motion: a control step's obstacles are placed by the caller
         self.kprox = np.ascontiguousarray(distances._kprox, dtype=float)
         self.masks = np.ascontiguousarray(distances._masks, dtype=float)
         self.other_masks = np.ascontiguousarray(distances._other_masks, dtype=float)
@@ -251,7 +260,9 @@ class FusedLoop:
         self.row: tuple | None = None
         if not _WARM[0]:  # compiled (once a machine: ~15 s) or loaded now, not in the timed loop
             empty, q = np.empty((1, 3)), np.zeros(nv)
-            self.steps(q, q.copy(), 0, 0, empty, empty, empty, None, {}, np.empty((1, 11)), np.empty((1, 6, nv)))
+            self.steps(
+                q, q.copy(), 0, 0, empty, empty, empty, None, {}, np.empty((1, 11)), np.empty((1, 6, nv)), motion=False
+            )
             _WARM[0] = True
 
     def read_gains(self) -> None:
@@ -283,18 +294,28 @@ class FusedLoop:
 
     def steps(self, q: np.ndarray, dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray,
               xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
-              terms: np.ndarray) -> tuple[int, int]:  # fmt: skip
+              terms: np.ndarray, *, motion: bool = True) -> tuple[int, int]:  # fmt: skip
         """Rows ``start`` .. ``stop − 1`` of the simulator's buffer (``arrays``, ``scalars``, ``terms``) from
         (``q``, ``dq``), which are updated in place; (status, row), see :func:`pinavoid.sim._loop.run_steps`.
-        The pairs only coal computes are computed here when the kernel asks for them."""
+        The pairs only coal computes are computed here when the kernel asks for them. With ``motion`` the moving
+        obstacles are placed at each row's time (``arrays["t"]``); without, they stay where last placed."""
         spare, a = self._spare, arrays.get
         if self._terms.shape[1] < terms.shape[0]:  # each term's rows, copied to its log after the call
             self._terms = np.empty((6, terms.shape[0], q.shape[0]))
+        moving = self.moving if motion else self._still
+        if moving.size:  # the moving obstacles' poses at the rows' times, as Distances places them
+            if self._motion.shape[0] < terms.shape[0]:
+                self._motion = np.zeros((terms.shape[0], len(self._moving), 12))
+            times = arrays["t"]
+            for j in range(start, stop):
+                for i, (index, _) in enumerate(self._moving):
+                    state = self._obstacles[index].state(float(times[j]))
+                    self._motion[j, i, :9], self._motion[j, i, 9:] = state.rotation.reshape(-1), state.position
         logs = (np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot), np.ascontiguousarray(xd_ddot),
                 self._no_rotation if Rd is None else np.ascontiguousarray(Rd), a("q", spare), a("dq", spare),
                 a("x", spare), a("orientation_error", spare), a("phi_dot", spare),
                 a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
-                self._terms, *self.work)  # fmt: skip
+                self._terms, *self.work, moving, self.planes, self._motion)  # fmt: skip
         row, resume = start, False
         while True:
             status, row = _loop.run_steps(*self._tables, q, dq, row, stop, *logs, resume)
@@ -349,7 +370,7 @@ class FusedLoop:
         xd, xd_dot, xd_ddot = (np.asarray(a, dtype=float)[None] for a in (target.x, target.dx, target.ddx))
         Rd = None if target.R is None else np.asarray(target.R, dtype=float)[None]
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
-        status, _ = self.steps(q, dq, 0, 1, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms)
+        status, _ = self.steps(q, dq, 0, 1, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms, motion=False)
         if status == _loop.SINGULAR:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
         return terms[0, 0].copy()
