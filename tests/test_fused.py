@@ -258,7 +258,7 @@ def test_divergence_and_interrupt_keep_the_same_steps():
     [
         ({}, None, "Pinocchio"),
         ({"sim": {"dynamics": "compiled"}}, "velocity-mk", "null-space term"),
-        ({"sim": {"dynamics": "compiled"}, "control": {"Kd_o": 5.0}}, None, "torque term"),
+        ({"sim": {"dynamics": "compiled"}}, "tactile", "torque term"),
         ({"sim": {"dynamics": "compiled"}, "sensor": {"noise": 0.001, "seed": 1}}, None, "sensed"),
     ],
 )
@@ -537,6 +537,8 @@ def test_the_compiled_controller_step_uses_the_gains_as_they_are_now():
     after, expected = fast.step(0.1, q, dq), plain.step(0.1, q, dq)
     assert np.abs(after - before).max() > 1.0
     np.testing.assert_allclose(after, expected, atol=1e-9 * np.abs(expected).max())
+    damped = base.with_overrides(sim={"dynamics": "compiled"}, control={"Kd_o": 10.0})
+    assert not AvoidanceController.from_scenario(damped).compiled  # (the sensed twists are not handed to the kernel)
     target = fast.controller.reference(0.1)
     with pytest.raises(ConfigError, match="target"):
         fast.step(0.1, q, dq, target=Target(target.x[:2], target.dx, target.ddx, target.R))
@@ -545,17 +547,20 @@ def test_the_compiled_controller_step_uses_the_gains_as_they_are_now():
 
 
 def test_moving_obstacles_run_compiled_as_the_per_step_loop():
-    """`moving-obstacle` (a ball sweeping down across the arm; undamped forces) and a box circling and spinning near
-    the tip (its pairs by coal, at its moving poses): the obstacles placed at each step by their motion, as the
-    per-step loop places them."""
+    """`moving-obstacle` (a ball sweeping down across the arm; forces damped on the approach speed, which takes the
+    ball's velocity) and a box circling and spinning near the tip (its pairs by coal, at its moving poses): the
+    obstacles placed at each step by their motion, as the per-step loop places them."""
     base = load_scenario("moving-obstacle")
     turning = {"name": "crate", "shape": "box", "position": [5.2, -1.2, 0.0], "size": [0.3, 0.3, 0.3],
                "motion": {"kind": "circle", "center": [4.9, -1.0, 0.0], "axis": [0.0, 0.0, 1.0],
                           "angular_speed": 1.5, "angular_velocity": [0.0, 0.0, 2.0]}}  # fmt: skip
+    assert base.config["control"]["Kd_o"] > 0.0
     document = {**base.config, "obstacles": [*base.config["obstacles"], turning],
-                "control": {**base.config["control"], "Kd_o": 0.0},
                 "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 3.0}}  # fmt: skip
-    fused, per_step = _both(scenario_from_dict(document, base_dir=base.base_dir))
+    scenario = scenario_from_dict(document, base_dir=base.base_dir)
+    fused, per_step = _both(scenario)
+    undamped = build_simulation(scenario.with_overrides(control={"Kd_o": 0.0})).run()
+    assert np.abs(undamped.arrays["q"] - fused.arrays["q"]).max() > 1e-4  # the damping acted
     for name in ("ball", "crate"):  # each came within K_prox
         pairs = [i for i, (_, other) in enumerate(fused.meta["pairs"]) if other == name]
         assert np.isin(fused.arrays["critical_pairs"], pairs).any(), name

@@ -75,7 +75,7 @@ class AvoidanceController:
         if compiled:
             from ..sim.fused import FusedLoop, unsupported
 
-            if not unsupported(self.state, controller, distances):
+            if not unsupported(self.state, controller, distances, damped=False):
                 self._fused = FusedLoop(self.state, controller, distances, None, 0.0)
         self._displaced = False
 

@@ -54,6 +54,7 @@ K_POSTURE, Q_POSTURE, MIDDLE, HALF_RANGE, LOWER, UPPER, EFFORT = 0, 1, 2, 3, 4, 
 #: columns of ``ints`` after the six term flags, and of ``reals``
 I_JOINT, I_M, I_P, I_OBSTACLE_PAIRS, I_INTEGRATOR, I_SUBSTEPS, I_PLANT = 6, 7, 8, 9, 10, 11, 12
 R_KM, R_EPS_M, R_EPS, R_KS_O, R_P_O, R_KS_S, R_P_S, R_ENERGY, R_H, R_K_LIMITS, R_MARGIN, R_K_RANGE = range(12)
+R_KD_O, R_KD_S = 12, 13  # the forces' damping K_d of each kind
 #: a capsule whose axis is within this of the plane of a half-space [-] (|n·z|) touches it with its centre (coal's
 #: support function: Eigen's dummy precision)
 _PARALLEL = 1e-12
@@ -310,7 +311,8 @@ def run_steps(
     log_pairs: np.ndarray, log_critical: np.ndarray, scalars: np.ndarray, terms: np.ndarray,
     term_logs: np.ndarray, st: np.ndarray, oR: np.ndarray, op: np.ndarray, S: np.ndarray, v: np.ndarray,
     Sd: np.ndarray, Y: np.ndarray, ends: np.ndarray, poses: np.ndarray, values: np.ndarray, nearest: np.ndarray,
-    need: np.ndarray, moving: np.ndarray, planes: np.ndarray, motion: np.ndarray, resume: bool,
+    need: np.ndarray, moving: np.ndarray, planes: np.ndarray, motion: np.ndarray, pair_moving: np.ndarray,
+    resume: bool,
 ) -> tuple[int, int]:  # fmt: skip
     """Steps of rows ``start`` .. ``stop − 1`` of the log from (``q``, ``dq``) (updated in place to the state after
     the last step done); returns (status, the row it stopped at: ``stop`` when OK; the row of the failed step
@@ -332,8 +334,9 @@ def run_steps(
     writes those pairs' ``values`` and ``nearest`` (coal's) and calls again from that row with ``resume``.
 
     ``moving`` (k,): the geometries of the obstacles that move, placed at each step j by ``motion[j, i]`` (rotation
-    row-major, then position: the obstacle's state at that step's time); ``planes`` (k, 4): a half-space's normal in
-    its own frame and 1 (0 for other shapes).
+    row-major, position, velocity, angular velocity: the obstacle's state at that step's time); ``planes`` (k, 4): a
+    half-space's normal in its own frame and 1 (0 for other shapes); ``pair_moving`` (pairs,): the index in
+    ``moving`` of each pair's obstacle (−1: none, or it does not move), whose twist gives the damped forces' ḋ.
     """
     n = q.shape[0]
     joint, m, p, n_obstacle_pairs = ints[I_JOINT], ints[I_M], ints[I_P], ints[I_OBSTACLE_PAIRS]
@@ -499,8 +502,38 @@ def run_steps(
                 Ks, exponent = (reals[R_KS_O], reals[R_P_O]) if term == OBSTACLE_FORCES else (reals[R_KS_S],
                                                                                           reals[R_P_S])  # fmt: skip
                 if hi > lo:
-                    tau, _, big = force_torques(distances[lo:hi], normals[lo:hi], jacobians[lo:hi], Ks, kp[lo:hi],
-                                                exponent)  # fmt: skip
+                    tau, forces, big = force_torques(distances[lo:hi], normals[lo:hi], jacobians[lo:hi], Ks, kp[lo:hi],
+                                                     exponent)  # fmt: skip
+                    Kd = reals[R_KD_O] if term == OBSTACLE_FORCES else reals[R_KD_S]
+                    if Kd > 0.0:  # damping on the approach speed ḋ = nᵀ(v₂ − J_F q̇) inside K_prox, while it closes
+                        big = 0.0
+                        for c in range(lo, hi):
+                            rel = np.zeros(3)  # v₂: the obstacle point's velocity (its twist at its centre)
+                            mi = pair_moving[critical[c]]
+                            if mi >= 0:
+                                twist = motion[j, mi]
+                                d0 = p_other[c, 0] - twist[9]
+                                d1 = p_other[c, 1] - twist[10]
+                                d2 = p_other[c, 2] - twist[11]
+                                rel[0] = twist[12] + (twist[16] * d2 - twist[17] * d1)
+                                rel[1] = twist[13] + (twist[17] * d0 - twist[15] * d2)
+                                rel[2] = twist[14] + (twist[15] * d1 - twist[16] * d0)
+                            speed = 0.0
+                            for r in range(3):
+                                jq = 0.0
+                                for col in range(n):
+                                    jq += jacobians[c, r, col] * dq[col]
+                                rel[r] = -jq + rel[r]
+                                speed += normals[c, r] * rel[r]
+                            damp = Kd * speed if distances[c] < kp[c] and speed < 0.0 else 0.0
+                            norm = 0.0
+                            for r in range(3):
+                                f = damp * normals[c, r]
+                                forces[c - lo, r] += f
+                                norm += forces[c - lo, r] * forces[c - lo, r]
+                                for col in range(n):
+                                    tau[col] += jacobians[c, r, col] * f
+                            big = max(big, math.sqrt(norm))
                     largest = max(largest, big)
                 else:
                     tau = np.zeros(n)

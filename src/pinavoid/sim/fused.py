@@ -11,12 +11,12 @@ It is what ``sim.dynamics = "compiled"`` runs when the scene allows it (:func:`f
 the result is the per-step loop's to round-off (tests/test_fused.py compares whole runs: `paper-fig2` to 1e-11 rad).
 It covers the compiled dynamics (:class:`~pinavoid.dynamics.ChainDynamics`) in the plant and the state; pinavoid's
 own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-implicit-euler``); a position or pose
-task; the manipulability criterion, posture, joint range and joint limits; the force strategy without damping
-(Eq. 9, 16); static obstacles of any shape (spheres, capsules and half-spaces in closed form, as coal computes them;
-the other shapes by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step loop);
-obstacles that move (placed at each step by their motion, evaluated in Python for the block ahead); perfect sensing;
-no live viewer. Anything else (the velocity and tactile strategies, damped forces, sensed obstacles, point clouds,
-contact, MuJoCo) runs the per-step loop. :class:`~pinavoid.control.AvoidanceController`
+task; the manipulability criterion, posture, joint range and joint limits; the force strategy (Eq. 9, 16, with or
+without its damping K_d); obstacles of any shape (spheres, capsules and half-spaces in closed form, as coal computes
+them; the other shapes by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step
+loop), static or moving (placed at each step by their motion, evaluated in Python for the block ahead); perfect
+sensing; no live viewer. Anything else (the velocity and tactile strategies, sensed obstacles, point clouds, contact,
+MuJoCo) runs the per-step loop. :class:`~pinavoid.control.AvoidanceController`
 steps the same kernel without the plant, the obstacles placed as sensed (:meth:`FusedLoop.control_step`).
 """
 
@@ -69,9 +69,11 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
     return FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy), ""
 
 
-def unsupported(state: RobotState, controller: PriorityController, distances: Distances) -> str:
+def unsupported(state: RobotState, controller: PriorityController, distances: Distances, *,
+                damped: bool = True) -> str:  # fmt: skip
     """Why the compiled kernel cannot compute this controller's steps ("" when it can): the parts of a step without
-    the plant (:class:`~pinavoid.control.AvoidanceController` steps it with the obstacles as sensed)."""
+    the plant (:class:`~pinavoid.control.AvoidanceController` steps it with the obstacles as sensed). ``damped``:
+    the damped forces (K_d > 0) are covered (they need the obstacles' twists, which the simulator's loop has)."""
     if state.dynamics is None:
         return "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
     task = controller.task
@@ -85,8 +87,10 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
     if _term_flags(controller) is None:
         return (
             "a null-space term other than the manipulability criterion, posture and joint range, or a torque term "
-            "other than the joint limits and the force strategy's undamped forces (or in another order)"
+            "other than the joint limits and the force strategy's forces (or in another order)"
         )
+    if not damped and any(getattr(term, "Kd", 0.0) != 0.0 for term in controller.torque_terms):
+        return "damped forces (K_d > 0: the sensed obstacles' twists are not handed to the kernel)"
     if distances._clouds is not None:
         return "a point cloud"
     for go in distances.geometry_model.geometryObjects:
@@ -119,8 +123,6 @@ def _term_flags(controller: PriorityController) -> list[Any] | None:
         kind = getattr(term, "kind", None)
         slot = next((i for i, (cls, pair) in enumerate(_TERMS) if type(term) is cls and pair in (None, kind)), None)
         if slot is None or slot <= last or (slot < 3) != null:
-            return None
-        if isinstance(term, ArtificialForces) and term.Kd != 0.0:
             return None
         if isinstance(term, Manipulability) and (term.frame_id != task.frame_id
                                                  or not np.array_equal(term.rows, task.rows)):  # fmt: skip
@@ -216,7 +218,11 @@ class FusedLoop:
         for i, (_, g) in enumerate(self._moving):
             if g in self._planes:
                 self.planes[i, :3], self.planes[i, 3] = self._planes[g][0], 1.0
-        self._motion = np.zeros((0, len(self._moving), 12))
+        self._motion = np.zeros((0, len(self._moving), 18))
+        #: each pair's moving obstacle (its index in `moving`; −1: a static obstacle or a robot–robot pair)
+        moving_of = {j: i for i, (j, _) in enumerate(self._moving)}
+        self.pair_moving = np.array([moving_of.get(int(j), -1) for j in distances._pair_obstacle], dtype=np.int64)
+        self._no_pair_moving = np.full(len(self.pair_moving), -1, dtype=np.int64)
         self._still = np.zeros(0, dtype=np.int64)  # no motion: a control step's obstacles are placed by the caller
         self.kprox = np.ascontiguousarray(distances._kprox, dtype=float)
         self.masks = np.ascontiguousarray(distances._masks, dtype=float)
@@ -228,7 +234,7 @@ class FusedLoop:
         flags = [term is not None for term in slots]
         self.ints = np.array([*flags, frame.parentJoint, task.m, task.p, distances.n_obstacle_pairs, integrator,
                               1 if plant is None else plant.substeps, plant is not None], dtype=np.int64)  # fmt: skip
-        self.reals, self.joints = np.zeros(12), np.zeros((7, nv))
+        self.reals, self.joints = np.zeros(14), np.zeros((7, nv))
         self.Kp, self.Kv, self.Kn, self.friction = np.zeros(task.m), np.zeros(task.m), np.zeros(nv), np.zeros(nv)
         self._parts = (controller, slots, plant, dt, max_kinetic_energy)
         self.read_gains()
@@ -280,6 +286,7 @@ class FusedLoop:
             max_kinetic_energy, dt / (1 if plant is None else plant.substeps),
             0.0 if limits is None else limits.K, 0.0 if limits is None else limits.margin,
             0.0 if joint_range is None else joint_range.K,
+            0.0 if obstacle is None else obstacle.Kd, 0.0 if self_forces is None else self_forces.Kd,
         )  # fmt: skip
         joints = self.joints
         if posture is not None:
@@ -305,17 +312,20 @@ class FusedLoop:
         moving = self.moving if motion else self._still
         if moving.size:  # the moving obstacles' poses at the rows' times, as Distances places them
             if self._motion.shape[0] < terms.shape[0]:
-                self._motion = np.zeros((terms.shape[0], len(self._moving), 12))
-            times = arrays["t"]
+                self._motion = np.zeros((terms.shape[0], len(self._moving), 18))
+            times, motion_rows = arrays["t"], self._motion
             for j in range(start, stop):
                 for i, (index, _) in enumerate(self._moving):
                     state = self._obstacles[index].state(float(times[j]))
-                    self._motion[j, i, :9], self._motion[j, i, 9:] = state.rotation.reshape(-1), state.position
+                    row = motion_rows[j, i]
+                    row[:9], row[9:12], row[12:15], row[15:] = (state.rotation.reshape(-1), state.position,
+                                                                state.velocity, state.angular_velocity)  # fmt: skip
         logs = (np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot), np.ascontiguousarray(xd_ddot),
                 self._no_rotation if Rd is None else np.ascontiguousarray(Rd), a("q", spare), a("dq", spare),
                 a("x", spare), a("orientation_error", spare), a("phi_dot", spare),
                 a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
-                self._terms, *self.work, moving, self.planes, self._motion)  # fmt: skip
+                self._terms, *self.work, moving, self.planes, self._motion,
+                self.pair_moving if motion else self._no_pair_moving)  # fmt: skip
         row, resume = start, False
         while True:
             status, row = _loop.run_steps(*self._tables, q, dq, row, stop, *logs, resume)
