@@ -263,25 +263,16 @@ class Simulation:
                     status, row = fused.steps(q, dq, j, j + stop - k, xd, xd_dot, xd_ddot, Rd, arrays, scalars,
                                               terms)  # fmt: skip
                     k = done = base + row
-                t = k * dt
                 if status == WIDEN:  # more critical points than ever before: a wider log, and the step again
                     _widen(arrays, "critical_pairs", int(scalars[row, 2]))
                     _widen(arrays, "critical_distances", int(scalars[row, 2]))
                 elif status == ENERGY:
-                    raise SimulationDiverged(
-                        f"simulation diverged at t = {t:.4f} s: kinetic energy {scalars[row, 9]:.3g} J exceeds "
-                        f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
-                        k,
-                    )
-                elif status == SINGULAR:
-                    raise SimulationDiverged(f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k)
-                elif status == TORQUE:
-                    raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
+                    raise self._diverged(ENERGY, k, scalars[row, 9])
+                elif status in (SINGULAR, TORQUE):
+                    raise self._diverged(status, k)
                 elif status == STATE:
                     done = k + 1
-                    raise SimulationDiverged(
-                        f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1
-                    )
+                    raise self._diverged(STATE, k)
                 elif progress is not None and k % progress_every == 0:
                     progress(k, n)
             for k in range(k, n):  # noqa: B020 (the steps the compiled loop left: none, or all of them)
@@ -297,11 +288,7 @@ class Simulation:
                 state.update(q, dq)
                 energy = state.kinetic_energy()
                 if not energy <= self.max_kinetic_energy:
-                    raise SimulationDiverged(
-                        f"simulation diverged at t = {t:.4f} s: kinetic energy {energy:.3g} J exceeds "
-                        f"max_kinetic_energy = {self.max_kinetic_energy:g} J",
-                        k,
-                    )
+                    raise self._diverged(ENERGY, k, energy)
                 target = Target(xd[j], xd_dot[j], xd_ddot[j], None if Rd is None else Rd[j])
                 try:
                     if runtime is not None:  # as a user's loop around an engine: only the controller's public step
@@ -317,9 +304,7 @@ class Simulation:
                             true = true_distances.compute(state.data, t, q=q)  # type: ignore[union-attr]
                         out = controller.compute(t, state, proximity, target, terms[j])
                 except np.linalg.LinAlgError:
-                    raise SimulationDiverged(
-                        f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k
-                    ) from None
+                    raise self._diverged(SINGULAR, k) from None
                 diagnostics = out.diagnostics
                 a_q[j], a_dq[j], a_x[j], a_phi[j] = q, dq, out.task.x, out.phi_dot
                 critical = true.pair_index.size
@@ -338,14 +323,12 @@ class Simulation:
                 for name, log in term_logs:
                     log[j] = out.terms[name].value
                 if not math.isfinite(out.tau.sum()):
-                    raise SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
+                    raise self._diverged(TORQUE, k)
                 q, dq = self.plant.step(q, dq, out.tau, dt, t)
                 if contact:
                     a_contact[j], a_depth[j] = self.plant.normal_forces, self.plant.penetration
                 if not math.isfinite(q.sum() + dq.sum()):
-                    raise SimulationDiverged(
-                        f"simulation diverged at t = {t + dt:.4f} s: non-finite joint state", k + 1
-                    )
+                    raise self._diverged(STATE, k)
                 done = k + 1
                 if progress is not None and (k + 1) % progress_every == 0:
                     progress(k + 1, n)
@@ -381,6 +364,20 @@ class Simulation:
             if chunks is not None:  # on any error too: the log stays as flushed
                 chunks.sink.close()
         return self._result(arrays, start, "ok", None)
+
+    def _diverged(self, status: int, k: int, energy: float = math.nan) -> SimulationDiverged:
+        """The error of step ``k`` stopping a run for ``status`` (the compiled loop's: ENERGY — the kinetic energy
+        ``energy`` above its bound —, SINGULAR, TORQUE; STATE: its state after the step is not finite, the step
+        itself kept), as either loop raises it."""
+        t = k * self.dt
+        if status == ENERGY:
+            return SimulationDiverged(f"simulation diverged at t = {t:.4f} s: kinetic energy {energy:.3g} J exceeds "
+                                      f"max_kinetic_energy = {self.max_kinetic_energy:g} J", k)  # fmt: skip
+        if status == SINGULAR:
+            return SimulationDiverged(f"simulation stopped at t = {t:.4f} s: no joint moves the task frame", k)
+        if status == TORQUE:
+            return SimulationDiverged(f"simulation diverged at t = {t:.4f} s: non-finite joint torque", k)
+        return SimulationDiverged(f"simulation diverged at t = {t + self.dt:.4f} s: non-finite joint state", k + 1)
 
     def _reference(self, arrays: dict[str, np.ndarray], base: int, rows: int) -> tuple:
         """Times and reference of steps ``base`` .. ``base + rows - 1`` into the buffer's first rows; the reference
