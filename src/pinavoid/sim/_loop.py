@@ -31,7 +31,7 @@ from numba import njit
 
 from .._jit import matmul_bt, spd_inverse
 from ..control._kernels import priority_torques
-from ..distance._kernels import point_jacobians
+from ..distance._kernels import point_jacobians, rigid_point_velocities
 from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
 from ..limits._kernels import joint_limit_torques
 from ..strategies._kernels import force_torques
@@ -507,23 +507,21 @@ def run_steps(
                     Kd = reals[R_KD_O] if term == OBSTACLE_FORCES else reals[R_KD_S]
                     if Kd > 0.0:  # damping on the approach speed ḋ = nᵀ(v₂ − J_F q̇) inside K_prox, while it closes
                         big = 0.0
-                        for c in range(lo, hi):
-                            rel = np.zeros(3)  # v₂: the obstacle point's velocity (its twist at its centre)
-                            mi = pair_moving[critical[c]]
-                            if mi >= 0:
+                        # v₂: each point's velocity on its obstacle, from the twist of each moving one (as Distances)
+                        v2 = np.zeros((k, 3))
+                        for mi in range(moving.shape[0]):
+                            rows_of = np.flatnonzero(pair_moving[critical[lo:hi]] == mi) + lo
+                            if rows_of.size:
                                 twist = motion[j, mi]
-                                d0 = p_other[c, 0] - twist[9]
-                                d1 = p_other[c, 1] - twist[10]
-                                d2 = p_other[c, 2] - twist[11]
-                                rel[0] = twist[12] + (twist[16] * d2 - twist[17] * d1)
-                                rel[1] = twist[13] + (twist[17] * d0 - twist[15] * d2)
-                                rel[2] = twist[14] + (twist[15] * d1 - twist[16] * d0)
+                                rigid_point_velocities(twist[12:15], twist[15:18], twist[9:12], p_other, rows_of, v2)
+                        rel = np.empty(3)
+                        for c in range(lo, hi):
                             speed = 0.0
                             for r in range(3):
                                 jq = 0.0
                                 for col in range(n):
                                     jq += jacobians[c, r, col] * dq[col]
-                                rel[r] = -jq + rel[r]
+                                rel[r] = -jq + v2[c, r]
                                 speed += normals[c, r] * rel[r]
                             damp = Kd * speed if distances[c] < kp[c] and speed < 0.0 else 0.0
                             norm = 0.0
