@@ -168,6 +168,7 @@ class FusedLoop:
         self.plant_P, self.plant_T = plant_chain.P, plant_chain.T
         gm = distances.geometry_model
         self.G = np.zeros((len(gm.geometryObjects), 23))
+        poses = np.zeros((len(self.G), 4, 3))  # each geometry's world pose (the kernel's; a half-space's, for coal)
         for g, go in enumerate(gm.geometryObjects):
             shape, placement, row = go.geometry, go.placement, self.G[g]
             row[_loop.JOINT] = go.parentJoint
@@ -176,6 +177,7 @@ class FusedLoop:
                 row[_loop.ROTATION : _loop.ROTATION + 3] = placement.rotation @ shape.n
                 row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = placement.translation
                 row[_loop.HALF] = shape.d
+                poses[g, :3], poses[g, 3] = placement.rotation, placement.translation  # (the kernel skips it)
                 continue
             row[_loop.KIND] = _loop.SEGMENT if isinstance(shape, _SEGMENTS) else _loop.COAL
             row[_loop.ROTATION : _loop.ROTATION + 9] = placement.rotation.reshape(-1)
@@ -250,17 +252,11 @@ class FusedLoop:
         N, count = model.njoints, len(self.pairs)
         #: the step's workspace (see run_steps)
         self.work = (np.empty((3 * nv + 1, nv)), np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6)),
-                     np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6)), np.zeros((len(self.G), 2, 3)),
-                     np.zeros((len(self.G), 4, 3)), np.full(count, np.nan), np.zeros((count, 3, 3)),
-                     np.zeros(count + 1, dtype=np.int64))  # fmt: skip
+                     np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6)), np.zeros((len(self.G), 2, 3)), poses,
+                     np.full(count, np.nan), np.zeros((count, 3, 3)), np.zeros(count + 1, dtype=np.int64))  # fmt: skip
         self._tables = (self.P, self.T, self.plant_P, self.plant_T, self.G, self.pairs, self.kprox, self.masks,
                         self.other_masks, self.relative, self.frame, self.ints, self.reals, self.rows, self.Kp,
                         self.Kv, self.Kn, self.friction, self.plant_friction, self.joints, self.before)  # fmt: skip
-        for g, go in enumerate(gm.geometryObjects):  # a half-space's pose for coal (the kernel skips it)
-            if isinstance(go.geometry, coal.Halfspace):
-                self.work[8][g, :3], self.work[8][g, 3] = go.placement.rotation, go.placement.translation
-        #: coal calls made by the runs of this loop (its pairs of shapes it has no closed form for)
-        self.coal_calls = 0
         #: the last control_step's row: its arrays (q … critical_pairs), scalars (the simulator's columns) and the
         #: controller's (6, nv) terms (None before the first)
         self.row: tuple | None = None
@@ -398,4 +394,3 @@ class FusedLoop:
             values[i] = result.min_distance
             nearest[i, 0], nearest[i, 1], nearest[i, 2] = (result.getNearestPoint1(), result.getNearestPoint2(),
                                                            result.normal)  # fmt: skip
-        self.coal_calls += int(need[-1])
