@@ -566,3 +566,55 @@ def test_moving_obstacles_run_compiled_as_the_per_step_loop():
         assert np.isin(fused.arrays["critical_pairs"], pairs).any(), name
     np.testing.assert_array_equal(fused.arrays["critical_pairs"], per_step.arrays["critical_pairs"])
     assert np.abs(fused.arrays["q"] - per_step.arrays["q"]).max() < 5e-8  # (the box: GJK's tolerance)
+
+
+def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with(monkeypatch):
+    """`_loop.warm` (run by the warm-up beside the dynamics' compilation) must compile the signatures `run_steps`
+    uses, else the step compiles its pieces a second time: a fresh `run_steps` (not from the cache) compiled on a
+    real scene adds no signature to any of them."""
+    from numba import njit
+    from numba.core.registry import CPUDispatcher
+
+    _loop.warm()
+    pieces = {
+        name: f for name, f in vars(_loop).items() if isinstance(f, CPUDispatcher) and f.__module__ == _loop.__name__
+    }
+    pieces.pop("run_steps")
+    warmed = {name: list(f.signatures) for name, f in pieces.items()}
+    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound", "log3", "frame_jacobians"))
+    monkeypatch.setattr(_loop, "run_steps", njit(error_model="numpy")(_loop.run_steps.py_func))
+    base = load_scenario("paper-fig2")  # (the kernel's argument types are the same for any scene)
+    document = {**base.config, "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 0.003}}
+    result = build_simulation(scenario_from_dict(document, base_dir=base.base_dir)).run()
+    assert result.meta["loop"] == "compiled" and _loop.run_steps.signatures
+    assert {name: list(f.signatures) for name, f in pieces.items()} == warmed
+
+
+def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process(monkeypatch):
+    """On a cold cache, `warm_up(dynamics=True)` hands the tasks' and the dynamics' kernels to a second process and
+    then loads them; the warm-up that process runs loads (or compiles) them."""
+    import subprocess
+
+    from pinavoid import _jit
+
+    started = []
+
+    class Helper:
+        def __init__(self, argv, **kwargs):
+            started.append(argv[-1])
+
+        def wait(self, timeout=None):
+            return 0
+
+    monkeypatch.setattr(_jit, "_COMPILE_PROCESS_TRIED", False)
+    monkeypatch.setattr(_jit, "_cached", lambda kernel: False)  # as on a new machine
+    monkeypatch.setattr(subprocess, "Popen", Helper)
+    monkeypatch.delenv("PINAVOID_COMPILE_PROCESS", raising=False)
+    _jit.warm_up(dynamics=True)
+    assert started == ["from pinavoid._jit import warm_modules; warm_modules(('tasks', 'dynamics'))"]
+    _jit.warm_up(dynamics=True)  # once a process
+    assert len(started) == 1
+    _jit.warm_modules(("tasks", "dynamics"))
+    from pinavoid.dynamics import _kernels
+
+    assert _kernels.rk4.signatures and _kernels.state_terms.signatures

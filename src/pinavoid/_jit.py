@@ -31,9 +31,10 @@ def warms_up(function: Callable[[], None]) -> Callable[[], None]:
 
 #: the kernel modules whose warm-ups :func:`warm_up` runs (``pinavoid.<name>._kernels``)
 _MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
-#: the kernel modules a second process compiles on a cold cache (the rest: this one)
-_HELPER_MODULES = ("tasks",)
-#: whether this process already had the tasks kernels compiled by a second process (once a process at most)
+#: the kernel modules a second process compiles on a cold cache (the rest: this one); with the compiled dynamics
+#: (``dynamics``: :func:`pinavoid.dynamics._kernels.warm`) it takes those too, and this one the compiled loop's own
+_HELPER_MODULES = {False: ("tasks",), True: ("tasks", "dynamics")}
+#: whether this process already had kernels compiled by a second process (once a process at most)
 _COMPILE_PROCESS_TRIED = False
 
 
@@ -45,15 +46,19 @@ def _import_kernels(names: tuple[str, ...] = _MODULES) -> None:
         importlib.import_module(f"pinavoid.{name}._kernels")
 
 
-def warm_up() -> None:
-    """Load (or compile) every registered kernel now.
+def warm_up(dynamics: bool = False) -> None:
+    """Load (or compile) every registered kernel now; with ``dynamics``, also the compiled dynamics' kernels
+    (``sim.dynamics = "compiled"``) and the compiled loop's (:mod:`pinavoid.sim._loop`, but for its step itself).
 
     On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` kernels, the longest
-    to compile, are compiled by a second Python process meanwhile (it writes the same cache; on two cores a cold
-    start is then ~4 s shorter); this process then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
+    to compile, and with ``dynamics`` the dynamics' kernels, are compiled by a second Python process meanwhile (it
+    writes the same cache; on two cores a cold start is then ~4 s shorter, ~9 s with ``dynamics``); this process
+    then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
     """
     global _COMPILE_PROCESS_TRIED
     _import_kernels()
+    from .dynamics import _kernels as dynamics_kernels
+    from .sim import _loop
     from .sim._kernels import _warm as warm_sim
     from .sim._kernels import rk4_start
     from .tasks._kernels import manipulability_terms
@@ -63,11 +68,13 @@ def warm_up() -> None:
         misses = getattr(rk4_start, "stats", None)  # no stats with NUMBA_DISABLE_JIT=1
         warm_sim()
         cold = misses is not None and bool(rk4_start.stats.cache_misses) and not manipulability_terms.overloads
+        cold = cold or (dynamics and misses is not None and not _cached(dynamics_kernels.rk4))
     else:
         cold = False
+    names = _HELPER_MODULES[dynamics]
     if cold:
         _COMPILE_PROCESS_TRIED = True  # once a process: its own compilations fill the cache for the next runs
-        code = f"from pinavoid._jit import warm_modules; warm_modules({_HELPER_MODULES!r})"
+        code = f"from pinavoid._jit import warm_modules; warm_modules({names!r})"
         # the same pinavoid as this process's, whatever the working folder
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
@@ -76,10 +83,12 @@ def warm_up() -> None:
                                       stderr=subprocess.DEVNULL, env=env)  # fmt: skip
         except OSError:
             helper = None
-    helped = [f for f in _WARM_UPS if _module_of(f) in _HELPER_MODULES]
+    helped = [f for f in _WARM_UPS if cold and _module_of(f) in names]
     for function in _WARM_UPS:
         if function not in helped:
             function()
+    if dynamics:
+        _loop.warm()  # its pieces here meanwhile (they call no dynamics kernel)
     if helper is not None:
         try:
             helper.wait(timeout=120)
@@ -90,15 +99,30 @@ def warm_up() -> None:
                 raise
     for function in helped:  # loaded from the cache the other process wrote (or compiled here if it failed)
         function()
+    if dynamics:
+        dynamics_kernels.warm()
 
 
 def warm_modules(names: tuple[str, ...]) -> None:
     """Load (or compile) the warm-ups of the kernel modules ``names`` (e.g. ``("tasks",)``; the shared helpers
-    they call are compiled with them)."""
-    _import_kernels(names)
+    they call are compiled with them); ``dynamics``: the compiled dynamics' kernels
+    (:func:`pinavoid.dynamics._kernels.warm`)."""
+    _import_kernels(tuple(name for name in names if name != "dynamics"))
     for function in _WARM_UPS:
         if _module_of(function) in names:
             function()
+    if "dynamics" in names:
+        from .dynamics._kernels import warm
+
+        warm()
+
+
+def _cached(kernel: object) -> bool:
+    """Whether numba's cache has an index for ``kernel`` (a dispatcher): loaded or compiled by a run before."""
+    if getattr(kernel, "overloads", None):
+        return True
+    path = getattr(getattr(getattr(kernel, "_cache", None), "_cache_file", None), "_index_path", None)
+    return isinstance(path, str) and os.path.exists(path)
 
 
 def _module_of(warm: Callable[[], None]) -> str:

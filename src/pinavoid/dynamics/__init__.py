@@ -60,7 +60,9 @@ class ChainDynamics:
         self.T = table
         self.nv = parents.shape[0] - 1
         if not _WARM[0]:  # compiled (once a machine) or loaded now, not in a timed loop
-            _kernels.warm()
+            from .._jit import warm_up
+
+            warm_up(dynamics=True)  # (and the kernels a run on them uses: on a new machine two processes share it)
             _WARM[0] = True
 
     def integrate(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, friction: np.ndarray, h: float,

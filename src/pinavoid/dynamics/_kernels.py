@@ -444,7 +444,8 @@ def _spd_inverse(A: np.ndarray, inv: np.ndarray) -> bool:
 def warm() -> None:
     """Load (or compile: ~5–6 s on a new machine) the kernels the plant and the state use (:func:`aba` alone, for
     ``ChainDynamics.acceleration``, compiles on its first call). Not in :func:`pinavoid._jit.warm_up`'s registry: only
-    a run on the compiled dynamics pays it (:class:`~pinavoid.dynamics.ChainDynamics` calls it)."""
+    a run on the compiled dynamics pays it (:class:`~pinavoid.dynamics.ChainDynamics` calls ``warm_up(dynamics=True)``,
+    which runs it in a second process on a new machine)."""
     P = np.array([[0, 0], [0, REVOLUTE], [1, PRISMATIC]], dtype=np.int64)
     T = np.zeros((3, 29))
     T[1:, AXIS + 2] = 1.0

@@ -586,3 +586,25 @@ def run_steps(
         if not math.isfinite(total):
             return STATE, j
     return OK, stop
+
+
+def warm() -> None:
+    """Load (or compile) the pieces :func:`run_steps` calls that live here, with the argument types it calls them
+    with (C-contiguous float64 and int64 arrays, int64 indices), so its own compilation finds them ready:
+    :func:`pinavoid._jit.warm_up` runs this beside the process compiling the dynamics' kernels."""
+    G, poses, ends = np.zeros((2, 23)), np.zeros((2, 4, 3)), np.zeros((2, 2, 3))
+    G[1, JOINT], G[:, ROTATION], G[:, ROTATION + 4], G[:, ROTATION + 8], G[:, RADIUS] = 1.0, 1.0, 1.0, 1.0, 0.1
+    oR, op = np.zeros((2, 3, 3)), np.zeros((2, 3))
+    oR[:, 0, 0] = oR[:, 1, 1] = oR[:, 2, 2] = 1.0
+    P, frame = np.zeros((2, 2), dtype=np.int64), np.zeros((4, 3))
+    S, v, Sd, x, R = np.zeros((2, 6)), np.zeros((2, 6)), np.zeros((2, 6)), np.zeros(3), np.eye(3)
+    J6, dJ6, out, pose = np.zeros((6, 1)), np.zeros((6, 1)), np.zeros((3, 3)), np.zeros(12)
+    one, two = 0, 1  # (int64, as the table entries run_steps passes)
+    place(G, oR, op, ends, poses)
+    _place_obstacle(G, poses, two, np.zeros(4), pose)
+    segments_nearest(ends, one, two, out)
+    pair_distance(ends, G, one, two, out)
+    _lower_bound(poses, G, one, two)
+    _nearest(np.zeros(2), one)
+    log3(R, x)
+    frame_jacobians(P, two, frame, op, oR, S, v, Sd, x, R, J6, dJ6)

@@ -231,7 +231,7 @@ class FusedLoop:
         self.other_masks = np.ascontiguousarray(distances._other_masks, dtype=float)
         self.relative = np.ascontiguousarray(distances._relative, dtype=np.bool_)
         frame = model.frames[task.frame_id]
-        self.frame = np.vstack([frame.placement.rotation, frame.placement.translation])
+        self.frame = np.ascontiguousarray(np.vstack([frame.placement.rotation, frame.placement.translation]))
         integrator = _loop.RK4 if plant is None or plant.integrator == "rk4" else _loop.EULER
         flags = [term is not None for term in slots]
         self.ints = np.array([*flags, frame.parentJoint, task.m, task.p, distances.n_obstacle_pairs, integrator,
@@ -260,7 +260,8 @@ class FusedLoop:
         #: the last control_step's row: its arrays (q … critical_pairs), scalars (the simulator's columns) and the
         #: controller's (6, nv) terms (None before the first)
         self.row: tuple | None = None
-        if not _WARM[0]:  # compiled (once a machine: ~15 s) or loaded now, not in the timed loop
+        # compiled (once a machine: ~8 s, its pieces warmed up with the dynamics) or loaded now, not in the timed loop
+        if not _WARM[0]:
             empty, q = np.empty((1, 3)), np.zeros(nv)
             self.steps(
                 q, q.copy(), 0, 0, empty, empty, empty, None, {}, np.empty((1, 11)), np.empty((1, 6, nv)), motion=False
