@@ -337,10 +337,12 @@ def test_shapes_only_coal_computes_go_to_coal_between_kernel_calls():
     assert fused.metrics()["min_clearance_m"] == pytest.approx(per_step.metrics()["min_clearance_m"], abs=1e-7)
 
 
-def test_the_compiled_controller_step_is_the_per_step_one():
+@pytest.mark.parametrize("Kd", [0.0, 30.0])
+def test_the_compiled_controller_step_is_the_per_step_one(Kd):
     """AvoidanceController.step on the compiled kernel (from_scenario with sim.dynamics = "compiled"): the torques
-    of the per-step path to round-off with the obstacles as sensed (moved, a half-space turned), from the scenario's
-    motion (obstacles=None: a moving ball) and back where the scenario puts them; `last` and `proximity` on demand."""
+    of the per-step path to round-off with the obstacles as sensed (moved, a half-space turned, each with a twist:
+    the damped forces' obstacle velocities with K_d), from the scenario's motion (obstacles=None: a moving ball)
+    and back where the scenario puts them; `last` and `proximity` on demand."""
     base = load_scenario("panda-pose-ball")
     obstacles = [*base.config["obstacles"],
                  {"name": "orbit", "shape": "sphere", "position": [0.3, -0.3, 0.5], "radius": 0.05,
@@ -349,16 +351,17 @@ def test_the_compiled_controller_step_is_the_per_step_one():
                  {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.02}]  # fmt: skip
     document = {**base.config, "obstacles": obstacles,
                 "robot": {**base.config["robot"], "collision": "capsules", "self_collision": True},
-                "control": {**base.config["control"], "Kprox": 0.3, "Kprox_self": 0.1}}  # fmt: skip
+                "control": {**base.config["control"], "Kprox": 0.3, "Kprox_self": 0.1, "Kd_o": Kd}}  # fmt: skip
     scenario = scenario_from_dict(document, base_dir=base.base_dir)
     from pinavoid.control import AvoidanceController
 
     fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
     plain = AvoidanceController.from_scenario(scenario)
+    still = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
     assert fast.compiled and not plain.compiled
     rng = np.random.default_rng(5)
     q0 = build_simulation(scenario).q0
-    counts = []
+    counts, damping = [], 0.0
     for k in range(40):
         t = 0.05 * k
         q, dq = q0 + rng.normal(0.0, 0.3, 7), rng.normal(0.0, 0.5, 7)
@@ -369,7 +372,10 @@ def test_the_compiled_controller_step_is_the_per_step_one():
                 state = obstacle.state(t)
                 tilt = pin.exp3(rng.normal(0.0, 0.05, 3))
                 sensed.append(state._replace(position=state.position + rng.normal(0.0, 0.02, 3),
-                                             rotation=tilt @ state.rotation))  # fmt: skip
+                                             rotation=tilt @ state.rotation, velocity=rng.normal(0.0, 0.5, 3),
+                                             angular_velocity=rng.normal(0.0, 2.0, 3)))  # fmt: skip
+            at_rest = [state._replace(velocity=np.zeros(3), angular_velocity=np.zeros(3)) for state in sensed]
+            damping = max(damping, float(np.abs(still.step(t, q, dq, at_rest) - fast.step(t, q, dq, sensed)).max()))
         tau_fast = fast.step(t, q, dq, sensed)
         tau_plain = plain.step(t, q, dq, sensed)
         assert fast.n_critical == plain.n_critical
@@ -381,6 +387,7 @@ def test_the_compiled_controller_step_is_the_per_step_one():
             np.testing.assert_allclose(fast.last.tau, tau_fast, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
             np.testing.assert_array_equal(fast.proximity.pair_index, plain.proximity.pair_index)
     assert max(counts) > 3 and min(counts) < max(counts)
+    assert (damping > 1e-3) == (Kd > 0.0)  # the sensed twists matter with damping only
     fast.reset()
     assert fast.last is None and fast.proximity is None and fast.n_critical == 0
 
@@ -537,8 +544,6 @@ def test_the_compiled_controller_step_uses_the_gains_as_they_are_now():
     after, expected = fast.step(0.1, q, dq), plain.step(0.1, q, dq)
     assert np.abs(after - before).max() > 1.0
     np.testing.assert_allclose(after, expected, atol=1e-9 * np.abs(expected).max())
-    damped = base.with_overrides(sim={"dynamics": "compiled"}, control={"Kd_o": 10.0})
-    assert not AvoidanceController.from_scenario(damped).compiled  # (the sensed twists are not handed to the kernel)
     target = fast.controller.reference(0.1)
     with pytest.raises(ConfigError, match="target"):
         fast.step(0.1, q, dq, target=Target(target.x[:2], target.dx, target.ddx, target.R))

@@ -75,7 +75,7 @@ class AvoidanceController:
         if compiled:
             from ..sim.fused import FusedLoop, unsupported
 
-            if not unsupported(self.state, controller, distances, damped=False):
+            if not unsupported(self.state, controller, distances):
                 self._fused = FusedLoop(self.state, controller, distances, None, 0.0)
         self._displaced = False
 
@@ -160,25 +160,14 @@ class AvoidanceController:
 
     def _compiled_step(self, t: float, q: np.ndarray, dq: np.ndarray, sensed: list[ObstacleState] | None,
                        target: Target | None) -> np.ndarray:  # fmt: skip
-        fused, obstacles = self._fused, self.distances.obstacles
+        fused = self._fused
         assert fused is not None
-        if sensed is not None:
-            for j, state in enumerate(sensed):
-                fused.place_obstacle(j, state.rotation, state.position)
-            self._displaced = True
-        else:
-            if self._displaced:  # back where the scenario puts them
-                for j, obstacle in enumerate(obstacles):
-                    placement = obstacle.placement()
-                    fused.place_obstacle(j, placement.rotation, placement.translation)
-                self._displaced = False
-            for j, _ in self.distances._moving:
-                state = obstacles[j].state(t)
-                fused.place_obstacle(j, state.rotation, state.position)
+        states = self.distances.query_states(t, sensed, every=self._displaced)  # (as Distances.compute takes them)
+        self._displaced = sensed is not None
         if target is None:
             if self.controller.reference is None:
                 raise ConfigError("target", "the controller has no reference: pass the step's target")
             target = self.controller.reference(t)
         self._pending, self._last, self._proximity = (t, q.copy(), dq.copy(), sensed, target), None, None
         fused.read_gains()  # as the per-step path, the gains as they are now
-        return fused.control_step(q, dq, target)
+        return fused.control_step(q, dq, target, states)

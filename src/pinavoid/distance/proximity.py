@@ -433,25 +433,13 @@ class Distances:
         (given, the pairs far from their K_prox are culled: the same result, see the class notes).
         """
         model = self.robot.model
-        states: dict[int, ObstacleState] = {}
-        if sensed is not None:
-            if len(sensed) != len(self.obstacles):
-                raise ConfigError("obstacles", f"expected {len(self.obstacles)} obstacle states, got {len(sensed)}")
-            for j, oi in enumerate(self._obstacle_ids):
-                state = states[j] = sensed[j]
-                if oi is not None:
-                    self._place(oi, state.rotation, state.position)
-        if sensed is not None:
-            self._displaced = True
-        elif self._displaced:  # obstacles placed as sensed go back to where the scenario puts them
-            for j, oi in enumerate(self._obstacle_ids):
-                if oi is not None:
-                    placement = self.obstacles[j].placement()
-                    self._place(oi, placement.rotation, placement.translation)
-            self._displaced = False
-        for j, oi in self._moving if sensed is None else ():
-            state = states[j] = self.obstacles[j].state(t)
-            self._place(oi, state.rotation, state.position)
+        states = self.query_states(t, sensed, every=self._displaced)  # (those placed as sensed go back)
+        ids = self._obstacle_ids
+        for j, state in states.items():
+            oi = ids[j]
+            if oi is not None:
+                self._place(oi, state.rotation, state.position)
+        self._displaced = sensed is not None
         pin.updateGeometryPlacements(model, data, self.geometry_model, self.geometry_data)
         d, near, clearance, self_clearance = self._coal_pairs(q)
         if self._clouds is not None:
@@ -475,6 +463,23 @@ class Distances:
         return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
                          self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
                          t, self._pair_joints)  # fmt: skip
+
+    def query_states(self, t: float = 0.0, sensed: Sequence[ObstacleState] | None = None, *,
+                     every: bool = False) -> dict[int, ObstacleState]:  # fmt: skip
+        """Where the obstacles are for a query at time ``t`` [s], by their index in :attr:`obstacles`: each one as
+        ``sensed`` (given: one state per obstacle), else each moving one by its motion at ``t`` (with ``every``, each
+        obstacle: the others where the scenario puts them, e.g. to put back obstacles last placed as sensed).
+
+        Raises:
+            ConfigError: ``sensed`` is not one state per obstacle.
+        """
+        if sensed is not None:
+            if len(sensed) != len(self.obstacles):
+                raise ConfigError("obstacles", f"expected {len(self.obstacles)} obstacle states, got {len(sensed)}")
+            return dict(enumerate(sensed))
+        if every:
+            return {j: obstacle.state(t) for j, obstacle in enumerate(self.obstacles)}
+        return {j: self.obstacles[j].state(t) for j, _ in self._moving}
 
     def _point_velocities(self, states: dict[int, ObstacleState], near: list[int], p_other: np.ndarray) -> np.ndarray:
         """The velocity v + ω × (p − c) of each critical point on an obstacle that moves (its state's twist is not

@@ -42,6 +42,7 @@ from . import _loop
 from .plant import Plant
 
 if TYPE_CHECKING:
+    from ..distance.motion import ObstacleState
     from ..tasks import Target
     from .simulator import Simulation
 
@@ -69,11 +70,9 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
     return FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy), ""
 
 
-def unsupported(state: RobotState, controller: PriorityController, distances: Distances, *,
-                damped: bool = True) -> str:  # fmt: skip
+def unsupported(state: RobotState, controller: PriorityController, distances: Distances) -> str:
     """Why the compiled kernel cannot compute this controller's steps ("" when it can): the parts of a step without
-    the plant (:class:`~pinavoid.control.AvoidanceController` steps it with the obstacles as sensed). ``damped``:
-    the damped forces (K_d > 0) are covered (they need the obstacles' twists, which the simulator's loop has)."""
+    the plant (:class:`~pinavoid.control.AvoidanceController` steps it with the obstacles as sensed)."""
     if state.dynamics is None:
         return "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
     task = controller.task
@@ -89,8 +88,6 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
             "a null-space term other than the manipulability criterion, posture and joint range, or a torque term "
             "other than the joint limits and the force strategy's forces (or in another order)"
         )
-    if not damped and any(getattr(term, "Kd", 0.0) != 0.0 for term in controller.torque_terms):
-        return "damped forces (K_d > 0: the sensed obstacles' twists are not handed to the kernel)"
     if distances._clouds is not None:
         return "a point cloud"
     for go in distances.geometry_model.geometryObjects:
@@ -226,6 +223,10 @@ class FusedLoop:
         self.pair_moving = np.array([moving_of.get(int(j), -1) for j in distances._pair_obstacle], dtype=np.int64)
         self._no_pair_moving = np.full(len(self.pair_moving), -1, dtype=np.int64)
         self._still = np.zeros(0, dtype=np.int64)  # no motion: a control step's obstacles are placed by the caller
+        self._still_movers = (self._still, self.planes, self._motion, self._no_pair_moving)
+        #: a control step's obstacles with a twist (their indices) → their tables (:meth:`_movers`)
+        self._pair_obstacle = distances._pair_obstacle
+        self._step_movers: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.kprox = np.ascontiguousarray(distances._kprox, dtype=float)
         self.masks = np.ascontiguousarray(distances._masks, dtype=float)
         self.other_masks = np.ascontiguousarray(distances._other_masks, dtype=float)
@@ -303,9 +304,6 @@ class FusedLoop:
         (``q``, ``dq``), which are updated in place; (status, row), see :func:`pinavoid.sim._loop.run_steps`.
         The pairs only coal computes are computed here when the kernel asks for them. With ``motion`` the moving
         obstacles are placed at each row's time (``arrays["t"]``); without, they stay where last placed."""
-        spare, a = self._spare, arrays.get
-        if self._terms.shape[1] < terms.shape[0]:  # each term's rows, copied to its log after the call
-            self._terms = np.empty((6, terms.shape[0], q.shape[0]))
         moving = self.moving if motion else self._still
         if moving.size:  # the moving obstacles' poses at the rows' times, as Distances places them
             if self._motion.shape[0] < terms.shape[0]:
@@ -317,12 +315,46 @@ class FusedLoop:
                     row = motion_rows[j, i]
                     row[:9], row[9:12], row[12:15], row[15:] = (state.rotation.reshape(-1), state.position,
                                                                 state.velocity, state.angular_velocity)  # fmt: skip
+        return self._run(
+            q,
+            dq,
+            start,
+            stop,
+            xd,
+            xd_dot,
+            xd_ddot,
+            Rd,
+            arrays,
+            scalars,
+            terms,
+            (moving, self.planes, self._motion, self.pair_moving if motion else self._no_pair_moving),
+        )
+
+    def _run(
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        start: int,
+        stop: int,
+        xd: np.ndarray,
+        xd_dot: np.ndarray,
+        xd_ddot: np.ndarray,
+        Rd: np.ndarray | None,
+        arrays: dict[str, np.ndarray],
+        scalars: np.ndarray,
+        terms: np.ndarray,
+        movers: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    ) -> tuple[int, int]:
+        """:meth:`steps` with the obstacles the kernel places at each row (``movers``: their geometries, planes,
+        motion rows and each pair's index among them, see :func:`pinavoid.sim._loop.run_steps`)."""
+        spare, a = self._spare, arrays.get
+        if self._terms.shape[1] < terms.shape[0]:  # each term's rows, copied to its log after the call
+            self._terms = np.empty((6, terms.shape[0], q.shape[0]))
         logs = (np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot), np.ascontiguousarray(xd_ddot),
                 self._no_rotation if Rd is None else np.ascontiguousarray(Rd), a("q", spare), a("dq", spare),
                 a("x", spare), a("orientation_error", spare), a("phi_dot", spare),
                 a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
-                self._terms, *self.work, moving, self.planes, self._motion,
-                self.pair_moving if motion else self._no_pair_moving)  # fmt: skip
+                self._terms, *self.work, *movers)  # fmt: skip
         row, resume = start, False
         while True:
             status, row = _loop.run_steps(*self._tables, q, dq, row, stop, *logs, resume)
@@ -351,9 +383,12 @@ class FusedLoop:
             row[_loop.ROTATION : _loop.ROTATION + 9] = np.asarray(rotation, dtype=float).reshape(-1)
         row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = position
 
-    def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target) -> np.ndarray:
-        """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles where last
-        placed; the step's row (its critical points, scalars, terms) stays in :attr:`row`.
+    def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
+                     states: dict[int, ObstacleState] | None = None) -> np.ndarray:  # fmt: skip
+        """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles in ``states``
+        (by index: :meth:`Distances.query_states`) placed there first, the others where last placed; the twists of
+        those states are the obstacles' for the damped forces (K_d). The step's row (its critical points, scalars,
+        terms) stays in :attr:`row`.
 
         Raises:
             numpy.linalg.LinAlgError: JH⁻¹Jᵀ is zero (no joint moves the task frame), as the controller's compute.
@@ -377,10 +412,39 @@ class FusedLoop:
         xd, xd_dot, xd_ddot = (np.asarray(a, dtype=float)[None] for a in (target.x, target.dx, target.ddx))
         Rd = None if target.R is None else np.asarray(target.R, dtype=float)[None]
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
-        status, _ = self.steps(q, dq, 0, 1, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms, motion=False)
+        movers = self._still_movers
+        for j, state in (states or {}).items():
+            self.place_obstacle(j, state.rotation, state.position)
+        if states and self.reals[_loop.R_KD_O] > 0.0:  # their points' velocities, from their twists
+            turning = tuple(j for j, state in states.items() if self._obstacle_geometry[j] is not None
+                            and (state.velocity.any() or state.angular_velocity.any()))  # fmt: skip
+            if turning:
+                movers = self._movers(turning)
+                for i, j in enumerate(turning):
+                    state, row = states[j], movers[2][0, i]
+                    row[:9], row[9:12], row[12:15], row[15:] = (state.rotation.reshape(-1), state.position,
+                                                                state.velocity, state.angular_velocity)  # fmt: skip
+        status, _ = self._run(q, dq, 0, 1, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms, movers)
         if status == _loop.SINGULAR:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
         return terms[0, 0].copy()
+
+    def _movers(self, obstacles: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The kernel's moving-obstacle tables for a control step whose ``obstacles`` (indices) have a twist: their
+        geometries, planes, a one-row motion (filled by the caller) and each pair's index among them (kept for the
+        next steps with the same ones)."""
+        movers = self._step_movers.get(obstacles)
+        if movers is None:
+            geometries = [self._obstacle_geometry[j] for j in obstacles]
+            planes = np.zeros((len(obstacles), 4))
+            for i, g in enumerate(geometries):
+                if g in self._planes:
+                    planes[i, :3], planes[i, 3] = self._planes[g][0], 1.0
+            index = {j: i for i, j in enumerate(obstacles)}
+            pair_moving = np.array([index.get(int(j), -1) for j in self._pair_obstacle], dtype=np.int64)
+            movers = (np.array(geometries, dtype=np.int64), planes, np.zeros((1, len(obstacles), 18)), pair_moving)
+            self._step_movers[obstacles] = movers
+        return movers
 
     def _coal(self, row: int) -> None:
         """coal's distance, nearest points and normal of the pairs the kernel listed (``need``), at its poses."""
