@@ -371,9 +371,11 @@ def test_the_compiled_controller_step_is_the_per_step_one(Kd):
             for obstacle in fast.distances.obstacles:
                 state = obstacle.state(t)
                 tilt = pin.exp3(rng.normal(0.0, 0.05, 3))
+                moves = rng.random() < 0.7  # (some at rest: the kernel gets the twists of a subset)
                 sensed.append(state._replace(position=state.position + rng.normal(0.0, 0.02, 3),
-                                             rotation=tilt @ state.rotation, velocity=rng.normal(0.0, 0.5, 3),
-                                             angular_velocity=rng.normal(0.0, 2.0, 3)))  # fmt: skip
+                                             rotation=tilt @ state.rotation,
+                                             velocity=rng.normal(0.0, 0.5, 3) * moves,
+                                             angular_velocity=rng.normal(0.0, 2.0, 3) * moves))  # fmt: skip
             at_rest = [state._replace(velocity=np.zeros(3), angular_velocity=np.zeros(3)) for state in sensed]
             damping = max(damping, float(np.abs(still.step(t, q, dq, at_rest) - fast.step(t, q, dq, sensed)).max()))
         tau_fast = fast.step(t, q, dq, sensed)
@@ -388,6 +390,7 @@ def test_the_compiled_controller_step_is_the_per_step_one(Kd):
             np.testing.assert_array_equal(fast.proximity.pair_index, plain.proximity.pair_index)
     assert max(counts) > 3 and min(counts) < max(counts)
     assert (damping > 1e-3) == (Kd > 0.0)  # the sensed twists matter with damping only
+    assert (len(fast._fused._step_movers) > 2) == (Kd > 0.0)  # several subsets of obstacles with a twist
     fast.reset()
     assert fast.last is None and fast.proximity is None and fast.n_critical == 0
 
@@ -573,53 +576,136 @@ def test_moving_obstacles_run_compiled_as_the_per_step_loop():
     assert np.abs(fused.arrays["q"] - per_step.arrays["q"]).max() < 5e-8  # (the box: GJK's tolerance)
 
 
-def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with(monkeypatch):
-    """`_loop.warm` (run by the warm-up beside the dynamics' compilation) must compile the signatures `run_steps`
-    uses, else the step compiles its pieces a second time: a fresh `run_steps` (not from the cache) compiled on a
-    real scene adds no signature to any of them."""
-    from numba import njit
-    from numba.core.registry import CPUDispatcher
+_WARMED_PIECES = r"""
+import json
+from numba import njit
+from numba.core.registry import CPUDispatcher
+from pinavoid import build_simulation, load_scenario, scenario_from_dict
+from pinavoid.sim import _loop
 
-    _loop.warm()
-    pieces = {
-        name: f for name, f in vars(_loop).items() if isinstance(f, CPUDispatcher) and f.__module__ == _loop.__name__
-    }
-    pieces.pop("run_steps")
-    warmed = {name: list(f.signatures) for name, f in pieces.items()}
+_loop.warm()
+pieces = {name: f for name, f in vars(_loop).items()
+          if isinstance(f, CPUDispatcher) and f.__module__ == _loop.__name__ and name != "run_steps"}
+warmed = {name: [str(s) for s in f.signatures] for name, f in pieces.items()}
+_loop.run_steps = njit(error_model="numpy")(_loop.run_steps.py_func)  # compiled here, not loaded from the cache
+base = load_scenario("paper-fig2")  # (the kernel's argument types are the same for any scene)
+document = {**base.config, "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 0.003}}
+result = build_simulation(scenario_from_dict(document, base_dir=base.base_dir)).run()
+after = {name: [str(s) for s in f.signatures] for name, f in pieces.items()}
+print(json.dumps({"loop": result.meta["loop"], "compiled": len(_loop.run_steps.signatures), "warmed": warmed,
+                  "after": after}))
+"""
+
+
+def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with():
+    """`_loop.warm` (run by the warm-up beside the dynamics' compilation) must compile the signatures `run_steps`
+    uses, else the step compiles its pieces a second time: in a fresh process (its pieces only warmed up), a fresh
+    `run_steps` (not from the cache) compiled on a real scene adds no signature to any of them."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _WARMED_PIECES], capture_output=True, text=True, check=True)
+    found = json.loads(out.stdout.strip().splitlines()[-1])
+    assert found["loop"] == "compiled" and found["compiled"] == 1
+    warmed = found["warmed"]
     assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound", "log3", "frame_jacobians"))
-    monkeypatch.setattr(_loop, "run_steps", njit(error_model="numpy")(_loop.run_steps.py_func))
-    base = load_scenario("paper-fig2")  # (the kernel's argument types are the same for any scene)
-    document = {**base.config, "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 0.003}}
-    result = build_simulation(scenario_from_dict(document, base_dir=base.base_dir)).run()
-    assert result.meta["loop"] == "compiled" and _loop.run_steps.signatures
-    assert {name: list(f.signatures) for name, f in pieces.items()} == warmed
+    assert found["after"] == warmed
 
 
 def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process(monkeypatch):
     """On a cold cache, `warm_up(dynamics=True)` hands the tasks' and the dynamics' kernels to a second process and
-    then loads them; the warm-up that process runs loads (or compiles) them."""
+    then loads them (once a process; a helper that fails costs only time); none on a warm cache or with
+    PINAVOID_COMPILE_PROCESS=0; the warm-up that process runs includes the dynamics' kernels."""
     import subprocess
 
     from pinavoid import _jit
+    from pinavoid.dynamics import _kernels
 
-    started = []
+    started, code = [], [0]
 
     class Helper:
         def __init__(self, argv, **kwargs):
             started.append(argv[-1])
 
         def wait(self, timeout=None):
-            return 0
+            return code[0]
 
-    monkeypatch.setattr(_jit, "_COMPILE_PROCESS_TRIED", False)
-    monkeypatch.setattr(_jit, "_cached", lambda kernel: False)  # as on a new machine
     monkeypatch.setattr(subprocess, "Popen", Helper)
     monkeypatch.delenv("PINAVOID_COMPILE_PROCESS", raising=False)
+    monkeypatch.setattr(_jit, "_COMPILE_PROCESS_TRIED", False)
+    _jit.warm_up(dynamics=True)  # this machine's cache: warm
+    assert started == []
+    from numba import njit
+
+    def never_compiled(x):
+        return x + 1
+
+    # a dispatcher with nothing loaded yet: its index on disk decides
+    assert _jit._cached(njit(cache=True)(_kernels.rk4.py_func)) and not _jit._cached(njit(cache=True)(never_compiled))
+    monkeypatch.setattr(_jit, "_cached", lambda kernel: False)  # as on a new machine
+    monkeypatch.setenv("PINAVOID_COMPILE_PROCESS", "0")
+    _jit.warm_up(dynamics=True)
+    assert started == []
+    monkeypatch.delenv("PINAVOID_COMPILE_PROCESS")
+    code[0] = 3  # the helper fails: this process loads (or compiles) its share itself
     _jit.warm_up(dynamics=True)
     assert started == ["from pinavoid._jit import warm_modules; warm_modules(('tasks', 'dynamics'))"]
     _jit.warm_up(dynamics=True)  # once a process
     assert len(started) == 1
+    warmed = []
+    monkeypatch.setattr(_kernels, "warm", lambda: warmed.append("dynamics"))
     _jit.warm_modules(("tasks", "dynamics"))
-    from pinavoid.dynamics import _kernels
+    assert warmed == ["dynamics"]
 
-    assert _kernels.rk4.signatures and _kernels.state_terms.signatures
+
+def test_a_compiled_step_that_raises_leaves_the_obstacles_as_the_per_step_path_does():
+    """A step with the obstacles as sensed, then one that raises (a target of the wrong size), then one without
+    sensed obstacles: they are back where the scenario puts them in both paths (the compiled one placed them before
+    it could raise, as Distances.compute does)."""
+    from pinavoid import ConfigError
+    from pinavoid.control import AvoidanceController
+    from pinavoid.tasks import Target
+
+    base = load_scenario("panda-pose-ball")
+    document = {**base.config, "robot": {**base.config["robot"], "collision": "capsules"},
+                "control": {**base.config["control"], "Kprox": 0.3}}  # fmt: skip
+    scenario = scenario_from_dict(document, base_dir=base.base_dir)
+    fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
+    plain = AvoidanceController.from_scenario(scenario)
+    q, dq = build_simulation(scenario).q0, np.zeros(7)
+    np.testing.assert_allclose(fast.step(0.0, q, dq), plain.step(0.0, q, dq), atol=1e-9)
+    near = fast.n_critical
+    far = [s._replace(position=s.position + 5.0) for s in fast.distances.obstacle_states(0.0)]
+    np.testing.assert_allclose(fast.step(0.0, q, dq, far), plain.step(0.0, q, dq, far), atol=1e-9)
+    assert near > 0 and fast.n_critical == plain.n_critical < near
+    good = fast.controller.reference(0.0)
+    for controller in (fast, plain):
+        with pytest.raises(ConfigError, match="target"):
+            controller.step(0.0, q, dq, target=Target(good.x[:2], good.dx, good.ddx, good.R))
+    tau_fast, tau_plain = fast.step(0.0, q, dq), plain.step(0.0, q, dq)
+    assert fast.n_critical == plain.n_critical == near
+    np.testing.assert_allclose(tau_fast, tau_plain, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered")  # (NumPy's, on the infinite R, before the error)
+def test_a_target_that_does_not_fit_the_task_is_refused_by_both_paths():
+    """AvoidanceController.step with a target of the wrong size, without an orientation for a pose task or not
+    finite: a ConfigError naming `target` from the compiled and the per-step path alike (not NumPy's ValueError)."""
+    from pinavoid import ConfigError
+    from pinavoid.control import AvoidanceController
+    from pinavoid.tasks import Target
+
+    base = load_scenario("panda-pose-ball")
+    fast = AvoidanceController.from_scenario(base.with_overrides(sim={"dynamics": "compiled"}))
+    plain = AvoidanceController.from_scenario(base)
+    q, dq = build_simulation(base).q0, np.zeros(7)
+    good = fast.controller.reference(0.0)
+    bad = [Target(good.x[:2], good.dx, good.ddx, good.R), Target(good.x, good.dx[:3], good.ddx, good.R),
+           Target(good.x, good.dx, good.ddx, None), Target(good.x * np.nan, good.dx, good.ddx, good.R),
+           Target(good.x, good.dx, good.ddx, good.R * np.inf)]  # fmt: skip
+    for controller in (fast, plain):
+        for target in bad:
+            with pytest.raises(ConfigError, match="target"):
+                controller.step(0.0, q, dq, target=target)
+        controller.step(0.0, q, dq, target=good)

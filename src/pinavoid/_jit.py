@@ -52,7 +52,7 @@ def warm_up(dynamics: bool = False) -> None:
 
     On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` kernels, the longest
     to compile, and with ``dynamics`` the dynamics' kernels, are compiled by a second Python process meanwhile (it
-    writes the same cache; on two cores a cold start is then ~4 s shorter, ~9 s with ``dynamics``); this process
+    writes the same cache; on two cores a cold start is then ~4 s shorter, ~7 s with ``dynamics``); this process
     then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
     """
     global _COMPILE_PROCESS_TRIED
@@ -84,19 +84,20 @@ def warm_up(dynamics: bool = False) -> None:
         except OSError:
             helper = None
     helped = [f for f in _WARM_UPS if cold and _module_of(f) in names]
-    for function in _WARM_UPS:
-        if function not in helped:
-            function()
-    if dynamics:
-        _loop.warm()  # its pieces here meanwhile (they call no dynamics kernel)
-    if helper is not None:
-        try:
+    try:
+        for function in _WARM_UPS:
+            if function not in helped:
+                function()
+        if dynamics:
+            _loop.warm()  # its pieces here meanwhile (they call no dynamics kernel)
+        if helper is not None:
             helper.wait(timeout=120)
-        except BaseException:  # a hung helper, or an interrupt while waiting: no orphan
+    except BaseException:  # a hung helper, or an interrupt meanwhile: no orphan
+        if helper is not None:
             helper.kill()
             helper.wait()
-            if not isinstance(sys.exc_info()[1], subprocess.TimeoutExpired):
-                raise
+        if not isinstance(sys.exc_info()[1], subprocess.TimeoutExpired):
+            raise
     for function in helped:  # loaded from the cache the other process wrote (or compiled here if it failed)
         function()
     if dynamics:
@@ -118,11 +119,12 @@ def warm_modules(names: tuple[str, ...]) -> None:
 
 
 def _cached(kernel: object) -> bool:
-    """Whether numba's cache has an index for ``kernel`` (a dispatcher): loaded or compiled by a run before."""
+    """Whether numba's cache has an index for ``kernel`` (a dispatcher): loaded or compiled by a run before (True
+    when numba does not say where its index is: no second process then)."""
     if getattr(kernel, "overloads", None):
         return True
     path = getattr(getattr(getattr(kernel, "_cache", None), "_cache_file", None), "_index_path", None)
-    return isinstance(path, str) and os.path.exists(path)
+    return not isinstance(path, str) or os.path.exists(path)
 
 
 def _module_of(warm: Callable[[], None]) -> str:

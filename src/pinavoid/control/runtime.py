@@ -16,6 +16,7 @@ step's :class:`~pinavoid.control.ControlOutput`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -139,7 +140,8 @@ class AvoidanceController:
         for the controller's rows (:meth:`PriorityController.compute`).
 
         Raises:
-            ConfigError: ``q``/``dq`` of the wrong size or not finite, or ``obstacles`` not one per obstacle.
+            ConfigError: ``q``/``dq`` of the wrong size or not finite, ``obstacles`` not one per obstacle, or
+                ``target`` not the task's sizes or not finite.
         """
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
         if q.shape != (self.nv,) or dq.shape != (self.nv,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
@@ -150,19 +152,27 @@ class AvoidanceController:
                               f"{len(obstacles)}")  # fmt: skip
         sensed = None if obstacles is None else [_state(o, f"obstacles[{i}]", self.distances.obstacles[i])
                                                  for i, o in enumerate(obstacles)]  # fmt: skip
+        if target is not None:
+            self.controller.task.check_target(target, finite=False)
         if self._fused is not None and out is None:
-            return self._compiled_step(t, q, dq, sensed, target)
-        state = self.state.update(q, dq)
-        proximity = self._proximity = self.distances.compute(state.data, t, sensed, q)
-        self._pending = None
-        self._last = self.controller.compute(t, state, proximity, target, out)
-        return self._last.tau
+            tau = self._compiled_step(t, q, dq, sensed, target)
+        else:
+            state = self.state.update(q, dq)
+            proximity = self._proximity = self.distances.compute(state.data, t, sensed, q)
+            self._pending = None
+            self._last = self.controller.compute(t, state, proximity, target, out)
+            tau = self._last.tau
+        if target is not None and not math.isfinite(float(tau @ tau)):  # a target not finite gives such torques
+            self.controller.task.check_target(target)  # (naming it, if it was not finite)
+        return tau
 
     def _compiled_step(self, t: float, q: np.ndarray, dq: np.ndarray, sensed: list[ObstacleState] | None,
                        target: Target | None) -> np.ndarray:  # fmt: skip
         fused = self._fused
         assert fused is not None
         states = self.distances.query_states(t, sensed, every=self._displaced)  # (as Distances.compute takes them)
+        for j, state in states.items():  # placed before anything may raise, as Distances.compute places them
+            fused.place_obstacle(j, state.rotation, state.position)
         self._displaced = sensed is not None
         if target is None:
             if self.controller.reference is None:

@@ -30,7 +30,6 @@ import numpy as np
 from ..control import PriorityController
 from ..distance import OBSTACLE, SELF, Distances
 from ..distance.proximity import _bounding_sphere
-from ..errors import ConfigError
 from ..limits.joint_limits import JointLimitTorque
 from ..model.geometry import bounding_capsule
 from ..state import RobotState
@@ -385,21 +384,17 @@ class FusedLoop:
 
     def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
                      states: dict[int, ObstacleState] | None = None) -> np.ndarray:  # fmt: skip
-        """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles in ``states``
-        (by index: :meth:`Distances.query_states`) placed there first, the others where last placed; the twists of
-        those states are the obstacles' for the damped forces (K_d). The step's row (its critical points, scalars,
-        terms) stays in :attr:`row`.
+        """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles where last
+        placed (:meth:`place_obstacle`), those in ``states`` (by index, as :meth:`Distances.query_states` gives
+        them) moving with their states' twists for the damped forces (K_d). The step's row (its critical points,
+        scalars, terms) stays in :attr:`row`.
 
         Raises:
             numpy.linalg.LinAlgError: JH⁻¹Jᵀ is zero (no joint moves the task frame), as the controller's compute.
+            ConfigError: ``target``'s sizes do not fit the task (:meth:`~pinavoid.tasks.base.Task.check_target`).
         """
         nv = q.shape[0]
-        m, p = int(self.ints[_loop.I_M]), int(self.ints[_loop.I_P])
-        sizes = (np.size(target.x), np.size(target.dx), np.size(target.ddx))
-        rotation = () if target.R is None else np.shape(target.R)
-        if sizes != (p, m, m) or (p < m and rotation != (3, 3)):  # the kernel checks no bounds
-            raise ConfigError("target", f"expected x ({p},), dx and ddx ({m},) each{' and R (3, 3)' if p < m else ''}, "
-                              f"got sizes {sizes} and R of shape {rotation}")  # fmt: skip
+        self._parts[0].task.check_target(target, finite=False)  # (the kernel checks no bounds)
         if self._one is None:
             width = max(len(self.pairs), 1)
             arrays = {name: np.full((1, size), np.nan) for name, size in
@@ -413,8 +408,6 @@ class FusedLoop:
         Rd = None if target.R is None else np.asarray(target.R, dtype=float)[None]
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         movers = self._still_movers
-        for j, state in (states or {}).items():
-            self.place_obstacle(j, state.rotation, state.position)
         if states and self.reals[_loop.R_KD_O] > 0.0:  # their points' velocities, from their twists
             turning = tuple(j for j, state in states.items() if self._obstacle_geometry[j] is not None
                             and (state.velocity.any() or state.angular_velocity.any()))  # fmt: skip
@@ -435,6 +428,8 @@ class FusedLoop:
         next steps with the same ones)."""
         movers = self._step_movers.get(obstacles)
         if movers is None:
+            if len(self._step_movers) >= 64:  # (a sensor whose moving set keeps changing: no unbounded growth)
+                self._step_movers.clear()
             geometries = [self._obstacle_geometry[j] for j in obstacles]
             planes = np.zeros((len(obstacles), 4))
             for i, g in enumerate(geometries):

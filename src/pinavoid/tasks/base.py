@@ -10,6 +10,7 @@ frame.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import NamedTuple
 
@@ -107,6 +108,25 @@ class Task(ABC):
     @abstractmethod
     def error(self, placement: pin.SE3, target: Target) -> np.ndarray:
         """Task error e for the task frame at ``placement`` (world frame), shape (m,)."""
+
+    def check_target(self, target: Target, finite: bool = True) -> None:
+        """Refuse a reference that does not fit the task: x (p,), dx and ddx (m,), R (3, 3) for a task with
+        orientation rows, each finite (unless not ``finite``: the sizes only).
+
+        Raises:
+            ConfigError: naming ``target``.
+        """
+        m, p = self.m, self.p
+        x, dx, ddx = np.asarray(target.x), np.asarray(target.dx), np.asarray(target.ddx)
+        R = None if target.R is None else np.asarray(target.R)
+        if x.shape != (p,) or dx.shape != (m,) or ddx.shape != (m,) or (p < m and (R is None or R.shape != (3, 3))):
+            raise ConfigError("target", f"expected x ({p},), dx and ddx ({m},) each{' and R (3, 3)' if p < m else ''}, "
+                              f"got shapes {x.shape}, {dx.shape}, {ddx.shape} and R "
+                              f"{'None' if R is None else R.shape}")  # fmt: skip
+        if finite:  # (a NaN or an infinity anywhere makes the sum of squares non-finite)
+            total = float(x @ x + dx @ dx + ddx @ ddx) + (0.0 if R is None or p == m else float(np.vdot(R, R)))
+            if not math.isfinite(total):
+                raise ConfigError("target", "x, dx, ddx (and R) must be finite")
 
     def update(self, state: RobotState, target: Target) -> TaskTerms:
         """The task's quantities at an updated :class:`~pinavoid.state.RobotState` for the reference ``target``."""
