@@ -709,3 +709,22 @@ def test_a_target_that_does_not_fit_the_task_is_refused_by_both_paths():
             with pytest.raises(ConfigError, match="target"):
                 controller.step(0.0, q, dq, target=target)
         controller.step(0.0, q, dq, target=good)
+
+
+def test_a_meshs_holding_capsule_is_fitted_once(monkeypatch):
+    """A run builds the compiled loop's tables again (the scene may have changed), not the capsules fitted to its
+    meshes: a second build fits none and gives the same geometry table."""
+    from pinavoid.sim import fused
+
+    sim = build_simulation(load_scenario("panda-pole").with_overrides(sim={"dynamics": "compiled"}))
+    first = fused_loop(sim)[0]
+    fits = []
+    fit = fused.bounding_capsule
+    monkeypatch.setattr(fused, "bounding_capsule", lambda shape: fits.append(shape) or fit(shape))
+    second = fused_loop(sim)[0]
+    assert first is not None and second is not None and fits == []
+    assert (first.G[:, _loop.KIND] == _loop.COAL).sum() > 0
+    np.testing.assert_array_equal(first.G, second.G)
+    fused._HOLDING.clear()
+    np.testing.assert_array_equal(fused_loop(sim)[0].G, first.G)
+    assert fits

@@ -22,6 +22,8 @@ steps the same kernel without the plant, the obstacles placed as sensed (:meth:`
 
 from __future__ import annotations
 
+import contextlib
+import weakref
 from typing import TYPE_CHECKING, Any
 
 import coal
@@ -127,9 +129,27 @@ def _term_flags(controller: PriorityController) -> list[Any] | None:
     return slots
 
 
+#: each mesh's holding capsule, fitted once a shape (a run builds its loop's tables again, not the fits)
+_HOLDING: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _holding_capsule(shape: coal.CollisionGeometry) -> tuple[float, float, np.ndarray, np.ndarray]:
     """A capsule holding ``shape`` (half-length, radius [m], centre and unit axis in the shape's frame): the distance
     between two such capsules bounds that of the shapes from below (a little larger than needed: ×(1 + 1e-9))."""
+    try:
+        fit = _HOLDING.get(shape)
+    except TypeError:  # a shape that takes no weak reference: fitted each time
+        fit = None
+    if fit is None:
+        fit = _fit_holding_capsule(shape)
+        with contextlib.suppress(TypeError):
+            _HOLDING[shape] = fit
+    half, radius, centre, axis = fit
+    return half, radius, centre.copy(), axis.copy()
+
+
+def _fit_holding_capsule(shape: coal.CollisionGeometry) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """:func:`_holding_capsule`, computed."""
     grow = 1.0 + 1e-9
     z = np.array([0.0, 0.0, 1.0])
     if isinstance(shape, (coal.Cylinder, coal.Cone)):
