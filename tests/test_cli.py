@@ -64,6 +64,13 @@ def test_dynamics_override_runs_the_compiled_loop(tmp_path, capsys):
     assert runs["compiled"]["min_clearance_m"] == pytest.approx(runs[None]["min_clearance_m"], abs=1e-12)
     assert main(["run", str(scene), "--dynamics", "numpy", "--out", str(tmp_path / "bad")]) == 2
     assert "sim.dynamics: unknown value 'numpy'; allowed: pinocchio, compiled" in capsys.readouterr().err
+    # asked for, but not covered: the summary says which loop ran and why
+    for strategy, line in (("force", None), ("velocity-mk", "the per-step loop, not the compiled one: ")):
+        out = tmp_path / strategy
+        assert main(["run", str(scene), "--dynamics", "compiled", "--strategy", strategy, "--no-plots", "--out",
+                     str(out)]) == 0  # fmt: skip
+        printed = capsys.readouterr().out
+        assert (line is not None and line in printed) or (line is None and "per-step loop" not in printed)
 
 
 def test_strategy_override_and_summary(tmp_path, capsys):

@@ -183,14 +183,19 @@ def _run(args: argparse.Namespace) -> int:
               file=sys.stderr)  # fmt: skip
         return status
     if not args.quiet:
-        print(summary(scenario.name, strategy, m, out))
+        asked = scenario.config.get("sim", {}).get("dynamics") == "compiled"
+        why = result.meta.get("loop_reason") if asked and result.meta.get("loop") == "per-step" else None
+        print(summary(scenario.name, strategy, m, out, why))
     return status
 
 
-def summary(name: str, strategy: str, m: dict, out: Path) -> str:
-    """The lines ``pinavoid run`` prints for the metrics ``m`` of a finished run (the figures that apply)."""
+def summary(name: str, strategy: str, m: dict, out: Path, per_step: str | None = None) -> str:
+    """The lines ``pinavoid run`` prints for the metrics ``m`` of a finished run (the figures that apply), and
+    ``per_step``: why a run that asked for the compiled dynamics ran the per-step loop."""
     lines = [f"{name} [{strategy}]: {m['steps']} steps, {m['sim_time_s']:.2f} s simulated in "
              f"{m['wall_time_s']:.2f} s (realtime x{m['realtime_factor']:.1f})"]  # fmt: skip
+    if per_step:
+        lines.append(f"  the per-step loop, not the compiled one: {per_step}")
     clearance = []
     if m["min_clearance_m"] is not None:
         clearance.append(f"min clearance {m['min_clearance_m']:+.4f} m ({m['contact_steps']} contact steps)")

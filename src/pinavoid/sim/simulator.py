@@ -97,8 +97,9 @@ class Simulation:
                                                                          d.Kprox_self)  # fmt: skip
         #: the steps completed before an interrupted :meth:`run` (``status = "interrupted"``), else None
         self.partial_result: Result | None = None
-        #: how the last :meth:`run` stepped: ``compiled`` (:mod:`pinavoid.sim.fused`) or ``per-step``
-        self._loop = "per-step"
+        #: how the last :meth:`run` stepped: ``compiled`` (:mod:`pinavoid.sim.fused`) or ``per-step``, and why not
+        #: compiled ("" when it was)
+        self._loop, self._loop_reason = "per-step", ""
         #: an external engine's loop drives the controller through its public step (None: pinavoid's own plant)
         self.runtime = AvoidanceController(controller, distances, state) if plant.external else None
 
@@ -244,8 +245,8 @@ class Simulation:
             self.plant.world.reset()
         warm_up()  # numba's start-up is not part of the loop's wall time
         # the compiled loop where the scene allows it (the live viewer needs every step: the per-step loop)
-        fused = fused_loop(self)[0] if observe is None else None
-        self._loop = "per-step" if fused is None else "compiled"
+        fused, why = fused_loop(self) if observe is None else (None, "every step is observed (the live viewer)")
+        self._loop, self._loop_reason = "per-step" if fused is None else "compiled", why
         start = time.perf_counter()
         try:
             # blocks of steps in one compiled call each (the per-step loop below then has none left)
@@ -402,6 +403,7 @@ class Simulation:
             terms=self.controller.term_names,
             log_every=self.log_every,
             loop=self._loop,
+            loop_reason=self._loop_reason,
         )
         return meta
 
