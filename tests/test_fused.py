@@ -617,11 +617,14 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
     """On a cold cache, `warm_up(dynamics=True)` hands the tasks' and the dynamics' kernels to a second process and
     then loads them (once a process; a helper that fails costs only time); none on a warm cache or with
     PINAVOID_COMPILE_PROCESS=0; the warm-up that process runs includes the dynamics' kernels."""
+    import os
     import subprocess
+    import sys
 
     from pinavoid import _jit
     from pinavoid.dynamics import _kernels
 
+    real_popen, env = subprocess.Popen, dict(os.environ)
     started, code = [], [0]
 
     class Helper:
@@ -650,9 +653,14 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
     monkeypatch.delenv("PINAVOID_COMPILE_PROCESS")
     code[0] = 3  # the helper fails: this process loads (or compiles) its share itself
     _jit.warm_up(dynamics=True)
-    assert started == ["from pinavoid._jit import warm_modules; warm_modules(('tasks', 'dynamics'))"]
+    assert len(started) == 1 and started[0].endswith("warm_modules(('tasks', 'dynamics'))")
     _jit.warm_up(dynamics=True)  # once a process
     assert len(started) == 1
+    # the helper's program runs (here on a warm cache) on the kernel modules alone: no Pinocchio, no coal
+    check = started[0] + "\nassert 'pinocchio' not in sys.modules and 'coal' not in sys.modules"
+    monkeypatch.setattr(subprocess, "Popen", real_popen)
+    done = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
     warmed = []
     monkeypatch.setattr(_kernels, "warm", lambda: warmed.append("dynamics"))
     _jit.warm_modules(("tasks", "dynamics"))

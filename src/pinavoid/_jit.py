@@ -33,7 +33,7 @@ def warms_up(function: Callable[[], None]) -> Callable[[], None]:
 _MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
 #: the kernel modules a second process compiles on a cold cache (the rest: this one); with the compiled dynamics
 #: (``dynamics``: :func:`pinavoid.dynamics._kernels.warm`) it takes those too, and this one the compiled loop's own
-_HELPER_MODULES = {False: ("tasks",), True: ("tasks", "dynamics")}
+_HELPER_MODULES = {False: ("tasks", "control"), True: ("tasks", "dynamics")}
 #: whether this process already had kernels compiled by a second process (once a process at most)
 _COMPILE_PROCESS_TRIED = False
 
@@ -50,10 +50,10 @@ def warm_up(dynamics: bool = False) -> None:
     """Load (or compile) every registered kernel now; with ``dynamics``, also the compiled dynamics' kernels
     (``sim.dynamics = "compiled"``) and the compiled loop's (:mod:`pinavoid.sim._loop`, but for its step itself).
 
-    On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` kernels, the longest
-    to compile, and with ``dynamics`` the dynamics' kernels, are compiled by a second Python process meanwhile (it
-    writes the same cache; on two cores a cold start is then ~4 s shorter, ~7 s with ``dynamics``); this process
-    then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
+    On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` and ``control``
+    kernels, or with ``dynamics`` the ``tasks`` and the dynamics' kernels, are compiled by a second Python process
+    meanwhile (it imports the kernel modules alone and writes the same cache; on two cores a cold start is then ~5 s
+    shorter, ~7 s with ``dynamics``); this process then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
     """
     global _COMPILE_PROCESS_TRIED
     _import_kernels()
@@ -74,7 +74,13 @@ def warm_up(dynamics: bool = False) -> None:
     names = _HELPER_MODULES[dynamics]
     if cold:
         _COMPILE_PROCESS_TRIED = True  # once a process: its own compilations fill the cache for the next runs
-        code = f"from pinavoid._jit import warm_modules; warm_modules({names!r})"
+        # the kernel modules alone: empty packages stand for pinavoid's (whose imports are Pinocchio, coal, SciPy)
+        code = (f"import sys, types; pkg = {os.path.dirname(os.path.abspath(__file__))!r}\n"
+                f"for name in {('', *_MODULES, 'dynamics')!r}:\n"
+                f"    module = types.ModuleType('pinavoid' + ('.' + name if name else ''))\n"
+                f"    module.__path__ = [pkg + ('/' + name if name else '')]\n"
+                f"    sys.modules[module.__name__] = module\n"
+                f"from pinavoid._jit import warm_modules; warm_modules({names!r})")  # fmt: skip
         # the same pinavoid as this process's, whatever the working folder
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
