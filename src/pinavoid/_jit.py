@@ -52,7 +52,7 @@ def warm_up(dynamics: bool = False) -> None:
 
     On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` and ``control``
     kernels, or with ``dynamics`` the ``tasks`` and the dynamics' kernels, are compiled by a second Python process
-    meanwhile (it imports the kernel modules alone and writes the same cache; on two cores a cold start is then ~5 s
+    meanwhile (it imports the kernel modules alone and writes the same cache; on two cores a cold start is then ~3 s
     shorter, ~7 s with ``dynamics``); this process then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
     """
     global _COMPILE_PROCESS_TRIED
