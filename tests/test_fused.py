@@ -626,6 +626,7 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
 
     real_popen, env = subprocess.Popen, dict(os.environ)
     started, code = [], [0]
+    _jit.warm_modules((*_jit._MODULES, "dynamics"))  # loaded here (compiled, if this test runs first on a new clone)
 
     class Helper:
         def __init__(self, argv, **kwargs):
