@@ -113,7 +113,7 @@ def _check_out(path: Path, field: str = "--out", folder: bool = True) -> None:
 #: the --dynamics option of run and compare
 _DYNAMICS_HELP = ("override sim.dynamics: pinocchio (Pinocchio's calls, the default) | compiled (pinavoid's kernels "
                   "and, where the scene allows it, the compiled loop: several times faster, the same run to "
-                  "round-off; ~15 s more of compilation on a new machine)")  # fmt: skip
+                  "round-off; ~13 s more of compilation on a new machine)")  # fmt: skip
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:

@@ -129,6 +129,13 @@ def _term_flags(controller: PriorityController) -> list[Any] | None:
     return slots
 
 
+def _motion_row(row: np.ndarray, state: ObstacleState) -> None:
+    """An obstacle's state into its row (18,) of the kernel's ``motion``: rotation row-major, position, velocity,
+    angular velocity (see :func:`pinavoid.sim._loop.run_steps`)."""
+    row[:9], row[9:12], row[12:15], row[15:] = (state.rotation.reshape(-1), state.position, state.velocity,
+                                                state.angular_velocity)  # fmt: skip
+
+
 #: each mesh's holding capsule, fitted once a shape (a run builds its loop's tables again, not the fits)
 _HOLDING: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -330,10 +337,7 @@ class FusedLoop:
             times, motion_rows = arrays["t"], self._motion
             for j in range(start, stop):
                 for i, (index, _) in enumerate(self._moving):
-                    state = self._obstacles[index].state(float(times[j]))
-                    row = motion_rows[j, i]
-                    row[:9], row[9:12], row[12:15], row[15:] = (state.rotation.reshape(-1), state.position,
-                                                                state.velocity, state.angular_velocity)  # fmt: skip
+                    _motion_row(motion_rows[j, i], self._obstacles[index].state(float(times[j])))
         return self._run(
             q,
             dq,
@@ -434,9 +438,7 @@ class FusedLoop:
             if turning:
                 movers = self._movers(turning)
                 for i, j in enumerate(turning):
-                    state, row = states[j], movers[2][0, i]
-                    row[:9], row[9:12], row[12:15], row[15:] = (state.rotation.reshape(-1), state.position,
-                                                                state.velocity, state.angular_velocity)  # fmt: skip
+                    _motion_row(movers[2][0, i], states[j])
         status, _ = self._run(q, dq, 0, 1, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms, movers)
         if status == _loop.SINGULAR:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
