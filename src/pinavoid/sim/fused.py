@@ -238,20 +238,14 @@ class FusedLoop:
         #: the obstacles that move (their index, their geometry), placed by the kernel from `motion` at each step
         self._moving = [(j, g) for j, g in distances._moving]
         self._obstacles = distances.obstacles
-        self.moving = np.array([g for _, g in self._moving], dtype=np.int64)
-        self.planes = np.zeros((len(self._moving), 4))
-        for i, (_, g) in enumerate(self._moving):
-            if g in self._planes:
-                self.planes[i, :3], self.planes[i, 3] = self._planes[g][0], 1.0
-        self._motion = np.zeros((0, len(self._moving), 18))
-        #: each pair's moving obstacle (its index in `moving`; −1: a static obstacle or a robot–robot pair)
-        moving_of = {j: i for i, (j, _) in enumerate(self._moving)}
-        self.pair_moving = np.array([moving_of.get(int(j), -1) for j in distances._pair_obstacle], dtype=np.int64)
+        self._pair_obstacle = distances._pair_obstacle
+        #: their geometries, planes, motion rows (grown to the buffer's rows) and each pair's index among them (−1: a
+        #: static obstacle or a robot–robot pair)
+        self.moving, self.planes, self._motion, self.pair_moving = self._mover_tables(tuple(j for j, _ in self._moving))
         self._no_pair_moving = np.full(len(self.pair_moving), -1, dtype=np.int64)
         self._still = np.zeros(0, dtype=np.int64)  # no motion: a control step's obstacles are placed by the caller
         self._still_movers = (self._still, self.planes, self._motion, self._no_pair_moving)
         #: a control step's obstacles with a twist (their indices) → their tables (:meth:`_movers`)
-        self._pair_obstacle = distances._pair_obstacle
         self._step_movers: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.kprox = np.ascontiguousarray(distances._kprox, dtype=float)
         self.masks = np.ascontiguousarray(distances._masks, dtype=float)
@@ -452,16 +446,22 @@ class FusedLoop:
         if movers is None:
             if len(self._step_movers) >= 64:  # (a sensor whose moving set keeps changing: no unbounded growth)
                 self._step_movers.clear()
-            geometries = [self._obstacle_geometry[j] for j in obstacles]
-            planes = np.zeros((len(obstacles), 4))
-            for i, g in enumerate(geometries):
-                if g in self._planes:
-                    planes[i, :3], planes[i, 3] = self._planes[g][0], 1.0
-            index = {j: i for i, j in enumerate(obstacles)}
-            pair_moving = np.array([index.get(int(j), -1) for j in self._pair_obstacle], dtype=np.int64)
-            movers = (np.array(geometries, dtype=np.int64), planes, np.zeros((1, len(obstacles), 18)), pair_moving)
-            self._step_movers[obstacles] = movers
+            movers = self._step_movers[obstacles] = self._mover_tables(obstacles, rows=1)
         return movers
+
+    def _mover_tables(self, obstacles: tuple[int, ...],
+                      rows: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """The kernel's tables of the moving ``obstacles`` (indices; each with a geometry): their geometries, their
+        planes (a half-space's normal in its own frame and 1; 0 for other shapes), ``rows`` rows of motion (zeros)
+        and each pair's index among them (−1: none)."""
+        geometries = [self._obstacle_geometry[j] for j in obstacles]
+        planes = np.zeros((len(obstacles), 4))
+        for i, g in enumerate(geometries):
+            if g in self._planes:
+                planes[i, :3], planes[i, 3] = self._planes[g][0], 1.0
+        index = {j: i for i, j in enumerate(obstacles)}
+        pair_moving = np.array([index.get(int(j), -1) for j in self._pair_obstacle], dtype=np.int64)
+        return np.array(geometries, dtype=np.int64), planes, np.zeros((rows, len(obstacles), 18)), pair_moving
 
     def _coal(self, row: int) -> None:
         """coal's distance, nearest points and normal of the pairs the kernel listed (``need``), at its poses."""
