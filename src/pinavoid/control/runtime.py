@@ -152,11 +152,11 @@ class AvoidanceController:
                               f"{len(obstacles)}")  # fmt: skip
         sensed = None if obstacles is None else [_state(o, f"obstacles[{i}]", self.distances.obstacles[i])
                                                  for i, o in enumerate(obstacles)]  # fmt: skip
-        if target is not None:
-            self.controller.task.check_target(target, finite=False)
         if self._fused is not None and out is None:
-            tau = self._compiled_step(t, q, dq, sensed, target)
+            tau = self._compiled_step(t, q, dq, sensed, target)  # (FusedLoop.control_step checks the target's sizes)
         else:
+            if target is not None:
+                self.controller.task.check_target(target, finite=False)
             state = self.state.update(q, dq)
             proximity = self._proximity = self.distances.compute(state.data, t, sensed, q)
             self._pending = None
