@@ -78,9 +78,29 @@ def test_strategy_override_and_summary(tmp_path, capsys):
     out = tmp_path / "none"
     assert main(["run", str(scene), "--strategy", "none", "--out", str(out), "--no-plots"]) == 0
     printed = capsys.readouterr().out
-    assert "[none]" in printed and "min clearance" in printed
+    assert "[none]" in printed and "min clearance to the obstacles +" in printed
+    # the planar arm's effort limits are reported, not enforced: the summary says saturation is off
+    assert "max |tau|/tau_max" in printed and "(saturation off: robot.saturate = false" in printed
     assert json.loads((out / "metrics.json").read_text())["strategy"] == "none"
     assert not list(out.glob("*.png"))
+
+
+def test_summary_says_what_each_figure_means():
+    from pinavoid.cli.main import summary
+
+    m = {"realtime_factor": 0.5, "sim_time_s": 1.0, "steps": 1000, "dt_s": 0.001, "wall_time_s": 2.0,
+         "min_clearance_m": None, "contact_steps": 0, "min_self_clearance_m": 0.01, "self_contact_steps": 0,
+         "max_tracking_error_m": 1e-3, "rms_tracking_error_m": 5e-4, "max_orientation_error_deg": 0.5,
+         "mean_manipulability": 0.1, "max_abs_torque_Nm": 30.0, "max_effort_ratio": 1.2, "saturated_steps": 7,
+         "min_joint_limit_margin_rad": -0.01, "max_joint_limit_violation_rad": 0.01, "max_contact_force_N": 10.0,
+         "contact_impulse_Ns": 0.5, "max_penetration_m": 1e-3}  # fmt: skip
+    text = summary("s", "force", m, Path("out"), meta={"saturate": True, "contact": "compliant"})
+    assert "2.0x slower than real time" in text and "no obstacles" in text and "min self-clearance +0.0100 m" in text
+    assert "max |tau|/tau_max 1.20 before saturation (7 steps saturated at the effort limits)" in text
+    assert "contact in the plant: peak force 10.0 N" in text and "orientation error max 0.500 deg" in text
+    assert "joint limits exceeded by up to 0.010 rad" in text
+    off = summary("s", "force", m, Path("out"), meta={"saturate": False, "contact": "none"})
+    assert "(saturation off: robot.saturate = false, applied as commanded)" in off and "contact in" not in off
 
 
 def test_planar_urdf_subcommand(tmp_path):

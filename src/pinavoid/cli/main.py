@@ -34,55 +34,78 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="pinavoid", description="On-line obstacle avoidance for redundant robots.")
+    parser = _Parser(prog="pinavoid", description=_DESCRIPTION, epilog=_EPILOG,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     parser.add_argument("--version", action="version", version=f"pinavoid {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    scene = f"a built-in scenario (`pinavoid scenarios` lists them) or a TOML file (default {DEFAULT_SCENARIO})"
 
-    run = sub.add_parser("run", help="simulate a scenario and write metrics, trajectory and plots")
-    run.add_argument(
-        "scenario", nargs="?", default=DEFAULT_SCENARIO,
-        help=f"a built-in scenario ({', '.join(builtin_scenarios())}) or a TOML file (default {DEFAULT_SCENARIO})",
-    )  # fmt: skip
-    run.add_argument("--strategy", help=f"override control.strategy ({' | '.join(STRATEGY_NAMES)})")
-    run.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<strategy>-<time>)")
+    run = sub.add_parser("run", help="simulate one scenario; print a summary, write metrics, trajectory and plots",
+                         description="Simulate one scenario with one strategy; print a summary and write the run "
+                         "folder (metrics.json, the trajectory, PNG plots).")  # fmt: skip
+    run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help=scene)
+    run.add_argument("--strategy", metavar="NAME",
+                     help=f"override control.strategy: {' | '.join(STRATEGY_NAMES)}")  # fmt: skip
+    run.add_argument("--out", type=Path, metavar="FOLDER",
+                     help="the run folder (default runs/<scenario>-<strategy>-<time>)")  # fmt: skip
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary (for scripts)")
     run.add_argument("--view", action="store_true", help="show the run live in a browser (meshcat on 127.0.0.1)")
     run.add_argument("--fast", action="store_true", help="with --view: as fast as possible, not in real time")
-    run.add_argument("--replay", action="store_true", help="also write replay.html, a standalone 3-D animation")
-    run.add_argument("--dynamics", help=_DYNAMICS_HELP)
+    run.add_argument("--replay", action="store_true",
+                     help="also write replay.html, a 3-D animation that opens in a browser offline")  # fmt: skip
+    run.add_argument("--dynamics", metavar="NAME", help=_DYNAMICS_HELP)
 
-    compare = sub.add_parser("compare", help="run several strategies on one scene and write tables and overlays")
-    compare.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="a built-in scenario or a TOML file")
+    compare = sub.add_parser("compare", help="run several strategies on one scenario; a table and overlay plots",
+                             description="Run several strategies on one scenario and write comparison.md, "
+                             "comparison.csv and overlay plots.")  # fmt: skip
+    compare.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help=scene)
     compare.add_argument(
-        "--strategies", default=",".join(STRATEGY_NAMES),
+        "--strategies", default=",".join(STRATEGY_NAMES), metavar="NAMES",
         help=f"comma-separated strategies (default {','.join(STRATEGY_NAMES)})",
     )  # fmt: skip
-    compare.add_argument("--out", type=Path, help="output folder (default runs/compare-<scenario>-<time>)")
+    compare.add_argument("--out", type=Path, metavar="FOLDER",
+                         help="output folder (default runs/compare-<scenario>-<time>)")  # fmt: skip
     compare.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
-    compare.add_argument("--dynamics", help=_DYNAMICS_HELP)
+    compare.add_argument("--dynamics", metavar="NAME", help=_DYNAMICS_HELP)
 
-    sweep = sub.add_parser("sweep", help="run a grid of parameters x strategies on Dask; table and heat maps")
-    sweep.add_argument("scenario", help="a built-in scenario or a TOML file")
+    sweep = sub.add_parser("sweep", help="run a grid of scenario fields x strategies on Dask; a table, heat maps",
+                           description="Run a grid of scenario fields x strategies on Dask (a LocalCluster, or "
+                           "--scheduler); write each point as it ends, sweep.md/.csv and heat maps.")  # fmt: skip
+    sweep.add_argument("scenario", help="a built-in scenario (`pinavoid scenarios` lists them) or a scenario file")
     sweep.add_argument(
         "--param", action="append", default=[], metavar="PATH=V1,V2,...", required=True,
         help="a swept scenario field and its values, e.g. control.Kn=3,10,30,100,300 (repeat for a grid)",
     )  # fmt: skip
-    sweep.add_argument("--strategies", help="comma-separated strategies (default: the scenario's control.strategy)")
-    sweep.add_argument("--out", type=Path, help="output folder (default runs/sweep-<scenario>)")
+    sweep.add_argument("--strategies", metavar="NAMES",
+                       help="comma-separated strategies (default: the scenario's control.strategy)")  # fmt: skip
+    sweep.add_argument("--out", type=Path, metavar="FOLDER", help="output folder (default runs/sweep-<scenario>)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (default: a LocalCluster)")
-    sweep.add_argument("--workers", type=int, help="LocalCluster worker processes (default: this machine's cores)")
+    sweep.add_argument("--workers", type=int, metavar="N",
+                       help="LocalCluster worker processes (default: this machine's cores)")  # fmt: skip
     sweep.add_argument("--resume", action="store_true", help="skip the points already written in --out")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
 
     still = sub.add_parser("snapshot", help="a PNG of the browser viewer at one instant of a run (headless Chromium)")
-    still.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="a built-in scenario or a TOML file")
-    still.add_argument("--strategy", help="override control.strategy")
-    still.add_argument("--time", type=float, default=None, help="instant to show [s] (default: the end of the run)")
-    still.add_argument("-o", "--output", type=Path, default=Path("viewer.png"), help="PNG to write")
+    still.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help=scene)
+    still.add_argument("--strategy", metavar="NAME",
+                       help=f"override control.strategy: {' | '.join(STRATEGY_NAMES)}")  # fmt: skip
+    still.add_argument("--time", type=float, default=None, metavar="SECONDS",
+                       help="instant to show [s] (default: the end of the run)")  # fmt: skip
+    still.add_argument("-o", "--output", type=Path, default=Path("viewer.png"), metavar="PNG",
+                       help="file to write (default viewer.png)")  # fmt: skip
 
-    sub.add_parser("scenarios", help="list the built-in scenarios")
+    sub.add_parser("scenarios", help="list the built-in scenarios and what each shows")
     sub.add_parser("robots", help="list the example-robot-data arms usable as robot.model")
+    schema = sub.add_parser(
+        "schema", help="print the JSON Schema of a scenario file (for an editor's completion and checks)",
+        description="Print the JSON Schema (draft 7, the draft taplo / Even Better TOML reads) of a scenario file, "
+        "generated from the loader's schema. It is necessary, not sufficient: the rules that join fields stay the "
+        "loader's. Point an editor at it with a `#:schema ./scenario.schema.json` line at the top of a TOML file.",
+    )  # fmt: skip
+    schema.add_argument("--markdown", action="store_true",
+                        help="print the scenario reference page (docs/scenario-reference.md) instead")  # fmt: skip
+    schema.add_argument("-o", "--output", type=Path, metavar="FILE", help="write it to FILE instead of stdout")
 
     urdf = sub.add_parser("planar-urdf", help="write the URDF of an n-R planar arm (the paper's link parameters)")
     urdf.add_argument("n", type=int, help="number of revolute joints")
@@ -109,6 +132,24 @@ def _check_out(path: Path, field: str = "--out", folder: bool = True) -> None:
     if not os.access(target, os.W_OK):
         raise ConfigError(field, f"{target} is not writable")
 
+
+_DESCRIPTION = """\
+On-line obstacle avoidance for kinematically redundant robots: a robot follows a path with its
+task frame while its other joints move away from obstacles (the velocity and force strategies of
+Nemec & Zlajpah). A scenario (a TOML file, or a built-in one) gives the robot, the path, the
+obstacles, the controller and the simulation."""
+
+_EPILOG = """\
+first steps:
+  pinavoid run                          the paper's scene (paper-fig2) with the force strategy
+  pinavoid run --strategy none          the same without avoidance: the arm passes through
+  pinavoid run panda-pole --replay      a Panda arm; replay.html is a 3-D animation
+  pinavoid scenarios                    the built-in scenarios
+  pinavoid schema > scenario.schema.json   completion for your own scenario files
+
+exit codes: 0 success, 1 a simulation diverged (partial results written), 2 bad input (one line
+naming the field and what it allows; nothing written), 130 interrupted (the steps done written).
+docs: docs/getting-started.md in the repository (or `mkdocs serve` there)."""
 
 #: the --dynamics option of run and compare
 _DYNAMICS_HELP = ("override sim.dynamics: pinocchio (Pinocchio's calls, the default) | compiled (pinavoid's kernels "
@@ -185,35 +226,53 @@ def _run(args: argparse.Namespace) -> int:
     if not args.quiet:
         asked = scenario.config.get("sim", {}).get("dynamics") == "compiled"
         why = result.meta.get("loop_reason") if asked and result.meta.get("loop") == "per-step" else None
-        print(summary(scenario.name, strategy, m, out, why))
+        print(summary(scenario.name, strategy, m, out, why, result.meta))
     return status
 
 
-def summary(name: str, strategy: str, m: dict, out: Path, per_step: str | None = None) -> str:
-    """The lines ``pinavoid run`` prints for the metrics ``m`` of a finished run (the figures that apply), and
-    ``per_step``: why a run that asked for the compiled dynamics ran the per-step loop."""
-    lines = [f"{name} [{strategy}]: {m['steps']} steps, {m['sim_time_s']:.2f} s simulated in "
-             f"{m['wall_time_s']:.2f} s (realtime x{m['realtime_factor']:.1f})"]  # fmt: skip
+def summary(name: str, strategy: str, m: dict, out: Path, per_step: str | None = None, meta: dict | None = None) -> str:
+    """The lines ``pinavoid run`` prints for the metrics ``m`` of a finished run (the figures that apply):
+    ``per_step`` says why a run that asked for the compiled dynamics ran the per-step loop, ``meta`` is the run's
+    (:attr:`~pinavoid.sim.Result.meta`: whether the plant saturates torques, its contact model)."""
+    meta = meta or {}
+    factor = m["realtime_factor"]
+    pace = f"{factor:.1f}x faster than real time" if factor >= 1.0 else f"{1.0 / factor:.1f}x slower than real time"
+    lines = [f"{name} [{strategy}]: {m['sim_time_s']:.2f} s simulated ({m['steps']} control steps of "
+             f"{m['dt_s'] * 1e3:g} ms) in {m['wall_time_s']:.2f} s, {pace}"]  # fmt: skip
     if per_step:
-        lines.append(f"  the per-step loop, not the compiled one: {per_step}")
+        lines.append(f"  ran the per-step loop, not the compiled one: {per_step}")
     clearance = []
     if m["min_clearance_m"] is not None:
-        clearance.append(f"min clearance {m['min_clearance_m']:+.4f} m ({m['contact_steps']} contact steps)")
+        clearance.append(f"min clearance to the obstacles {m['min_clearance_m']:+.4f} m, {m['contact_steps']} steps "
+                         "in contact")  # fmt: skip
+    else:
+        clearance.append("no obstacles")
     if m["min_self_clearance_m"] is not None:
-        clearance.append(f"min self-clearance {m['min_self_clearance_m']:+.4f} m ({m['self_contact_steps']} steps "
-                         "in self-contact)")  # fmt: skip
-    task = (f"tracking error max {m['max_tracking_error_m'] * 1e3:.2f} mm / rms "
+        clearance.append(f"min self-clearance {m['min_self_clearance_m']:+.4f} m, {m['self_contact_steps']} steps "
+                         "in self-contact")  # fmt: skip
+    lines.append("  avoidance (a clearance < 0 is a penetration): " + "; ".join(clearance))
+    if meta.get("contact") == "compliant" and m.get("max_contact_force_N") is not None:
+        lines.append(f"  contact in the plant: peak force {m['max_contact_force_N']:.1f} N, impulse "
+                     f"{m['contact_impulse_Ns']:.2f} N s, deepest penetration "
+                     f"{m['max_penetration_m'] * 1e3:.2f} mm")  # fmt: skip
+    task = (f"  task: tracking error max {m['max_tracking_error_m'] * 1e3:.2f} mm, rms "
             f"{m['rms_tracking_error_m'] * 1e3:.2f} mm")  # fmt: skip
     if m["max_orientation_error_deg"] is not None:
-        task += f", orientation error max {m['max_orientation_error_deg']:.3f} deg"
-    lines.append("  " + ", ".join([*clearance, task]))
-    extra = [f"mean manipulability {m['mean_manipulability']:.2f}", f"max |tau| {m['max_abs_torque_Nm']:.0f} N m"]
+        task += f"; orientation error max {m['max_orientation_error_deg']:.3f} deg"
+    lines.append(task + f"; mean manipulability sqrt(det(J J^T)) {m['mean_manipulability']:.2f}")
+    effort = [f"max |tau| {m['max_abs_torque_Nm']:.0f} N m"]
     if m["max_effort_ratio"] is not None:
-        extra.append(f"max |tau|/tau_max {m['max_effort_ratio']:.2f} ({m['saturated_steps']} saturated steps)")
+        ratio = f"max |tau|/tau_max {m['max_effort_ratio']:.2f}"
+        if meta.get("saturate"):
+            effort.append(f"{ratio} before saturation ({m['saturated_steps']} steps saturated at the effort limits)")
+        elif m["max_effort_ratio"] > 1.0:
+            effort.append(f"{ratio} (saturation off: robot.saturate = false, applied as commanded)")
+        else:
+            effort.append(f"{ratio} (saturation off: robot.saturate = false)")
     if m["min_joint_limit_margin_rad"] is not None and m["max_joint_limit_violation_rad"]:
-        extra.append(f"joint limits exceeded by up to {m['max_joint_limit_violation_rad']:.3f} rad")
-    lines.append("  " + ", ".join(extra))
-    lines.append(f"  results in {out}")
+        effort.append(f"joint limits exceeded by up to {m['max_joint_limit_violation_rad']:.3f} rad")
+    lines.append("  torques: " + ", ".join(effort))
+    lines.append(f"  results in {out} (metrics.json; in Python, pinavoid.load_result(folder))")
     return "\n".join(lines)
 
 
@@ -311,6 +370,24 @@ def _snapshot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _schema(args: argparse.Namespace) -> int:
+    if args.markdown:
+        from ..scenarios.reference import reference_markdown
+
+        text = reference_markdown()
+    else:
+        from ..scenarios.json_schema import json_schema_text
+
+        text = json_schema_text()
+    if args.output is None:
+        sys.stdout.write(text)
+        return 0
+    _check_out(args.output, "--output", folder=False)
+    args.output.write_text(text)
+    print(args.output)
+    return 0
+
+
 def _exit_on(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
 
@@ -337,6 +414,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             for name in builtin_scenarios():
                 print(f"{name}: {load_scenario(name).config['description']}")
             return 0
+        if args.command == "schema":
+            return _schema(args)
         if args.command == "robots":
             from ..model import EXAMPLE_ROBOTS, example_robot_names, load_example_robot
 
