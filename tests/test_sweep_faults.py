@@ -1,5 +1,6 @@
 """pinavoid sweep on Dask under faults (a worker killed during a point, a point that raises, the sweep itself
-SIGKILLed) and across workers (a point's metrics bit-identical on each worker and in ``pinavoid run``).
+SIGKILLed) and across workers (a point's metrics bit-identical on each worker and in ``pinavoid run``: the promise
+holds on the same machine and library build, which each run's ``build`` record names).
 
 The faults are injected by replacing ``sweep.run_point`` (looked up when each point is submitted) with a function
 of this module; the workers import it by name, as they share this process's ``sys.path``. The tests that kill no
@@ -24,10 +25,11 @@ from distributed import Client, LocalCluster
 
 from pinavoid.cli import main
 from pinavoid.experiments import sweep as sweep_module
+from pinavoid.provenance import same_build
 from pinavoid.scenarios import load_scenario
 from test_cli import short, write_scene
 
-TIMING = {"wall_time_s", "realtime_factor"}  # the only metrics that may differ between two runs of a point
+TIMING = {"wall_time_s", "realtime_factor"}  # all that may differ between two runs of a point (one build)
 
 
 @pytest.fixture(scope="module")
@@ -178,7 +180,7 @@ def test_a_sigkilled_sweep_leaves_whole_points_and_resume_completes_it(tmp_path,
         assert sorted(float(row["control.Kn"]) for row in csv.DictReader(f)) == kns
 
 
-def test_a_point_is_bit_identical_on_each_worker_and_in_pinavoid_run(tmp_path, cluster):
+def test_a_point_is_bit_identical_on_each_worker_and_in_pinavoid_run_of_one_build(tmp_path, cluster):
     scene = write_scene(tmp_path, short(duration=0.2))
     out = tmp_path / "s"
     args = ["sweep", str(scene), "--param", "control.Kn=10,20", "--scheduler", cluster.scheduler_address,
@@ -198,4 +200,6 @@ def test_a_point_is_bit_identical_on_each_worker_and_in_pinavoid_run(tmp_path, c
     assert main(["run", str(run_scene), "--no-plots", "--quiet", "--out", str(tmp_path / "run")]) == 0
     plain = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert plain["steps"] == 200 and plain["min_clearance_m"] is not None
+    builds = [swept[10.0]["metrics"]["build"], on_each[0]["build"], on_each[1]["build"], plain["build"]]
+    assert all(same_build(builds[0], b) for b in builds)  # the condition of the promise: one machine, one build
     assert untimed(swept[10.0]["metrics"]) == untimed(on_each[0]) == untimed(on_each[1]) == untimed(plain)

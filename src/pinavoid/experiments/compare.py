@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..errors import SimulationDiverged
-from ..results.io import json_safe
+from ..results.io import flat_row, json_safe
 from ..results.plots import configuration_planes, draw_configurations, draw_projections, plot_series
 from ..scenarios import Scenario, build_simulation
 from ..sim import Result, Simulation
@@ -80,6 +80,7 @@ def markdown_table(rows: Sequence[dict[str, Any]], title: str) -> str:
 
 def csv_table(rows: Sequence[dict[str, Any]]) -> str:
     """The comparison as CSV, every metric of each run (SI units, as in ``metrics.json``)."""
+    rows = [flat_row(row) for row in rows]
     keys: list[str] = []
     for row in rows:
         keys += [k for k in row if k not in keys]

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError, SimulationDiverged
-from ..results.io import json_safe
+from ..results.io import flat_row, json_safe
 from ..scenarios import Scenario, build_simulation, check_strategies, lookup, scenario_from_dict
 from ..scenarios.schema import check_field
 
@@ -296,13 +296,14 @@ def write_tables(records: Sequence[dict[str, Any]], params: Sequence[Param], out
     keys = ["min_clearance_m", "contact_steps", "max_tracking_error_m", "rms_tracking_error_m",
             "oscillation_index_per_s", "rms_null_velocity_error_rad_s", "max_joint_speed_rad_s", "max_abs_torque_Nm",
             "max_force_N", "max_avoid_speed_m_s", "mean_manipulability", "status"]  # fmt: skip
-    all_keys = list(dict.fromkeys(k for r in records for k in r["metrics"]))
+    flat = [flat_row(r["metrics"]) for r in records]
+    all_keys = list(dict.fromkeys(k for m in flat for k in m))
     with (out_dir / "sweep.csv").open("w", newline="") as f:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(["strategy", *(p.path for p in params), *all_keys])
-        for r in records:
+        for r, m in zip(records, flat, strict=True):
             writer.writerow([r["strategy"], *(r["params"][p.path] for p in params),
-                             *("" if r["metrics"].get(k) is None else r["metrics"][k] for k in all_keys)])  # fmt: skip
+                             *("" if m.get(k) is None else m[k] for k in all_keys)])  # fmt: skip
     header = ["strategy", *(p.path for p in params), *keys]
     lines = [f"# {name}: sweep of {', '.join(p.path for p in params)}", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]  # fmt: skip

@@ -40,6 +40,20 @@ def json_safe(value: Any) -> Any:
     return value
 
 
+def flat_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A metrics row for a CSV table: a nested record (``build``) as one column per field (``build.cpu``, ...),
+    a list as its items joined by "; "."""
+    flat: dict[str, Any] = {}
+    for key, value in row.items():
+        if isinstance(value, dict):
+            flat.update({f"{key}.{k}": v for k, v in flat_row(value).items()})
+        elif isinstance(value, (list, tuple)):
+            flat[key] = "; ".join(str(v) for v in value)
+        else:
+            flat[key] = value
+    return flat
+
+
 def write_run(result: Result, out_dir: str | Path, *, scene: Any = None, plots: bool = True) -> list[Path]:
     """Write ``metrics.json``, the log and (if ``plots``) the PNG plots of ``result`` to ``out_dir``.
 

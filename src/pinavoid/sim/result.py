@@ -327,6 +327,7 @@ class RunningMetrics:
         }
         for key, _name in self.terms:
             metrics[key] = high.get(key)
+        metrics["build"] = meta.get("build")  # where it was computed: pinavoid.provenance.build_info()
         return metrics
 
 

@@ -19,6 +19,7 @@ from .._jit import warm_up
 from ..control import AvoidanceController, ControlOutput, PriorityController
 from ..distance import PAIR_KINDS, Distances, Proximity, Sensor
 from ..errors import ConfigError, SimulationDiverged
+from ..provenance import build_info
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
 from ._loop import ENERGY, SINGULAR, STATE, TORQUE, WIDEN
@@ -404,6 +405,7 @@ class Simulation:
             log_every=self.log_every,
             loop=self._loop,
             loop_reason=self._loop_reason,
+            build=build_info(),
         )
         return meta
 
