@@ -601,7 +601,7 @@ def _is_prismatic(model: pin.Model, joint: int) -> bool:
 
 
 def reach_matrix(robot: Robot, geometry_model: pin.GeometryModel) -> np.ndarray | None:
-    """ρ[g, j] [m per unit of q_j]: no point of geometry g moves by more than Σ_j ρ[g, j] |q_j − q'_j| between two
+    """ρ[g, j] (in [m] per unit of q_j): no point of geometry g moves by more than Σ_j ρ[g, j] |q_j − q'_j| between two
     configurations q and q' (zero rows for geometries fixed to the world); None when the model has a joint other
     than a 1-dof revolute or prismatic one, or a prismatic joint without finite limits.
 
