@@ -8,19 +8,132 @@ its consumer (``tasks/_kernels.py``, ``control/_kernels.py``, ``distance/_kernel
 Compiled once per machine (``cache=True``), so only the first run pays the compilation. A kernel module registers a
 function calling its kernels with the array layouts of the control loop (:func:`warms_up`); :func:`warm_up` runs all
 of them, so a timed loop does not pay numba's one-off start-up or a per-signature load.
+
+While pinavoid's kernels compile, one line on stderr says so (:class:`CompileNotice`: what, how long it usually
+takes, the time elapsed; ``PINAVOID_COMPILE_NOTICE=0`` or :func:`set_compile_notice` (None) silence it, as
+``--quiet`` does). numba keys its cache on the CPU model and features and on the sources' modification times: a
+cache warmed on one CPU compiles again on another.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Callable
+from typing import Any, TextIO
 
 import numpy as np
 from numba import njit
+from numba.core import event as numba_event
 
 _WARM_UPS: list[Callable[[], None]] = []
+
+#: the usual wall time of a first run's compilation on the CI kind of machine (2 cores) [s], as measured by
+#: ``benchmarks/cold_start.py`` (the compiled default: the dynamics, the tasks, the controller and the loop's step)
+USUAL_COMPILE_S = (20, 35)
+
+
+class CompileNotice(numba_event.Listener):
+    """One line on a stream while pinavoid's kernels compile: opened at the first compilation numba reports for a
+    pinavoid kernel (a cache hit reports none), closed by :meth:`close` (the simulator calls it before its timed
+    loop, ``pinavoid warm-up`` when it is done; at exit otherwise) with the time elapsed. On a terminal the line
+    counts the seconds as they pass; elsewhere (a log file, CI) it is written once, its end when it closes.
+
+    ``compilations`` counts the kernels this process compiled (numba's cache missed), whatever the stream."""
+
+    def __init__(self, stream: TextIO | str | None = "stderr") -> None:
+        #: where the line goes: a stream, None (nowhere) or "stderr" (``sys.stderr`` as it is when written to)
+        self.stream = stream
+        self.compilations = 0
+        self.opened: float | None = None
+        self._depth = 0
+        self._lock = threading.Lock()
+        self._ticker: threading.Thread | None = None
+
+    @staticmethod
+    def _ours(event: Any) -> bool:
+        dispatcher = (event.data or {}).get("dispatcher")
+        module = getattr(getattr(dispatcher, "py_func", None), "__module__", "") or ""
+        return module.startswith("pinavoid")
+
+    def on_start(self, event: Any) -> None:
+        if not self._ours(event):
+            return
+        self.compilations += 1
+        self._depth += 1
+        if self.opened is None:
+            self.open()
+
+    def on_end(self, event: Any) -> None:
+        if self._ours(event):
+            self._depth -= 1
+
+    def message(self) -> str:
+        low, high = USUAL_COMPILE_S
+        return (f"pinavoid: compiling its kernels for this CPU, once (usually {low}-{high} s on 2 cores; "
+                "`pinavoid warm-up` does it ahead) ...")  # fmt: skip
+
+    def open(self) -> None:
+        with self._lock:
+            if self.opened is not None:
+                return
+            self.opened = time.perf_counter()
+            stream = self._out()
+            if stream is None:
+                return
+            tty = bool(getattr(stream, "isatty", lambda: False)())
+            stream.write(self.message() + ("" if tty else " "))
+            stream.flush()
+            if tty:
+                self._ticker = threading.Thread(target=self._tick, args=(stream,), daemon=True)
+                self._ticker.start()
+
+    def _tick(self, stream: TextIO) -> None:
+        while True:
+            time.sleep(1.0)
+            with self._lock:
+                if self.opened is None or self._ticker is not threading.current_thread():
+                    return
+                stream.write(f"\r{self.message()} {time.perf_counter() - self.opened:.0f} s")
+                stream.flush()
+
+    def close(self) -> float | None:
+        """End the line with the time elapsed since it opened [s] (returned; None when nothing compiled since the
+        last close)."""
+        with self._lock:
+            if self.opened is None:
+                return None
+            elapsed, self.opened = time.perf_counter() - self.opened, None
+            stream = self._out()
+            if stream is not None:
+                head = f"\r{self.message()} " if self._ticker is not None else ""
+                stream.write(f"{head}done in {elapsed:.1f} s\n")
+                stream.flush()
+            self._ticker = None
+        return elapsed
+
+    def _out(self) -> TextIO | None:
+        return sys.stderr if self.stream == "stderr" else self.stream  # type: ignore[return-value]
+
+
+#: the process's compile notice (on stderr unless PINAVOID_COMPILE_NOTICE=0)
+NOTICE = CompileNotice(None if os.environ.get("PINAVOID_COMPILE_NOTICE", "1") == "0" else "stderr")
+numba_event.register("numba:compile", NOTICE)
+atexit.register(NOTICE.close)
+
+
+def set_compile_notice(stream: TextIO | str | None) -> None:
+    """Where the compile notice goes (None: nowhere; the CLI's ``--quiet``)."""
+    NOTICE.stream = stream
+
+
+def compile_done() -> float | None:
+    """Close the compile notice's line, if one is open (the compilation is over); its time [s] or None."""
+    return NOTICE.close()
 
 
 def warms_up(function: Callable[[], None]) -> Callable[[], None]:

@@ -66,7 +66,7 @@ def _numpy_build_blas() -> list[str]:
     import numpy
 
     try:
-        config = numpy.show_config(mode="dicts")["Build Dependencies"]
+        config: dict[str, dict[str, Any]] = numpy.show_config(mode="dicts")["Build Dependencies"]  # type: ignore
     except (TypeError, KeyError):  # NumPy < 1.26's show_config has no dicts
         return ["unknown"]
     return [f"{name} {dep.get('name')} {dep.get('version')} (built against)" for name, dep in config.items()

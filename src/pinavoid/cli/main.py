@@ -95,6 +95,13 @@ def _parser() -> argparse.ArgumentParser:
     still.add_argument("-o", "--output", type=Path, default=Path("viewer.png"), metavar="PNG",
                        help="file to write (default viewer.png)")  # fmt: skip
 
+    sub.add_parser(
+        "warm-up", help="compile every kernel now (once per machine; for container images, CI, cluster workers)",
+        description="Compile (or load from numba's cache) every kernel pinavoid's runs use, and print the time it "
+        "took and where the cache is. A later process on this machine then compiles nothing. numba keys its cache "
+        "on the CPU model and features and on the sources' times: an image warmed on one CPU compiles again on "
+        "another. NUMBA_CACHE_DIR moves the cache (it must be writable).",
+    )  # fmt: skip
     sub.add_parser("scenarios", help="list the built-in scenarios and what each shows")
     sub.add_parser("robots", help="list the example-robot-data arms usable as robot.model")
     schema = sub.add_parser(
@@ -392,9 +399,22 @@ def _exit_on(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
+def _warm_up() -> int:
+    from ..experiments.warm import warm_up_all
+
+    done = warm_up_all()
+    what = f"{done.compiled} kernels compiled" if done.compiled else "every kernel was in the cache"
+    print(f"pinavoid: kernels ready in {done.seconds:.1f} s ({what}); numba's cache: {done.cache}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pinavoid`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
+    from .. import _jit
+
+    # the one line that says kernels are compiling (on stderr), not with --quiet
+    _jit.set_compile_notice(None if getattr(args, "quiet", False) else "stderr")
     # SIGTERM / SIGHUP end the command like an exception, so a live viewer's server is stopped on the way out
     import signal
 
@@ -410,6 +430,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _sweep(args)
         if args.command == "snapshot":
             return _snapshot(args)
+        if args.command == "warm-up":
+            return _warm_up()
         if args.command == "scenarios":
             for name in builtin_scenarios():
                 print(f"{name}: {load_scenario(name).config['description']}")

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from .._jit import compile_done
 from ..distance import Distances, ObstacleState, Points, Proximity
 from ..errors import ConfigError
 from ..state import RobotState
@@ -78,6 +79,7 @@ class AvoidanceController:
 
             if not unsupported(self.state, controller, distances):
                 self._fused = FusedLoop(self.state, controller, distances, None, 0.0)
+            compile_done()  # the compile notice's line, if the kernels compiled now, ends here
         self._displaced = False
 
     @property

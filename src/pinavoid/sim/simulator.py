@@ -15,7 +15,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from .._jit import warm_up
+from .._jit import compile_done, warm_up
 from ..control import AvoidanceController, ControlOutput, PriorityController
 from ..distance import PAIR_KINDS, Distances, Proximity, Sensor
 from ..errors import ConfigError, SimulationDiverged
@@ -248,6 +248,7 @@ class Simulation:
         # the compiled loop where the scene allows it (the live viewer needs every step: the per-step loop)
         fused, why = fused_loop(self) if observe is None else (None, "every step is observed (the live viewer)")
         self._loop, self._loop_reason = "per-step" if fused is None else "compiled", why
+        compile_done()  # the compile notice's line, if one is open, ends before the progress bar
         start = time.perf_counter()
         try:
             # blocks of steps in one compiled call each (the per-step loop below then has none left)
