@@ -427,6 +427,7 @@ def test_run_prints_the_figures_that_apply(tmp_path, capsys):
     scene.write_text(scene_text("panda-fold").replace("duration = 0.05", "duration = 0.2"))
     assert main(["run", str(scene), "--out", str(tmp_path / "out")]) == 0
     printed = capsys.readouterr().out
-    assert "min self-clearance +" in printed and "min clearance" not in printed and "saturated steps" in printed
+    assert "min self-clearance +" in printed and "min clearance" not in printed
+    assert "steps saturated at the effort limits" in printed
     for png in ("configurations", "clearance", "self_clearance", "joint_limits", "tracking_error", "torques"):
         assert (tmp_path / "out" / f"{png}.png").is_file()

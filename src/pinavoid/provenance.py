@@ -59,7 +59,7 @@ def blas_lapack() -> list[str]:
         kernel = f" ({lib['architecture']} kernel)" if lib.get("architecture") else ""
         name = Path(str(lib.get("filepath", ""))).name
         lines.append(f"{lib.get('internal_api', 'blas')} {lib.get('version') or '?'}{kernel} {name}".rstrip())
-    return lines or _numpy_build_blas()
+    return sorted(lines) or _numpy_build_blas()  # sorted: the order they were loaded in is no part of the build
 
 
 def _numpy_build_blas() -> list[str]:
