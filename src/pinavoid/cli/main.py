@@ -55,6 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--replay", action="store_true",
                      help="also write replay.html, a 3-D animation that opens in a browser offline")  # fmt: skip
     run.add_argument("--dynamics", metavar="NAME", help=_DYNAMICS_HELP)
+    run.add_argument("--safety", action=argparse.BooleanOptionalAction, default=None, help=_SAFETY_HELP)
 
     compare = sub.add_parser("compare", help="run several strategies on one scenario; a table and overlay plots",
                              description="Run several strategies on one scenario and write comparison.md, "
@@ -68,6 +69,7 @@ def _parser() -> argparse.ArgumentParser:
                          help="output folder (default runs/compare-<scenario>-<time>)")  # fmt: skip
     compare.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
     compare.add_argument("--dynamics", metavar="NAME", help=_DYNAMICS_HELP)
+    compare.add_argument("--safety", action=argparse.BooleanOptionalAction, default=None, help=_SAFETY_HELP)
 
     sweep = sub.add_parser("sweep", help="run a grid of scenario fields x strategies on Dask; a table, heat maps",
                            description="Run a grid of scenario fields x strategies on Dask (a LocalCluster, or "
@@ -94,6 +96,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="instant to show [s] (default: the end of the run)")  # fmt: skip
     still.add_argument("-o", "--output", type=Path, default=Path("viewer.png"), metavar="PNG",
                        help="file to write (default viewer.png)")  # fmt: skip
+    still.add_argument("--safety", action=argparse.BooleanOptionalAction, default=None, help=_SAFETY_HELP)
 
     sub.add_parser(
         "warm-up", help="compile every kernel now (once per machine; for container images, CI, cluster workers)",
@@ -163,12 +166,19 @@ _DYNAMICS_HELP = ("override sim.dynamics: pinocchio (Pinocchio's calls, the defa
                   "and, where the scene allows it, the compiled loop: several times faster, the same run to "
                   "round-off; ~13 s more of compilation on a new machine)")  # fmt: skip
 
+#: the --safety option of run, compare and snapshot
+_SAFETY_HELP = ("override safety.enabled: the safety filter after Eq. 15 (effort limits, viable joint bounds, "
+                "distance barriers; docs/safety.md), or --no-safety without it")  # fmt: skip
+
 
 def _scenario(args: argparse.Namespace) -> Scenario:
-    """The scenario the command names, with ``--dynamics`` applied."""
+    """The scenario the command names, with ``--dynamics`` and ``--safety`` applied."""
     scenario = load_scenario(args.scenario)
     dynamics = getattr(args, "dynamics", None)
-    return scenario if dynamics is None else scenario.with_overrides(sim={"dynamics": dynamics})
+    if dynamics is not None:
+        scenario = scenario.with_overrides(sim={"dynamics": dynamics})
+    safety = getattr(args, "safety", None)
+    return scenario if safety is None else scenario.with_overrides(safety={"enabled": safety})
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -279,6 +289,10 @@ def summary(name: str, strategy: str, m: dict, out: Path, per_step: str | None =
     if m["min_joint_limit_margin_rad"] is not None and m["max_joint_limit_violation_rad"]:
         effort.append(f"joint limits exceeded by up to {m['max_joint_limit_violation_rad']:.3f} rad")
     lines.append("  torques: " + ", ".join(effort))
+    if m.get("safety_active_steps") is not None:
+        lines.append(f"  safety filter: {m['safety_active_steps']} steps with a constraint active, "
+                     f"{m['safety_infeasible_steps']} relaxed (a barrier or a joint bound gave way), largest "
+                     f"correction |tau - tau_strategy| {m['max_abs_safety_correction_Nm']:.3g} N m")  # fmt: skip
     lines.append(f"  results in {out} (metrics.json; in Python, pinavoid.load_result(folder))")
     return "\n".join(lines)
 
@@ -360,7 +374,7 @@ def _sweep(args: argparse.Namespace) -> int:
 def _snapshot(args: argparse.Namespace) -> int:
     from ..viz import snapshot
 
-    scenario = load_scenario(args.scenario)
+    scenario = _scenario(args)
     sim = build_simulation(scenario, args.strategy)
     _check_out(args.output, "--output", folder=False)
     duration = sim.steps * sim.dt

@@ -16,6 +16,7 @@ step's :class:`~pinavoid.control.ControlOutput`.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -26,6 +27,7 @@ import pinocchio as pin
 from .._jit import compile_done
 from ..distance import Distances, ObstacleState, Points, Proximity
 from ..errors import ConfigError
+from ..safety import SafetyFilter, SafetyOutput
 from ..state import RobotState
 from ..tasks import Target
 from .controller import ControlOutput, PriorityController
@@ -62,10 +64,12 @@ class AvoidanceController:
             terms and shapes have kernels (:func:`pinavoid.sim.fused.unsupported`); the torques are the per-step
             path's to round-off, and :attr:`last` and :attr:`proximity` are then computed on demand by that path from
             the same inputs (a call given ``out`` takes the per-step path). :meth:`from_scenario` turns it on.
+        safety: the safety filter (:mod:`pinavoid.safety`) applied after Eq. 15 at every step (then always the
+            per-step path: :attr:`compiled_reason`); :attr:`last_safety` keeps what it did.
     """
 
     def __init__(self, controller: PriorityController, distances: Distances, state: RobotState | None = None, *,
-                 compiled: bool = False) -> None:  # fmt: skip
+                 compiled: bool = False, safety: SafetyFilter | None = None) -> None:  # fmt: skip
         self.controller = controller
         self.distances = distances
         self.state = state if state is not None else RobotState(distances.robot)
@@ -74,10 +78,18 @@ class AvoidanceController:
         self._proximity: Proximity | None = None
         self._pending: tuple | None = None  # a compiled step's inputs, for `last` and `proximity` on demand
         self._fused = None
-        if compiled:
+        self.safety = safety
+        #: what the safety filter did at the last step (None without one, or before the first call)
+        self.last_safety: SafetyOutput | None = None
+        #: why :meth:`step` takes the per-step path ("" when it runs the compiled kernel)
+        self.compiled_reason = "not asked for (compiled = False)"
+        if compiled and safety is not None:
+            self.compiled_reason = "the safety filter runs per step"
+        elif compiled:
             from ..sim.fused import FusedLoop, unsupported
 
-            if not unsupported(self.state, controller, distances):
+            self.compiled_reason = unsupported(self.state, controller, distances)
+            if not self.compiled_reason:
                 self._fused = FusedLoop(self.state, controller, distances, None, 0.0)
             compile_done()  # the compile notice's line, if the kernels compiled now, ends here
         self._displaced = False
@@ -123,15 +135,19 @@ class AvoidanceController:
 
         sim = build_simulation(scenario, strategy)
         d = sim.distances
-        own = Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs, d.Kprox_self)
-        return cls(sim.controller, own, sim.state, compiled=True)  # its state: the scenario's sim.dynamics
+        own = Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs, d.Kprox_self, safety_range=d.safety_range)
+        safety = sim.safety
+        if safety is not None and safety.distances is not None:
+            safety = copy.copy(safety)
+            safety.distances = own
+        return cls(sim.controller, own, sim.state, compiled=True, safety=safety)  # its state: the scenario's dynamics
 
     def reset(self) -> None:
         """Start again: forget what the terms remember over time (the tactile skin's touches) and the distance
         queries' warm starts, as a new run of the simulator does."""
         self.controller.reset()
         self.distances.reset()
-        self._last = self._proximity = self._pending = None
+        self._last = self._proximity = self._pending = self.last_safety = None
 
     def step(self, t: float, q: np.ndarray, dq: np.ndarray,
              obstacles: Sequence[ObstacleState | pin.SE3 | np.ndarray] | None = None, *, target: Target | None = None,
@@ -163,6 +179,8 @@ class AvoidanceController:
             proximity = self._proximity = self.distances.compute(state.data, t, sensed, q)
             self._pending = None
             self._last = self.controller.compute(t, state, proximity, target, out)
+            if self.safety is not None:  # a stage after Eq. 15: the torque commanded in place of the strategy's
+                self.last_safety = self.safety.apply(state, self._last, proximity)
             tau = self._last.tau
         if target is not None and not math.isfinite(float(tau @ tau)):  # a target not finite gives such torques
             self.controller.task.check_target(target)  # (naming it, if it was not finite)

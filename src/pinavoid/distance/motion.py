@@ -35,6 +35,8 @@ class ObstacleState(NamedTuple):
         angular_velocity: [rad/s], shape (3,).
         points: a point cloud's points as sensed, in its frame (position, rotation) [m], shape (N, 3); None: the
             obstacle's own points (and for every other shape).
+        acceleration: the centre's acceleration [m/s²], shape (3,); None: unknown, taken as zero (the spin is
+            constant: no angular acceleration).
     """
 
     position: np.ndarray
@@ -42,6 +44,7 @@ class ObstacleState(NamedTuple):
     velocity: np.ndarray
     angular_velocity: np.ndarray
     points: np.ndarray | None = None
+    acceleration: np.ndarray | None = None
 
     def point_velocity(self, points: np.ndarray) -> np.ndarray:
         """Velocity of world points fixed to the obstacle [m/s], shape (k, 3) (or (3,) for one point):
@@ -50,6 +53,14 @@ class ObstacleState(NamedTuple):
         wx, wy, wz = self.angular_velocity.tolist()
         x, y, z = d[..., 0], d[..., 1], d[..., 2]
         return self.velocity + np.stack((wy * z - wz * y, wz * x - wx * z, wx * y - wy * x), axis=-1)
+
+    def point_acceleration(self, points: np.ndarray) -> np.ndarray:
+        """Acceleration of world points fixed to the obstacle [m/s²], shape (k, 3): a + ω × (ω × (p − c)) (the spin
+        constant; ``acceleration`` None counts as zero)."""
+        d = np.asarray(points, dtype=float) - self.position
+        w = self.angular_velocity
+        a = np.zeros(3) if self.acceleration is None else self.acceleration
+        return a + np.cross(w, np.cross(w, d))
 
 
 class Motion(ABC):
@@ -66,17 +77,23 @@ class Motion(ABC):
     def displacement(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
         """(displacement [m], velocity [m/s]) of the centre ``tau`` [s] after ``start``, shape (3,) each."""
 
-    def state(self, t: float, position: np.ndarray, rotation: np.ndarray) -> ObstacleState:
-        """The pose and twist at time ``t`` [s] of an obstacle at (``position``, ``rotation``) before it moves."""
+    def acceleration(self, tau: float) -> np.ndarray:
+        """The centre's acceleration [m/s²] ``tau`` [s] after ``start``, shape (3,) (zero: a constant velocity)."""
+        return np.zeros(3)
+
+    def state(self, t: float, position: np.ndarray, rotation: np.ndarray, acceleration: bool = False) -> ObstacleState:
+        """The pose and twist at time ``t`` [s] of an obstacle at (``position``, ``rotation``) before it moves; with
+        ``acceleration``, the centre's acceleration too (else None: a few µs the distances alone do not need)."""
         tau = min(max(t, self.start), self.stop) - self.start
         moving = self.start <= t < self.stop
         shift, velocity = self.displacement(tau)
         spin = self.angular_velocity
         R = pin.exp3(spin * tau) @ rotation if spin.any() else rotation  # ndarray.any: a third of np.any's cost
         if moving:
-            return ObstacleState(position + shift, R, velocity, spin)
+            return ObstacleState(position + shift, R, velocity, spin, None,
+                                 self.acceleration(tau) if acceleration else None)  # fmt: skip
         zero = np.zeros(3)
-        return ObstacleState(position + shift, R, zero, zero)
+        return ObstacleState(position + shift, R, zero, zero, None, zero)
 
 
 class Linear(Motion):
@@ -112,6 +129,12 @@ class Circle(Motion):
         # ω × r by hand: np.cross costs ~20 µs a call, the same products in floats ~1 µs (and the same bits)
         return r - self.radius_vector, np.array([w1 * r2 - w2 * r1, w2 * r0 - w0 * r2, w0 * r1 - w1 * r0])
 
+    def acceleration(self, tau: float) -> np.ndarray:
+        """The centripetal acceleration ω × (ω × r) [m/s²]."""
+        _, v = self.displacement(tau)
+        (w0, w1, w2), (v0, v1, v2) = self.omega.tolist(), v.tolist()
+        return np.array([w1 * v2 - w2 * v1, w2 * v0 - w0 * v2, w0 * v1 - w1 * v0])
+
 
 class Waypoints(Motion):
     """The centre through ``points`` [m] (world frame, the first the obstacle's position ``origin``) at ``times`` [s]
@@ -140,6 +163,10 @@ class Waypoints(Motion):
         tau = min(tau, self.end)
         velocity = self._spline(tau, 1) if tau < self.end else np.zeros(3)
         return np.asarray(self._spline(tau)), np.asarray(velocity)
+
+    def acceleration(self, tau: float) -> np.ndarray:
+        """The spline's second derivative [m/s²] (zero once it has ended)."""
+        return np.asarray(self._spline(tau, 2)) if tau < self.end else np.zeros(3)
 
 
 #: motion kinds by scenario name

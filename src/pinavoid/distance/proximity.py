@@ -103,6 +103,12 @@ class Proximity(NamedTuple):
             frame, shape (k, 3) (zero for static obstacles and robot–robot points, whose motion is in J_F).
         t: the time the distances are for [s].
         pair_joints: the joints of every pair's first and second link (−1 for an obstacle), shape (n_pairs, 2).
+        other_accelerations: acceleration of each point on the second body that its obstacle's motion gives
+            [m/s²], world frame, shape (k, 3) (a + ω × (ω × r); zero where unknown, static, or robot–robot); only in
+            :attr:`within_range`.
+        within_range: with a safety range (:class:`Distances` ``safety_range``), the points of every pair closer
+            than max(K_prox, range), the safety filter's (:mod:`pinavoid.safety`), with ``other_accelerations``;
+            the strategies read the points closer than K_prox, these fields. None without a range.
     """
 
     distances: np.ndarray
@@ -122,6 +128,8 @@ class Proximity(NamedTuple):
     other_velocities: np.ndarray | None = None
     t: float = 0.0
     pair_joints: np.ndarray | None = None
+    other_accelerations: np.ndarray | None = None
+    within_range: Proximity | None = None
 
     @property
     def n_points(self) -> int:
@@ -160,7 +168,25 @@ class Proximity(NamedTuple):
             jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index],
             n_obstacle_points=split if kind == OBSTACLE else 0,
             other_velocities=None if self.other_velocities is None else self.other_velocities[index],
+            other_accelerations=None if self.other_accelerations is None else self.other_accelerations[index],
         ), np.arange(k)[index]  # fmt: skip
+
+    def closer_than_kprox(self) -> Proximity:
+        """The points closer than their K_prox (a :attr:`within_range` view without the range's extra points)."""
+        keep = self.point_distances < self.kprox
+        if keep.all():
+            return self
+        n_obs = int(np.count_nonzero(keep[: max(self.n_obstacle_points, 0)]))
+        if self.n_obstacle_points < 0:
+            n_obs = int(np.count_nonzero(keep & (self.kinds == OBSTACLE)))
+        index = np.flatnonzero(keep)
+        return self._replace(
+            pair_index=self.pair_index[index], point_distances=self.point_distances[index],
+            p_robot=self.p_robot[index], p_other=self.p_other[index], normals=self.normals[index],
+            jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index], n_obstacle_points=n_obs,
+            other_velocities=None if self.other_velocities is None else self.other_velocities[index],
+            other_accelerations=None, within_range=None,
+        )  # fmt: skip
 
 
 class Distances:
@@ -194,12 +220,18 @@ class Distances:
         Kprox_self: critical distance of robot–robot pairs [m] (default ``Kprox``).
         cull: cull the pairs far from their K_prox (the result is the same; False computes every pair).
         cull_margin: pairs whose lower bound is below K_prox + this [m] are computed.
+        safety_range: the safety filter's range [m] (``safety.range``; 0: none): every pair closer than it is
+            computed whatever K_prox, and :attr:`Proximity.within_range` holds its points; the strategies' points
+            (those closer than K_prox) are the same as without it.
     """
 
     def __init__(self, robot: Robot, obstacles: Sequence[Obstacle], Kprox: float,
                  self_pairs: Sequence[tuple[int, int]] = (), Kprox_self: float | None = None, *, cull: bool = True,
-                 cull_margin: float = 1e-4) -> None:  # fmt: skip
+                 cull_margin: float = 1e-4, safety_range: float = 0.0) -> None:  # fmt: skip
         self.robot = robot
+        if not (math.isfinite(safety_range) and safety_range >= 0.0):
+            raise ConfigError("safety.range", f"must be a finite number >= 0 [m], got {safety_range!r}")
+        self.safety_range = float(safety_range)
         self.obstacles = tuple(obstacles)
         self.Kprox = float(Kprox)
         self.Kprox_self = float(Kprox if Kprox_self is None else Kprox_self)
@@ -232,7 +264,7 @@ class Distances:
                 pair_obstacles.append(j)
         self._n_coal = len(pairs)
         clouds = [(j, o) for j, o in enumerate(self.obstacles) if isinstance(o, Points)]
-        self._clouds = _CloudPairs(gm, movable, clouds, self.Kprox) if clouds else None
+        self._clouds = _CloudPairs(gm, movable, clouds, max(self.Kprox, self.safety_range)) if clouds else None
         for j, obstacle in clouds:  # after the coal obstacle pairs: links × clouds
             for li in movable:
                 pairs.append((names[li], obstacle.name))
@@ -267,9 +299,11 @@ class Distances:
         self._pair_obstacle = np.array(pair_obstacles + [-1] * len(self_pairs), dtype=np.int64)
         self._obstacle_of = self._pair_obstacle.tolist()
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
+        #: the distance below which a pair gives a point [m]: K_prox, or the safety range where it is larger
+        self._near = np.maximum(self._kprox, self.safety_range)
         # the coal pairs (geometry_model.collisionPairs: robot–obstacle, then robot–robot) for the culling
         coal_pairs = list(gm.collisionPairs)
-        self._kprox_coal = np.concatenate([self._kprox[: self._n_coal], self._kprox[self.n_obstacle_pairs :]])
+        self._kprox_coal = np.concatenate([self._near[: self._n_coal], self._near[self.n_obstacle_pairs :]])
         self._threshold = self._kprox_coal + float(cull_margin)
         # the robot–obstacle coal pairs are link-major: a row of obstacles per link geometry
         n_coal_obstacles = sum(1 for oi in obstacle_ids if oi is not None)
@@ -448,8 +482,8 @@ class Distances:
         n_obs = self.n_obstacle_pairs
         near_list = near.tolist()
         if not near_list:
-            return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0,
-                             self._no_velocity, t, self._pair_joints)  # fmt: skip
+            return self._with_range(Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0,
+                                              self._no_velocity, t, self._pair_joints), states, [])  # fmt: skip
         n_first = sum(1 for i in near_list if i < n_obs)
         picked = [results[i] for i in near_list]
         # one concatenation, laid out (3, k, 3) so each of the three blocks is contiguous
@@ -460,9 +494,29 @@ class Distances:
         J_world = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)  # eigenpy gives a 1-joint robot's as (6,)
         jacobians = _point_jacobians(J_world, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
         velocities = self._point_velocities(states, near_list, p_other) if states else np.zeros((len(near_list), 3))
-        return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
-                         self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
-                         t, self._pair_joints)  # fmt: skip
+        proximity = Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
+                              self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
+                              t, self._pair_joints)  # fmt: skip
+        return self._with_range(proximity, states, near_list)
+
+    def _with_range(self, proximity: Proximity, states: dict[int, ObstacleState], near: list[int]) -> Proximity:
+        """Without a safety range, ``proximity`` as it is; with one, the strategies' points (closer than K_prox)
+        with every point within the range as :attr:`Proximity.within_range` (and the obstacles' accelerations)."""
+        if self.safety_range <= 0.0:
+            return proximity
+        accelerations = np.zeros((len(near), 3))
+        obstacle_of = self._obstacle_of
+        for k, i in enumerate(near):
+            state = states.get(obstacle_of[i])
+            if state is not None and (state.acceleration is not None or state.angular_velocity.any()):
+                accelerations[k] = state.point_acceleration(proximity.p_other[k])
+        wide = proximity._replace(other_accelerations=accelerations)
+        return wide.closer_than_kprox()._replace(within_range=wide)
+
+    def pair_masks(self, pair_index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For pairs ``pair_index``: which joints move the first body (k, nv), the second (k, nv) (0/1), and
+        whether the pair is robot–robot (k,)."""
+        return self._masks[pair_index], self._other_masks[pair_index], self._relative[pair_index]
 
     def query_states(self, t: float = 0.0, sensed: Sequence[ObstacleState] | None = None, *,
                      every: bool = False) -> dict[int, ObstacleState]:  # fmt: skip
@@ -477,9 +531,10 @@ class Distances:
             if len(sensed) != len(self.obstacles):
                 raise ConfigError("obstacles", f"expected {len(self.obstacles)} obstacle states, got {len(sensed)}")
             return dict(enumerate(sensed))
+        wide = self.safety_range > 0.0  # the safety filter's barriers feed the obstacles' accelerations forward
         if every:
-            return {j: obstacle.state(t) for j, obstacle in enumerate(self.obstacles)}
-        return {j: self.obstacles[j].state(t) for j, _ in self._moving}
+            return {j: obstacle.state(t, wide) for j, obstacle in enumerate(self.obstacles)}
+        return {j: self.obstacles[j].state(t, wide) for j, _ in self._moving}
 
     def _point_velocities(self, states: dict[int, ObstacleState], near: list[int], p_other: np.ndarray) -> np.ndarray:
         """The velocity v + ω × (p − c) of each critical point on an obstacle that moves (its state's twist is not
@@ -511,11 +566,11 @@ class Distances:
         d = np.array(values)
         n_obs = self.n_obstacle_pairs
         clearance = min([coal_clearance, *cloud_values])
-        near_list = [i for i, v in enumerate(values) if v < self._kprox[i]]
+        near_list = [i for i, v in enumerate(values) if v < self._near[i]]
         n_first = sum(1 for i in near_list if i < n_obs)
         if not near_list:
-            return Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0,
-                             self._no_velocity, t, self._pair_joints)  # fmt: skip
+            return self._with_range(Proximity(d, clearance, self_clearance, *self._empty, self.pairs, self.kinds, 0,
+                                              self._no_velocity, t, self._pair_joints), states, [])  # fmt: skip
         near = np.array(near_list)
         p_robot, p_other, normal = (
             np.empty((len(near_list), 3)),
@@ -532,9 +587,10 @@ class Distances:
         jacobians = _point_jacobians(J_world, p_robot, p_other, self._masks, self._other_masks, self._relative, near)
         moving = {j: pose for j, pose in poses.items() if self.obstacles[j].motion is not None}
         velocities = self._point_velocities({**moving, **states}, near_list, p_other)
-        return Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
-                         self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
-                         t, self._pair_joints)  # fmt: skip
+        proximity = Proximity(d, clearance, self_clearance, near, d[near], p_robot, p_other, normal, jacobians,
+                              self._kprox[near], self.kinds[near], self.pairs, self.kinds, n_first, velocities,
+                              t, self._pair_joints)  # fmt: skip
+        return self._with_range(proximity, {**moving, **states}, near_list)
 
 
 def cluster_points(points: np.ndarray, size: int = 32, group: int = 16) -> tuple[np.ndarray, ...]:

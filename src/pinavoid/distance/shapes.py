@@ -96,13 +96,14 @@ class Obstacle(ABC):
         """Pose of the shape's local frame in the world frame (before it moves)."""
         return pin.SE3(pin.rpy.rpyToMatrix(*map(float, self.rpy)), np.asarray(self.position, dtype=float))
 
-    def state(self, t: float) -> ObstacleState:
-        """Pose and twist at time ``t`` [s] (:mod:`pinavoid.distance.motion`; at rest without a motion)."""
+    def state(self, t: float, acceleration: bool = False) -> ObstacleState:
+        """Pose and twist at time ``t`` [s] (:mod:`pinavoid.distance.motion`; at rest without a motion); with
+        ``acceleration``, the centre's acceleration [m/s²] too (else None where it moves)."""
         p = self.placement()
         if self.motion is None:
             zero = np.zeros(3)
-            return ObstacleState(p.translation, p.rotation, zero, zero)
-        return self.motion.state(t, p.translation, p.rotation)
+            return ObstacleState(p.translation, p.rotation, zero, zero, None, zero)
+        return self.motion.state(t, p.translation, p.rotation, acceleration)
 
     def placement_at(self, t: float) -> pin.SE3:
         """Pose of the shape's local frame in the world frame at time ``t`` [s]."""

@@ -49,6 +49,8 @@ def _number(field: Field, integer: bool = False) -> dict[str, Any]:
         out["minimum"] = int(field.minimum) if integer else field.minimum
     if field.exclusive_minimum is not None:
         out["exclusiveMinimum"] = field.exclusive_minimum
+    if field.maximum is not None:
+        out["maximum"] = int(field.maximum) if integer else field.maximum
     return out
 
 

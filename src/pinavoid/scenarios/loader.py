@@ -15,7 +15,8 @@ from ..control import PriorityController
 from ..distance import OBSTACLE, SELF, Distances, Obstacle, Sensor, make_obstacle
 from ..errors import ConfigError, FrameNotFound
 from ..limits import JointLimitTorque
-from ..model import Robot, get_example_robot, load_example_robot, resolve_urdf
+from ..model import Robot, get_example_robot, load_example_robot, resolve_urdf, shipped_urdfs
+from ..safety import JointBounds, SafetyFilter
 from ..sim import ContactParameters, Disturbance, Plant, PlantWorld, Simulation
 from ..state import RobotState
 from ..strategies import STRATEGIES
@@ -144,6 +145,10 @@ def _check_consistency(config: dict[str, Any], base_dir: Path) -> None:
     if (robot["urdf"] is None) == (robot["model"] is None):
         raise ConfigError("robot", "give exactly one of robot.urdf (a URDF file, a shipped name or planarN) and "
                           "robot.model (an example-robot-data robot, see `pinavoid robots`)")  # fmt: skip
+    safety = config["safety"]
+    if safety["range"] <= safety["distance"]:
+        raise ConfigError("safety.range", f"must be above safety.distance ({safety['distance']:g} m), got "
+                          f"{safety['range']:g} m")  # fmt: skip
     if robot["urdf"] is not None:
         for key in ("task_frame", "q0"):
             if robot[key] is None:
@@ -364,7 +369,9 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     if robot.collision_model.ngeoms == 0 and (cfg["obstacles"] or robot_cfg["self_collision"]):
         raise ConfigError("robot.urdf", f"{robot.name} has no collision geometry, so no distance to obstacles")
     self_pairs = robot.self_collision_pairs() if robot_cfg["self_collision"] else ()
-    distances = Distances(robot, scenario.obstacles, control["Kprox"], self_pairs, control["Kprox_self"])
+    safety = cfg["safety"]
+    distances = Distances(robot, scenario.obstacles, control["Kprox"], self_pairs, control["Kprox_self"],
+                          safety_range=safety["range"] if safety["enabled"] else 0.0)  # fmt: skip
     kinds = [OBSTACLE] + ([SELF] if self_pairs else [])
     task = build_task(scenario, robot, control)
     null_terms, torque_terms = build_terms(robot, task, control, q0, kinds)
@@ -403,6 +410,88 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     sensing = cfg["sensor"]
     sensor = Sensor(distances.obstacles, sensing["rate"], sensing["latency"], sensing["noise"], sensing["seed"])
     meta["sensor"] = dict(sensing)
+    safety_filter = build_safety(scenario, robot, distances, state, q0, control["dt"])
+    meta["safety"] = None if safety_filter is None else safety_meta(safety_filter)
     return Simulation(state, distances, controller, plant, path, q0, dt=control["dt"], duration=sim["duration"],
                       max_kinetic_energy=sim["max_kinetic_energy"], meta=meta, sensor=sensor,
-                      log_every=sim["log_every"])  # fmt: skip
+                      log_every=sim["log_every"], safety=safety_filter)  # fmt: skip
+
+
+def real_limits(scenario: Scenario) -> bool:
+    """Whether the robot's joint and effort limits are real ones: an example-robot-data model's, or a URDF of the
+    user's; the planar arms' (a shipped URDF or ``planarN``) are placeholders (the paper gives none)."""
+    urdf = scenario.config["robot"]["urdf"]
+    if urdf is None:
+        return True
+    name = str(urdf)
+    return not ("/" not in name and (name in shipped_urdfs() or name.startswith("planar")))
+
+
+def build_safety(scenario: Scenario, robot: Robot, distances: Distances, state: RobotState, q0: np.ndarray,
+                 dt: float) -> SafetyFilter | None:  # fmt: skip
+    """The ``[safety]`` filter (None when ``safety.enabled`` is false).
+
+    The URDF's limits are the hardware's fault thresholds: positions are kept ``safety.margin`` [rad] inside them,
+    speeds and efforts at ``safety.scale`` of them. The braking deceleration defaults to half the scaled effort limit
+    over the joint's own inertia H_ii at q0 (the other half for gravity, the coupling of the joints and a heavier
+    configuration). Joints without a finite limit get no row for it.
+
+    Raises:
+        ConfigError: ``safety.joint_limits`` or ``safety.efforts`` asked for on a robot without such limits (the
+            planar arms'), a ``safety.braking`` of the wrong length, or none derivable (no effort limit).
+    """
+    cfg = scenario.config["safety"]
+    if not cfg["enabled"]:
+        return None
+    real, nv = real_limits(scenario), robot.nv
+    for key in ("joint_limits", "efforts"):
+        if cfg[key] and not real:
+            raise ConfigError(f"safety.{key}", f"{robot.name}'s URDF limits are placeholders (a planar arm): allowed "
+                              "false (or unset); give a URDF with real limits to use them")  # fmt: skip
+    joint_limits = real if cfg["joint_limits"] is None else cfg["joint_limits"]
+    efforts = real if cfg["efforts"] is None else cfg["efforts"]
+    scale = cfg["scale"]
+    tau_max = robot.effort_limit * scale
+    has_effort = np.isfinite(tau_max) & (tau_max > 0.0)
+    if efforts and not has_effort.any():
+        raise ConfigError("safety.efforts", f"{robot.name} has no effort limits: allowed false")
+    bounds = None
+    if joint_limits:
+        lower, upper = robot.lower + cfg["margin"], robot.upper - cfg["margin"]
+        velocity = np.where(robot.velocity_limit > 0.0, robot.velocity_limit * scale, np.inf)
+        if not (np.isfinite(lower) | np.isfinite(velocity)).any():
+            raise ConfigError("safety.joint_limits", f"{robot.name} has no position or speed limits: allowed false")
+        if cfg["braking"] is not None:
+            braking = _per_joint(cfg["braking"], nv, "safety.braking")
+        else:
+            H = state.update(q0, np.zeros(nv)).H
+            braking = np.where(has_effort, 0.5 * tau_max / np.diag(H), np.nan)
+            if np.isnan(braking).any():
+                missing = [robot.joint_names[i] for i in np.flatnonzero(np.isnan(braking))]
+                raise ConfigError("safety.braking", f"no effort limit to derive it from for {', '.join(missing)}: "
+                                  "give one [rad/s^2], a number or one per joint")  # fmt: skip
+        try:
+            bounds = JointBounds(lower, upper, velocity, braking, dt)
+        except ConfigError as exc:
+            if exc.field == "safety.margin":
+                raise ConfigError("safety.margin", f"{cfg['margin']:g} rad leaves a joint no range; allowed: below "
+                                  f"half the narrowest range ({float(np.min(robot.upper - robot.lower)) / 2:g} "
+                                  "rad)") from None  # fmt: skip
+            raise
+    return SafetyFilter(nv, dt=dt, distance=cfg["distance"], gain=cfg["gain"], range=cfg["range"], bounds=bounds,
+                        effort=tau_max if efforts else None,
+                        distances=distances if distances.n_pairs else None)  # fmt: skip
+
+
+def safety_meta(safety: SafetyFilter) -> dict[str, Any]:
+    """What a run records of its filter (``meta["safety"]``)."""
+    bounds = safety.bounds
+    return {
+        "distance_m": safety.distance, "gain_1_s": safety.gain, "range_m": safety.range,
+        "joint_limits": bounds is not None, "efforts": bool(safety.effort_rows.size),
+        "braking_rad_s2": None if bounds is None else bounds.braking.tolist(),
+        "lower": None if bounds is None else bounds.lower.tolist(),
+        "upper": None if bounds is None else bounds.upper.tolist(),
+        "velocity_limit": None if bounds is None else bounds.velocity.tolist(),
+        "effort_limit": safety.effort.tolist() if safety.effort_rows.size else None,
+    }  # fmt: skip

@@ -23,8 +23,8 @@ _MOTION = cast(Table, _OBSTACLES.fields["motion"])
 _SECTIONS = (("robot", "the robot, its task and its plant"), ("path", "the task's desired path"),
              ("obstacles", "the obstacles, one table each"), ("obstacles.motion", "how an obstacle moves"),
              ("disturbances", "pushes on the plant"), ("sensor", "what the controller senses"),
-             ("control", "the controller"), ("tuning.<strategy>", "per-strategy overrides of [control]"),
-             ("sim", "the simulation"))  # fmt: skip
+             ("control", "the controller"), ("safety", "the safety filter after Eq. 15"),
+             ("tuning.<strategy>", "per-strategy overrides of [control]"), ("sim", "the simulation"))  # fmt: skip
 
 
 def type_name(field: Field) -> str:
@@ -74,6 +74,8 @@ def allowed(field: Field) -> str:
         bounds.append(f"≥ {field.minimum:g}")
     if field.exclusive_minimum is not None:
         bounds.append(f"> {field.exclusive_minimum:g}")
+    if field.maximum is not None:
+        bounds.append(f"≤ {field.maximum:g}")
     return ", ".join(bounds)
 
 
@@ -185,6 +187,7 @@ def reference_markdown() -> str:
     lines += _table_section("disturbances", cast(Table, SCHEMA.fields["disturbances"]), many=True)
     lines += _table_section("sensor", cast(Table, SCHEMA.fields["sensor"]))
     lines += _table_section("control", cast(Table, SCHEMA.fields["control"]))
+    lines += _table_section("safety", cast(Table, SCHEMA.fields["safety"]))
     tuning = cast(Table, SCHEMA.fields["tuning"])
     lines += [
         "## `[tuning.<strategy>]`",

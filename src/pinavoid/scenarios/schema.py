@@ -32,6 +32,7 @@ class Field:
         default: value when absent; ``_MISSING`` makes the field required.
         minimum: inclusive lower bound of every number.
         exclusive_minimum: exclusive lower bound of every number.
+        maximum: inclusive upper bound of every number.
         length: required length of a vector (or row length of a matrix).
         choices: allowed values of a string.
         unit: unit, for messages and documentation.
@@ -42,6 +43,7 @@ class Field:
     default: Any = _MISSING
     minimum: float | None = None
     exclusive_minimum: float | None = None
+    maximum: float | None = None
     length: int | None = None
     choices: tuple[str, ...] = ()
     unit: str = ""
@@ -74,6 +76,8 @@ def _num(field: Field, path: str, value: Any) -> float:
         raise ConfigError(path, f"must be >= {field.minimum:g}{_unit(field)}, got {value:g}")
     if field.exclusive_minimum is not None and value <= field.exclusive_minimum:
         raise ConfigError(path, f"must be > {field.exclusive_minimum:g}{_unit(field)}, got {value:g}")
+    if field.maximum is not None and value > field.maximum:
+        raise ConfigError(path, f"must be <= {field.maximum:g}{_unit(field)}, got {value:g}")
     return value
 
 
@@ -426,6 +430,50 @@ SCHEMA = Table(
             doc="what the controller senses of the obstacles (default: perfect and instantaneous)",
         ),
         "control": CONTROL,
+        "safety": Table(
+            {
+                "enabled": Field("bool", default=False, doc="run the safety filter after Eq. 15 (--safety)"),
+                "distance": Field("number", default=0.01, minimum=0.0, unit="m", doc="safety distance d_s"),
+                "gain": Field("number", default=20.0, exclusive_minimum=0.0, unit="1/s", doc="barrier rate lambda"),
+                "range": Field(
+                    "number",
+                    default=0.15,
+                    exclusive_minimum=0.0,
+                    unit="m",
+                    doc="pairs closer than this get a barrier (satisfiable on entry below "
+                    "lambda (range - d_s) / 2 m/s of approach)",
+                ),
+                "braking": Field(
+                    "scalar_or_vector",
+                    default=None,
+                    exclusive_minimum=0.0,
+                    unit="rad/s^2",
+                    doc="deceleration each joint counts on to stop inside its range (default: half its scaled "
+                    "effort limit over its inertia H_ii at q0)",
+                ),
+                "margin": Field(
+                    "number", default=0.02, minimum=0.0, unit="rad", doc="keep the positions this far inside the limits"
+                ),
+                "scale": Field(
+                    "number",
+                    default=0.95,
+                    exclusive_minimum=0.0,
+                    maximum=1.0,
+                    doc="fraction of the speed and effort limits the filter allows",
+                ),
+                "joint_limits": Field(
+                    "bool",
+                    default=None,
+                    doc="position and speed bounds (default: true where the robot has real limits; the planar arms' "
+                    "are placeholders)",
+                ),
+                "efforts": Field(
+                    "bool", default=None, doc="effort limits, hard (default: true where the robot has real limits)"
+                ),
+            },
+            required=False,
+            doc="the safety filter: effort limits, viable joint bounds and distance barriers in a QP after Eq. 15",
+        ),
         "tuning": Table(
             {
                 name: Table({k: f for k, f in CONTROL.fields.items() if k != "strategy"}, partial=True, required=False)

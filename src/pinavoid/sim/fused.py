@@ -64,6 +64,8 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = "the plant's robot has another number of joints than the controller's"
     elif sim.sensor is not None:
         why = "the obstacles are sensed"
+    elif getattr(sim, "safety", None) is not None:
+        why = "the safety filter runs per step"
     else:
         why = unsupported(sim.state, sim.controller, sim.distances)
     if why:

@@ -57,6 +57,15 @@ ARRAYS: dict[str, tuple[str, str]] = {
     "penetration": ("()", "m"),
 }
 
+#: the arrays of a run with the safety filter (:mod:`pinavoid.safety`; ``tau`` is then the torque commanded):
+#: ``tau_safety`` its correction τ − τ_nom, ``safety_rows`` how many constraint rows bind (0: the strategy's torque
+#: unchanged), ``safety_slack`` the largest slack (0: no barrier or joint bound gave way)
+SAFETY_ARRAYS: dict[str, tuple[str, str]] = {
+    "tau_safety": ("(nv,)", "N m"),
+    "safety_rows": ("()", "-"),
+    "safety_slack": ("()", "m/s^2, rad/s^2"),
+}
+
 #: per-term arrays: prefix -> (shape, unit) (the term's name follows the prefix)
 TERM_ARRAYS: dict[str, tuple[str, str]] = {"tau_o_": ("(nv,)", "N m"), "phi_dot_": ("(nv,)", "rad/s")}
 
@@ -157,6 +166,7 @@ class RunningMetrics:
         self.steps = 0
         self.orientation = template["orientation_error"].shape[1] > 0
         self.contact = template["contact_force"].shape[1] > 0
+        self.safety = "tau_safety" in template
         units = (("tau_o_", "Nm"), ("phi_dot_", "rad_s"))
         self.terms = [(f"max_norm_{prefix}{name}_{unit}", prefix + name) for name in meta.get("terms", ())
                       for prefix, unit in units if prefix + name in template]  # fmt: skip
@@ -165,7 +175,7 @@ class RunningMetrics:
         self.finite_low: dict[str, float] = {}  # minima of the finite values
         self.last: dict[str, float] = {}
         self.counts = dict.fromkeys(("self_contact", "self_proximity", "contact", "proximity", "task_damped",
-                                     "saturated"), 0)  # fmt: skip
+                                     "saturated", "safety_active", "safety_infeasible"), 0)  # fmt: skip
         self.sums = {name: _ExactSum() for name in ("tracking", "orientation", "manipulability", "null_near",
                                                      "null_all", "impulse")}  # fmt: skip
         self.q0: np.ndarray | None = None
@@ -234,6 +244,10 @@ class RunningMetrics:
             self._high("penetration", a["penetration"])
         for key, name in self.terms:
             self._high(key, _row_norm(a[name]))
+        if self.safety:
+            counts["safety_active"] += int(np.count_nonzero(a["safety_rows"] > 0))
+            counts["safety_infeasible"] += int(np.count_nonzero(a["safety_slack"] > 0))
+            self._high("safety_correction", np.abs(a["tau_safety"]))
         self.steps += rows
 
     def _oscillation(self, clearance: np.ndarray, near: np.ndarray) -> None:
@@ -324,6 +338,11 @@ class RunningMetrics:
             "max_contact_force_N": high["contact_force"] if contact else 0.0,
             "contact_impulse_Ns": sums["impulse"].value * self.dt if contact else 0.0,
             "max_penetration_m": high["penetration"] if contact else 0.0,
+            # the safety filter's (None without it): steps with a constraint row binding, steps where a barrier or
+            # a joint bound gave way (slack), the largest |τ − τ_nom| over joints and steps
+            "safety_active_steps": counts["safety_active"] if self.safety else None,
+            "safety_infeasible_steps": counts["safety_infeasible"] if self.safety else None,
+            "max_abs_safety_correction_Nm": high.get("safety_correction", 0.0) if self.safety else None,
         }
         for key, _name in self.terms:
             metrics[key] = high.get(key)

@@ -20,12 +20,13 @@ from ..control import AvoidanceController, ControlOutput, PriorityController
 from ..distance import PAIR_KINDS, Distances, Proximity, Sensor
 from ..errors import ConfigError, SimulationDiverged
 from ..provenance import build_info
+from ..safety import SafetyFilter
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
 from ._loop import ENERGY, SINGULAR, STATE, TORQUE, WIDEN
 from .fused import fused_loop
 from .plant import Plant
-from .result import ARRAYS, Result, RunningMetrics, StreamedLog, empty_slot
+from .result import ARRAYS, SAFETY_ARRAYS, Result, RunningMetrics, StreamedLog, empty_slot
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
 _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
@@ -58,6 +59,8 @@ class Simulation:
             step whatever it keeps.
         chunk_steps: steps per block of a decimated or streamed run's log (the buffer the loop fills; each full
             block goes to the metrics and to the log at once).
+        safety: the safety filter (:mod:`pinavoid.safety`), a stage after Eq. 15 at every step (the per-step loop);
+            None: none. The log's ``tau`` is then the torque commanded, ``tau_safety`` the filter's correction.
     """
 
     def __init__(
@@ -76,6 +79,7 @@ class Simulation:
         sensor: Sensor | None = None,
         log_every: int = 1,
         chunk_steps: int = 4096,
+        safety: SafetyFilter | None = None,
     ) -> None:
         self.state = state
         self.distances = distances
@@ -92,6 +96,7 @@ class Simulation:
             raise ConfigError("sim.log_every", f"must be an integer >= 1, got {log_every!r}")
         self.log_every = log_every
         self.chunk_steps = max(1, int(chunk_steps))
+        self.safety = safety
         d = distances
         #: the true distances, when the controller's are sensed
         self.true_distances = None if self.sensor is None else Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs,
@@ -102,7 +107,7 @@ class Simulation:
         #: compiled ("" when it was)
         self._loop, self._loop_reason = "per-step", ""
         #: an external engine's loop drives the controller through its public step (None: pinavoid's own plant)
-        self.runtime = AvoidanceController(controller, distances, state) if plant.external else None
+        self.runtime = AvoidanceController(controller, distances, state, safety=safety) if plant.external else None
 
     @property
     def task(self) -> Any:
@@ -120,6 +125,8 @@ class Simulation:
         starting width): what a streamed run writes per logged step."""
         shapes, nv = self._row_shapes(), self.state.nv
         values = sum(math.prod(shapes[shape]) for shape, _unit in ARRAYS.values())
+        if self.safety is not None:
+            values += sum(math.prod(shapes[shape]) for shape, _unit in SAFETY_ARRAYS.values())
         return 8 * (values + nv * (len(self.controller.null_terms) + len(self.controller.torque_terms)))
 
     def check_log(self, log_dir: str | Path | None = None) -> None:
@@ -171,6 +178,9 @@ class Simulation:
             arrays[f"phi_dot_{term.name}"] = np.full((n, nv), np.nan)
         for torque_term in self.controller.torque_terms:
             arrays[f"tau_o_{torque_term.name}"] = np.full((n, nv), np.nan)
+        if self.safety is not None:
+            for name, (shape, _unit) in SAFETY_ARRAYS.items():
+                arrays[name] = np.full((n, *shapes[shape]), np.nan)
         return arrays
 
     def run(
@@ -235,7 +245,9 @@ class Simulation:
         q = self.q0.copy()
         dq = np.zeros(nv)
         state, dt, controller = self.state, self.dt, self.controller
-        sensor, true_distances, runtime = self.sensor, self.true_distances, self.runtime
+        sensor, true_distances, runtime, safety = self.sensor, self.true_distances, self.runtime, self.safety
+        if safety is not None:
+            a_correction, a_rows, a_slack = arrays["tau_safety"], arrays["safety_rows"], arrays["safety_slack"]
         if true_distances is not None:
             true_distances.reset()
         k = done = 0  # the step under way, the steps complete
@@ -299,6 +311,7 @@ class Simulation:
                                      out=terms[j])  # fmt: skip
                         out, proximity = cast(ControlOutput, runtime.last), cast(Proximity, runtime.proximity)
                         true = proximity if true_distances is None else true_distances.compute(state.data, t, q=q)
+                        guard = runtime.last_safety
                     else:
                         if sensor is None:
                             proximity = true = self.distances.compute(state.data, t, q=q)
@@ -306,8 +319,13 @@ class Simulation:
                             proximity = self.distances.compute(state.data, t, sensor.measure(t), q)
                             true = true_distances.compute(state.data, t, q=q)  # type: ignore[union-attr]
                         out = controller.compute(t, state, proximity, target, terms[j])
+                        # the safety filter: a stage after Eq. 15, out.tau (the log's row) becomes what is commanded
+                        guard = None if safety is None else safety.apply(state, out, proximity)
                 except np.linalg.LinAlgError:
                     raise self._diverged(SINGULAR, k) from None
+                if guard is not None:
+                    a_correction[j], a_rows[j] = guard.correction, guard.active_rows
+                    a_slack[j] = max(guard.barrier_slack, guard.joint_slack)
                 diagnostics = out.diagnostics
                 a_q[j], a_dq[j], a_x[j], a_phi[j] = q, dq, out.task.x, out.phi_dot
                 critical = true.pair_index.size
