@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pinavoid import Result, SimulationDiverged
 from pinavoid.distance import Distances
 from pinavoid.model import Robot, resolve_urdf
 from pinavoid.scenarios import build_simulation, load_scenario
@@ -56,8 +57,24 @@ def context(robot: Robot, q: np.ndarray, dq: np.ndarray, obstacles=(), Kprox: fl
     return StepContext(0.0, state, proximity, target or Target(terms.x.copy(), zero, zero), terms)
 
 
+#: the built-in scenes' runs as they are shipped (the default sim.dynamics), once a session: see builtin_run
+_BUILTIN_RUNS: dict[tuple[str, str], Result] = {}
+
+
+def builtin_run(scene: str, strategy: str) -> Result:
+    """The run of a built-in scene with ``strategy`` as shipped (its [tuning] gains, the default dynamics), computed
+    once a session and shared by the tests that read it (tests/test_regression.py, test_scenes.py, test_sim.py):
+    a diverged run's partial result. Callers must not change it."""
+    key = (scene, strategy)
+    if key not in _BUILTIN_RUNS:
+        try:
+            _BUILTIN_RUNS[key] = build_simulation(load_scenario(scene), strategy).run()
+        except SimulationDiverged as exc:
+            _BUILTIN_RUNS[key] = exc.result
+    return _BUILTIN_RUNS[key]
+
+
 @pytest.fixture(scope="session")
 def paper_runs() -> dict:
     """The full default scene run once per strategy, each with its [tuning] gains (shared by the closed-loop tests)."""
-    scenario = load_scenario()
-    return {name: build_simulation(scenario, name).run() for name in ("force", "velocity-mk", "velocity-pinv", "none")}
+    return {name: builtin_run("paper-fig2", name) for name in ("force", "velocity-mk", "velocity-pinv", "none")}

@@ -33,8 +33,7 @@ TEST = """```bash
 
 REPRODUCIBLE = (
     "Identical results (a sweep point and `pinavoid run`, on any worker) are promised on the same machine and "
-    "library build; on another CPU or with other BLAS/LAPACK builds the figures agree to round-off (each run's "
-    "`meta` records the CPU model and library versions)."
+    "library build; on another CPU or with other BLAS/LAPACK builds the figures agree to round-off."
 )
 
 

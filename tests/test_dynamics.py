@@ -180,7 +180,7 @@ def test_closed_loop_trajectory_matches_the_pinocchio_path(strategy):
     the same run by ~2e-13 (force) and ~1.4e-12 rad (velocity-mk), so no path but a bit-identical one does better."""
     scenario = load_scenario("paper-fig2")
     fast = build_simulation(scenario.with_overrides(sim={"dynamics": "compiled"}), strategy)
-    reference = build_simulation(scenario, strategy)  # the default
+    reference = build_simulation(scenario.with_overrides(sim={"dynamics": "pinocchio"}), strategy)
     assert fast.meta["dynamics"] == "compiled" and reference.meta["dynamics"] == "pinocchio"
     a, b = fast.run(), reference.run()
     assert a.metrics()["status"] == b.metrics()["status"] == "ok"
@@ -193,9 +193,10 @@ def test_the_runtime_controller_of_a_scenario_uses_its_dynamics():
     from pinavoid.control import AvoidanceController
 
     scenario = load_scenario("paper-fig2")
-    assert AvoidanceController.from_scenario(scenario).state.dynamics is None
+    assert AvoidanceController.from_scenario(scenario).compiled  # the default: the compiled dynamics and step
     fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
-    reference = AvoidanceController.from_scenario(scenario)
+    reference = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "pinocchio"}))
+    assert reference.state.dynamics is None and not reference.compiled
     q, dq = np.full(fast.nv, 0.3), np.full(fast.nv, 0.2)
     assert fast.state.dynamics is not None
     np.testing.assert_allclose(fast.step(0.1, q, dq), reference.step(0.1, q, dq), rtol=1e-10, atol=1e-9)

@@ -180,7 +180,7 @@ def test_paper_fig2_on_the_compiled_loop_is_the_pinocchio_run_to_1e_12():
     (measured: 5.5e-13), the same critical points."""
     scenario = load_scenario()
     fast = build_simulation(scenario.with_overrides(sim={"dynamics": "compiled"})).run()
-    reference = build_simulation(scenario).run()
+    reference = build_simulation(scenario.with_overrides(sim={"dynamics": "pinocchio"})).run()
     assert fast.meta["loop"] == "compiled" and reference.meta["loop"] == "per-step"
     assert float(np.abs(fast.arrays["q"] - reference.arrays["q"]).max()) < 1e-12
     np.testing.assert_array_equal(fast.arrays["critical_pairs"], reference.arrays["critical_pairs"])
@@ -256,7 +256,7 @@ def test_divergence_and_interrupt_keep_the_same_steps():
 @pytest.mark.parametrize(
     ("overrides", "strategy", "reason"),
     [
-        ({}, None, "Pinocchio"),
+        ({"sim": {"dynamics": "pinocchio"}}, None, "Pinocchio"),
         ({"sim": {"dynamics": "compiled"}}, "velocity-mk", "null-space term"),
         ({"sim": {"dynamics": "compiled"}}, "tactile", "torque term"),
         ({"sim": {"dynamics": "compiled"}, "sensor": {"noise": 0.001, "seed": 1}}, None, "sensed"),
@@ -356,7 +356,7 @@ def test_the_compiled_controller_step_is_the_per_step_one(Kd):
     from pinavoid.control import AvoidanceController
 
     fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
-    plain = AvoidanceController.from_scenario(scenario)
+    plain = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "pinocchio"}))
     still = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
     assert fast.compiled and not plain.compiled
     rng = np.random.default_rng(5)

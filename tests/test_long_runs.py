@@ -195,7 +195,8 @@ def test_a_crashed_run_leaves_the_blocks_it_wrote(tmp_path):
     loaded = load_result(tmp_path / "log")
     assert loaded.meta["status"] == "running" and loaded.steps == 192 and loaded.summary is None
     assert loaded.metrics()["steps"] == 192  # from the rows
-    reference = build_simulation(scenario).run()
+    # the observed run's loop (per step): the compiled loop's run is the same to round-off only
+    reference = build_simulation(scenario).run(observe=lambda step, t, q: None)
     np.testing.assert_array_equal(loaded.tau, reference.tau[:192])
 
 

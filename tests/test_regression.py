@@ -16,9 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import builtin_run
 from pinavoid import SimulationDiverged, build_simulation, load_scenario
+from pinavoid.scenarios.schema import SCHEMA
 from tolerance import differences
 
+#: the shipped runs' dynamics: their runs are the ones other tests read too (conftest.builtin_run)
+DEFAULT_DYNAMICS = SCHEMA.fields["sim"].fields["dynamics"].default  # type: ignore[union-attr]
 BASELINE = json.loads((Path(__file__).parent / "data" / "planar_baseline.json").read_text())
 #: scene/strategy runs whose metrics move with round-off: the damped task at its singularity (torques of 9e4 N m)
 #: turns a 1e-15 rad change of q0 into a different run (test_round_off_decides_these_runs)
@@ -29,6 +33,8 @@ GUARDED = ("contact-start/force", "narrow-passage/velocity-mk", "singular-stress
 
 def run(key: str, dynamics: str, q0_change: float = 0.0, **control) -> dict:
     scene, strategy = key.split("/")
+    if dynamics == DEFAULT_DYNAMICS and not q0_change and not control:  # the shipped run, shared with other tests
+        return builtin_run(scene, strategy).metrics()
     scenario = load_scenario(scene).with_overrides(
         sim={"dynamics": dynamics}, **({"control": control} if control else {})
     )

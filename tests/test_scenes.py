@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from pinavoid import build_simulation, builtin_scenarios, load_scenario
+from conftest import builtin_run
+from pinavoid import builtin_scenarios, load_scenario
 
 STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
 
@@ -12,8 +13,7 @@ STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
 def runs():
     out = {}
     for scene in ("singular-stress", "narrow-passage", "contact-start"):
-        scenario = load_scenario(scene)
-        out[scene] = {name: build_simulation(scenario, name).run() for name in STRATEGIES}
+        out[scene] = {name: builtin_run(scene, name) for name in STRATEGIES}  # shared with test_regression
     return out
 
 

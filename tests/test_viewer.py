@@ -485,7 +485,7 @@ def test_panda_critical_points_target_and_triad(panda):
 def test_live_view_does_not_change_the_run():
     # fresh simulations: coal's warm start also carries over from one run of a Simulation to its next
     scene = scenario_from_dict(dict(PANDA, sim={"duration": 0.5}))
-    plain = build_simulation(scene).run()
+    plain = build_simulation(scene).run(observe=lambda step, t, q: None)  # the viewer's loop (per step), no viewer
     sim = build_simulation(scene)
     view = LiveView(SceneViewer(sim), fps=50.0, realtime=False)
     watched = sim.run(observe=view)

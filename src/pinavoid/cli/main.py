@@ -162,9 +162,9 @@ naming the field and what it allows; nothing written), 130 interrupted (the step
 docs: docs/getting-started.md in the repository (or `mkdocs serve` there)."""
 
 #: the --dynamics option of run and compare
-_DYNAMICS_HELP = ("override sim.dynamics: pinocchio (Pinocchio's calls, the default) | compiled (pinavoid's kernels "
-                  "and, where the scene allows it, the compiled loop: several times faster, the same run to "
-                  "round-off; ~13 s more of compilation on a new machine)")  # fmt: skip
+_DYNAMICS_HELP = ("override sim.dynamics: compiled (the default: pinavoid's kernels and, where the scene allows it, "
+                  "the compiled loop, compiled once a machine) | pinocchio (Pinocchio's calls and the per-step "
+                  "loop: the reference, the same run to round-off, several times slower)")  # fmt: skip
 
 #: the --safety option of run, compare and snapshot
 _SAFETY_HELP = ("override safety.enabled: the safety filter after Eq. 15 (effort limits, viable joint bounds, "
@@ -241,15 +241,14 @@ def _run(args: argparse.Namespace) -> int:
               file=sys.stderr)  # fmt: skip
         return status
     if not args.quiet:
-        asked = scenario.config.get("sim", {}).get("dynamics") == "compiled"
-        why = result.meta.get("loop_reason") if asked and result.meta.get("loop") == "per-step" else None
+        why = result.meta.get("loop_reason") if result.meta.get("loop") == "per-step" else None
         print(summary(scenario.name, strategy, m, out, why, result.meta))
     return status
 
 
 def summary(name: str, strategy: str, m: dict, out: Path, per_step: str | None = None, meta: dict | None = None) -> str:
     """The lines ``pinavoid run`` prints for the metrics ``m`` of a finished run (the figures that apply):
-    ``per_step`` says why a run that asked for the compiled dynamics ran the per-step loop, ``meta`` is the run's
+    ``per_step`` says why the run took the per-step loop, not the compiled one, ``meta`` is the run's
     (:attr:`~pinavoid.sim.Result.meta`: whether the plant saturates torques, its contact model)."""
     meta = meta or {}
     factor = m["realtime_factor"]

@@ -488,11 +488,12 @@ SCHEMA = Table(
                 "integrator": Field("str", default="rk4", choices=INTEGRATORS, doc="integrator"),
                 "dynamics": Field(
                     "str",
-                    default="pinocchio",
+                    default="compiled",
                     choices=DYNAMICS,
-                    doc="the dynamics of the plant and the controller: pinocchio (Pinocchio's calls, the reference) "
-                    "| compiled (pinavoid's kernels, Pinocchio's to 1e-12, a run ~20 % faster on the 10-R arm; "
-                    "robots of revolute and prismatic joints)",
+                    doc="the dynamics of the plant and the controller: compiled (pinavoid's kernels, Pinocchio's to "
+                    "1e-12, and the compiled loop where the scene allows it: several times faster; robots of "
+                    "revolute and prismatic joints, others run on Pinocchio) | pinocchio (Pinocchio's calls and the "
+                    "per-step loop: the reference)",
                 ),
                 "engine": Field(
                     "str",
