@@ -14,6 +14,7 @@ from pinavoid.dynamics._kernels import _motion
 from pinavoid.model import load_example_robot
 from pinavoid.sim import _loop
 from pinavoid.sim.fused import fused_loop
+from pinavoid.tasks._kernels import log3
 
 
 def _noop(step: int, t: float, q: np.ndarray) -> None:
@@ -124,7 +125,7 @@ def test_log3_is_pinocchios():
     for angle in [0.0, 1e-9, 1e-5, 9e-5, 2e-4, 0.1, 1.0, 2.5, np.pi - 2e-3, np.pi - 2e-4, np.pi - 1e-6, np.pi]:
         for _ in range(20):
             R = pin.exp3(angle * _unit(rng))
-            _loop.log3(R, out)
+            log3(R, out)
             if angle < np.pi - 1e-3:
                 np.testing.assert_allclose(out, pin.log3(R), atol=1e-12)
             else:
@@ -609,7 +610,7 @@ def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with(
     found = json.loads(out.stdout.strip().splitlines()[-1])
     assert found["loop"] == "compiled" and found["compiled"] == 1
     warmed = found["warmed"]
-    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound", "log3", "frame_jacobians"))
+    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound", "frame_jacobians"))
     assert found["after"] == warmed
 
 

@@ -15,10 +15,11 @@ from pinavoid.control._kernels import priority_torques
 from pinavoid.distance import Distances, Sphere, point_jacobians
 from pinavoid.model import Robot, load_example_robot
 from pinavoid.sim import Plant
+from pinavoid.sim._kernels import saturate
 from pinavoid.state import RobotState, read_kinematic_hessian
 from pinavoid.strategies import ArtificialForces, artificial_force
-from pinavoid.tasks import Manipulability, PositionTask, Target, ancestry
-from pinavoid.tasks._kernels import frame_jacobian_hessian
+from pinavoid.tasks import JointRange, Manipulability, PositionTask, Posture, Target, ancestry
+from pinavoid.tasks._kernels import frame_jacobian_hessian, manipulability_measure
 
 
 @pytest.fixture(scope="session")
@@ -200,3 +201,52 @@ def test_a_run_without_the_jit():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["ok", "3"]
+
+
+# the laws' NumPy versions, kept here as the oracles of the one kernel both paths call
+def posture_reference(q, dq, q_ref, K):
+    return K * (q_ref - q), -K * dq
+
+
+def joint_range_reference(q, dq, lower, upper, K):
+    middle, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    return -K * (q - middle) / half, -K * dq / half
+
+
+def test_joint_space_criteria_are_their_numpy_laws(robot, rng):
+    """Posture (scalar and per-joint gains, as they are at the call) and joint range, as the term objects compute
+    them per step (through the kernels the compiled loop calls), against the laws in NumPy."""
+    n = robot.nv
+    lower, upper = -rng.uniform(0.5, 3.0, n), rng.uniform(0.5, 3.0, n)
+    posture, joint_range = Posture(rng.normal(size=n), 2.0), JointRange(lower, upper, 0.7)
+    for _ in range(10):
+        q, dq = rng.uniform(-3.0, 3.0, n), rng.normal(size=n)
+        ctx = context(robot, q, dq)
+        for K in (2.0, rng.uniform(0.0, 5.0, n)):
+            posture.K = K
+            out = posture.compute(ctx)
+            for got, expected in zip((out.value, out.rate), posture_reference(q, dq, posture.q_ref, K), strict=True):
+                np.testing.assert_allclose(got, expected, rtol=1e-15, atol=1e-15)
+        out = joint_range.compute(ctx)
+        for got, expected in zip((out.value, out.rate), joint_range_reference(q, dq, lower, upper, 0.7), strict=True):
+            np.testing.assert_allclose(got, expected, rtol=1e-14, atol=1e-15)
+
+
+def test_saturation_and_the_manipulability_measure_are_their_numpy_laws(robot, rng):
+    limit = rng.uniform(1.0, 10.0, 7)
+    for _ in range(20):
+        tau = rng.normal(scale=10.0, size=7)
+        np.testing.assert_array_equal(saturate(tau, limit, np.empty(7)), np.clip(tau, -limit, limit))
+    tau = np.array([np.nan, 20.0, -20.0, 0.5, np.inf, -np.inf, 0.0])
+    got = saturate(tau, limit, np.empty(7))
+    assert np.isnan(got[0])  # a NaN is reported, not saturated away
+    np.testing.assert_array_equal(got[1:], np.clip(tau[1:], -limit[1:], limit[1:]))
+    plant = Plant(robot, effort_limit=np.full(robot.nv, 3.0))
+    np.testing.assert_array_equal(plant.applied(np.linspace(-9.0, 9.0, robot.nv)),
+                                  np.clip(np.linspace(-9.0, 9.0, robot.nv), -3.0, 3.0))  # fmt: skip
+    for _ in range(10):
+        _, terms, _, _ = random_state(robot, rng)
+        J = terms.J
+        expected = np.sqrt(max(np.linalg.det(J @ J.T), 0.0))
+        assert manipulability_measure(J) == pytest.approx(expected, rel=1e-12, abs=1e-12 * max(1.0, np.abs(J).max()))
+    assert manipulability_measure(np.zeros((2, 4))) == 0.0  # at a singularity

@@ -1,4 +1,5 @@
-"""Compiled kernels of the plant's classical Runge–Kutta step; the oracle is the same step written in NumPy."""
+"""Compiled kernels of the plant: its classical Runge–Kutta step and the effort saturation; the oracles are the same
+written in NumPy."""
 
 from __future__ import annotations
 
@@ -56,9 +57,24 @@ def rk4_finish(
     return qn, vn
 
 
+@njit(cache=True)
+def saturate(tau: np.ndarray, limit: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The torque that acts for a commanded ``tau`` [N m]: each joint's clipped to ±``limit`` (n,), into ``out``
+    (returned); a NaN stays NaN (as ``np.clip``), for the simulator to report."""
+    for c in range(tau.shape[0]):
+        t = tau[c]
+        if t > limit[c]:
+            t = limit[c]
+        elif t < -limit[c]:
+            t = -limit[c]
+        out[c] = t
+    return out
+
+
 @warms_up
 def _warm() -> None:
     z, work = np.zeros(3), np.zeros((5, 3))
     rk4_start(z, z, z, work)
     rk4_stage(z, z, work[V_S], z, 0.1, z, z, 1.0, work)
     rk4_finish(z, z, work[V_S], z, work, 0.1)
+    saturate(z, np.ones(3), np.empty(3))

@@ -29,13 +29,20 @@ import math
 import numpy as np
 from numba import njit
 
-from .._jit import matmul_bt, spd_inverse
 from ..control._kernels import priority_torques
 from ..distance._kernels import point_jacobians, rigid_point_velocities
 from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
 from ..limits._kernels import joint_limit_torques
 from ..strategies._kernels import force_torques
-from ..tasks._kernels import manipulability_terms, task_acceleration
+from ..tasks._kernels import (
+    joint_range_rates,
+    log3,
+    manipulability_measure,
+    manipulability_terms,
+    posture_rates,
+    task_acceleration,
+)
+from ._kernels import saturate
 
 #: kernel statuses: every step done; the kinetic energy above its bound; no joint moves the task frame (JH⁻¹Jᵀ
 #: singular); a non-finite torque; a non-finite state after the step; more critical points than the log's columns;
@@ -60,8 +67,6 @@ R_KD_O, R_KD_S = 12, 13  # the forces' damping K_d of each kind
 _PARALLEL = 1e-12
 #: nearest points of two segments closer than this [m] give no direction but round-off's: the pair goes to coal
 _COINCIDENT = 1e-12
-#: the SO(3) logarithm's Taylor branch: a rotation's quaternion with ‖v‖ below this × w [-]
-_LOG_SMALL = 1e-5
 
 
 @njit(cache=True, error_model="numpy")
@@ -219,32 +224,6 @@ def _lower_bound(poses: np.ndarray, G: np.ndarray, first: int, second: int) -> f
         g2 = f2 - _centre(poses, G, second, 2)
         bound = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - G[first, BOUND] - G[second, BOUND]
     return bound - 1e-9 * (1.0 + abs(bound))  # below the distance whatever the rounding
-
-
-@njit(cache=True, error_model="numpy")
-def log3(R: np.ndarray, out: np.ndarray) -> None:
-    """The SO(3) logarithm of ``R`` (the rotation vector θ u, θ ∈ [0, π]) into ``out`` (3,), as ``pin.log3``: through
-    the unit quaternion (w, v) of R (Shepperd's branches, w ≥ 0), θ u = 2 atan2(‖v‖, w) v / ‖v‖, accurate at every
-    angle (at π, θu and −θu are the same rotation)."""
-    trace = R[0, 0] + R[1, 1] + R[2, 2]
-    if trace > 0.0:
-        s = 2.0 * math.sqrt(trace + 1.0)
-        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    norm = math.sqrt(x * x + y * y + z * z)
-    # 2 atan(n/w)/n, with its series (2/w)(1 − n²/(3w²) + …) for tiny angles
-    k = 2.0 / w * (1.0 - norm * norm / (3.0 * w * w)) if norm < _LOG_SMALL * w else 2.0 * math.atan2(norm, w) / norm
-    out[0], out[1], out[2] = k * x, k * y, k * z
 
 
 @njit(cache=True, error_model="numpy")
@@ -471,14 +450,9 @@ def run_steps(
                 for c in range(n):
                     value[c], rate[c] = grad[c], grad_rate[c]
             elif term == POSTURE:
-                for c in range(n):
-                    K = joints[K_POSTURE, c]
-                    value[c], rate[c] = K * (joints[Q_POSTURE, c] - q[c]), -K * dq[c]
+                posture_rates(q, dq, joints[Q_POSTURE], joints[K_POSTURE], value, rate)
             else:
-                K = -reals[R_K_RANGE]
-                for c in range(n):
-                    half = joints[HALF_RANGE, c]
-                    value[c], rate[c] = K * (q[c] - joints[MIDDLE, c]) / half, K * dq[c] / half
+                joint_range_rates(q, dq, joints[MIDDLE], joints[HALF_RANGE], reals[R_K_RANGE], value, rate)
             for c in range(n):
                 term_logs[term, j, c] = value[c]
                 phi_dot[c] = value[c] if first else phi_dot[c] + value[c]
@@ -488,7 +462,7 @@ def run_steps(
             for c in range(n):
                 phi_dot[c], phi_ddot[c] = 0.0, 0.0
         if not ints[MANIPULABILITY]:
-            manipulability = math.sqrt(max(spd_inverse(matmul_bt(J, J))[1], 0.0))  # √det(JJᵀ)
+            manipulability = manipulability_measure(J)  # √det(JJᵀ)
         # the torque terms (Eq. 9, 16; joint limits)
         largest = 0.0
         first = True
@@ -573,8 +547,7 @@ def run_steps(
             return TORQUE, j
         if not ints[I_PLANT]:
             continue
-        for c in range(n):
-            applied[c] = min(max(out[0, c], -joints[EFFORT, c]), joints[EFFORT, c])
+        saturate(out[0], joints[EFFORT], applied)
         if integrator == RK4:  # the plant's own model (a controller's model may be another's)
             rk4(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, state)
         else:
@@ -606,5 +579,4 @@ def warm() -> None:
     pair_distance(ends, G, one, two, out)
     _lower_bound(poses, G, one, two)
     _nearest(np.zeros(2), one)
-    log3(R, x)
     frame_jacobians(P, two, frame, op, oR, S, v, Sd, x, R, J6, dJ6)

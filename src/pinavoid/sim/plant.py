@@ -8,7 +8,7 @@ import pinocchio as pin
 from ..dynamics import dynamics_for
 from ..errors import ConfigError
 from ..model import Robot
-from ._kernels import rk4_finish, rk4_stage, rk4_start
+from ._kernels import rk4_finish, rk4_stage, rk4_start, saturate
 from .contact import PlantWorld
 
 INTEGRATORS = ("rk4", "semi-implicit-euler")
@@ -67,7 +67,7 @@ class Plant:
         limit = self.effort_limit
         if limit is None:
             return tau
-        return np.minimum(np.maximum(tau, -limit), limit)  # np.clip, without its overhead
+        return saturate(np.asarray(tau, dtype=float), limit, np.empty(limit.shape[0]))
 
     def acceleration(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Joint accelerations q̈ [rad/s²] under torque ``tau`` [N m]."""

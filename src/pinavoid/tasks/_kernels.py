@@ -1,8 +1,12 @@
-"""Compiled kernels of the tasks: the task-space PD law (Eq. 12) and the manipulability criterion's gradient and
-rate (Eq. 17, the φ̈ of Eq. 13). Their oracles: :meth:`pinavoid.tasks.Task.acceleration` written in NumPy, and
+"""Compiled kernels of the tasks: the task-space PD law (Eq. 12), the pose error's SO(3) logarithm, the manipulability
+criterion's gradient and rate (Eq. 17, the φ̈ of Eq. 13) and measure √det(JJᵀ), and the joint-space criteria
+(posture, joint range). Each is the one arithmetic of its law: the term objects (per step) and the compiled loop
+call the same kernel. Their oracles (tests/test_kernels.py): the laws written in NumPy, ``pin.log3``, and
 Pinocchio's kinematic Hessian with central finite differences."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -229,6 +233,63 @@ def _mixed_derivative(
             Db[r] = 0.0
 
 
+#: the SO(3) logarithm's Taylor branch: a rotation's quaternion with ‖v‖ below this × w [-]
+_LOG_SMALL = 1e-5
+
+
+@njit(cache=True, error_model="numpy")
+def log3(R: np.ndarray, out: np.ndarray) -> None:
+    """The SO(3) logarithm of ``R`` (the rotation vector θ u [rad], θ ∈ [0, π]) into ``out`` (3,), as ``pin.log3``:
+    through the unit quaternion (w, v) of R (Shepperd's branches, w ≥ 0), θ u = 2 atan2(‖v‖, w) v / ‖v‖, accurate at
+    every angle (at π, θu and −θu are the same rotation)."""
+    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    norm = math.sqrt(x * x + y * y + z * z)
+    # 2 atan(n/w)/n, with its series (2/w)(1 − n²/(3w²) + …) for tiny angles
+    k = 2.0 / w * (1.0 - norm * norm / (3.0 * w * w)) if norm < _LOG_SMALL * w else 2.0 * math.atan2(norm, w) / norm
+    out[0], out[1], out[2] = k * x, k * y, k * z
+
+
+@njit(cache=True)
+def manipulability_measure(J: np.ndarray) -> float:
+    """√det(JJᵀ) of a task Jacobian J (m, n): the manipulability a run logs when no criterion computes it (0 at a
+    singularity)."""
+    return math.sqrt(max(spd_inverse(matmul_bt(J, J))[1], 0.0))
+
+
+@njit(cache=True)
+def posture_rates(q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray, K: np.ndarray, value: np.ndarray,
+                  rate: np.ndarray) -> None:  # fmt: skip
+    """The posture criterion (Eq. 13's φ̇ and φ̈): φ̇ = K (q_ref − q) [rad/s], φ̈ = −K q̇, per joint (K (n,) [1/s]),
+    into ``value`` and ``rate`` (n,)."""
+    for c in range(q.shape[0]):
+        value[c], rate[c] = K[c] * (q_ref[c] - q[c]), -K[c] * dq[c]
+
+
+@njit(cache=True)
+def joint_range_rates(q: np.ndarray, dq: np.ndarray, middle: np.ndarray, half_range: np.ndarray, K: float,
+                      value: np.ndarray, rate: np.ndarray) -> None:  # fmt: skip
+    """The joint-range criterion (Liégeois): φ̇ = −K (q − q̄)/h [rad/s], φ̈ = −K q̇/h, with q̄ the middle and h the
+    half range of each joint (n,) and K [rad/s] the speed asked for at a limit, into ``value`` and ``rate`` (n,)."""
+    gain = -K
+    for c in range(q.shape[0]):
+        half = half_range[c]
+        value[c], rate[c] = gain * (q[c] - middle[c]) / half, gain * dq[c] / half
+
+
 @warms_up
 def _warm() -> None:
     n, z = 3, np.zeros(3)
@@ -236,3 +297,7 @@ def _warm() -> None:
     J6 = np.vstack([np.eye(3), np.eye(3)])
     manipulability_terms(J6, J6, rows, before, z, 0.1, 1e-2)
     task_acceleration(J6[:2], J6[:2], z, z[:2], z[:2], z[:2], z[:2], z[:2], np.empty(2), np.empty(2), np.empty(2))
+    log3(np.eye(3), np.empty(3))
+    manipulability_measure(J6[:2])
+    posture_rates(z, z, z, z, np.empty(n), np.empty(n))
+    joint_range_rates(z, z, z, np.ones(n), 0.1, np.empty(n), np.empty(n))

@@ -12,12 +12,16 @@ import numpy as np
 import pinocchio as pin
 
 from ..model import Robot
+from ._kernels import log3
 from .base import Target, Task
 
 
 def orientation_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
-    """log₃(R_d Rᵀ): the world-frame rotation vector from R to R_d [rad], shape (3,)."""
-    return pin.log3(R_d @ R.T)
+    """log₃(R_d Rᵀ): the world-frame rotation vector from R to R_d [rad], shape (3,) (the compiled loop's kernel,
+    :func:`pinavoid.tasks._kernels.log3`; ``pin.log3`` is its oracle)."""
+    out = np.empty(3)
+    log3(np.ascontiguousarray(R_d @ R.T), out)
+    return out
 
 
 class PoseTask(Task):

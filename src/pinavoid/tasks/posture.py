@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..terms import NullSpaceTerm, StepContext, TermOutput
+from ._kernels import joint_range_rates, posture_rates
 
 
 class Posture(NullSpaceTerm):
@@ -23,7 +24,11 @@ class Posture(NullSpaceTerm):
         self.K = np.asarray(K, dtype=float)
 
     def compute(self, ctx: StepContext) -> TermOutput:
-        return TermOutput(self.K * (self.q_ref - ctx.state.q), -self.K * ctx.state.dq)
+        q = ctx.state.q
+        value, rate = np.empty_like(q), np.empty_like(q)
+        K = np.broadcast_to(np.asarray(self.K, dtype=float), q.shape)  # the gain as it is now, scalar or per joint
+        posture_rates(q, ctx.state.dq, self.q_ref, K, value, rate)
+        return TermOutput(value, rate)
 
 
 class JointRange(NullSpaceTerm):
@@ -43,5 +48,7 @@ class JointRange(NullSpaceTerm):
         self.K = float(K)
 
     def compute(self, ctx: StepContext) -> TermOutput:
-        return TermOutput(-self.K * (ctx.state.q - self.middle) / self.half_range,
-                          -self.K * ctx.state.dq / self.half_range)  # fmt: skip
+        q = ctx.state.q
+        value, rate = np.empty_like(q), np.empty_like(q)
+        joint_range_rates(q, ctx.state.dq, self.middle, self.half_range, float(self.K), value, rate)
+        return TermOutput(value, rate)
