@@ -13,6 +13,21 @@ from pinavoid.state import RobotState
 from pinavoid.tasks import PositionTask, Target, TaskTerms
 from pinavoid.terms import StepContext
 
+#: test modules that run on one pytest-xdist worker together: the planar runs they share (builtin_run), the Dask
+#: clusters they start (two at once would share two cores among four workers)
+GROUPS = {
+    "test_regression": "planar-runs", "test_scenes": "planar-runs", "test_sim": "planar-runs",
+    "test_sweep": "dask", "test_sweep_faults": "dask",
+}  # fmt: skip
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Each module's tests on one worker (``--dist loadgroup``): its module-scoped fixtures are computed once."""
+    for item in items:
+        module = item.module.__name__.rsplit(".", 1)[-1] if item.module is not None else item.nodeid
+        if not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(GROUPS.get(module, module)))
+
 
 @pytest.fixture(scope="session")
 def robot() -> Robot:

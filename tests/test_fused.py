@@ -261,14 +261,16 @@ def test_divergence_and_interrupt_keep_the_same_steps():
         ({"sim": {"dynamics": "compiled"}}, "velocity-mk", "null-space term"),
         ({"sim": {"dynamics": "compiled"}}, "tactile", "torque term"),
         ({"sim": {"dynamics": "compiled"}, "sensor": {"noise": 0.001, "seed": 1}}, None, "sensed"),
+        ({"scene": "panda-fold"}, None, "44 pairs only coal measures"),
     ],
 )
 def test_what_the_compiled_loop_does_not_cover_runs_per_step(overrides, strategy, reason):
-    """A scene with a part the compiled loop has no kernel for runs the per-step loop, and says why."""
-    base = load_scenario()
+    """A scene with a part the compiled loop has no kernel for (or that it would run slower) runs the per-step loop,
+    and says why."""
+    base = load_scenario(overrides.get("scene", "paper-fig2"))
     document = {**base.config, "obstacles": overrides.get("obstacles", base.config["obstacles"])}
     scenario = scenario_from_dict(document, base_dir=base.base_dir)
-    sections = {key: value for key, value in overrides.items() if key != "obstacles"}
+    sections = {key: value for key, value in overrides.items() if key not in ("obstacles", "scene")}
     scenario = scenario.with_overrides(**{**sections, "sim": {**sections.get("sim", {}), "duration": 0.05}})
     sim = build_simulation(scenario, strategy)
     loop, why = fused_loop(sim)
@@ -413,9 +415,13 @@ def test_the_compiled_controller_step_refuses_a_task_frame_no_joint_moves():
             controller.step(0.0, sim.q0, np.zeros(sim.state.nv))
 
 
-def test_convex_links_and_a_half_space_go_to_coal_at_the_right_poses():
+def test_convex_links_and_a_half_space_go_to_coal_at_the_right_poses(monkeypatch):
     """The Panda's convex hulls (coal for every pair) with a table top and a ball: coal's pairs of a hull and the
-    half-space at the half-space's own pose; the run as the per-step loop's (critical pairs step for step)."""
+    half-space at the half-space's own pose; the run as the per-step loop's (critical pairs step for step). (So many
+    coal pairs run per step by default: the compiled loop taken all the same, to test it.)"""
+    from pinavoid.sim import fused
+
+    monkeypatch.setattr(fused, "COAL_PAIRS_LIMIT", 10_000)
     base = load_scenario("panda-pole")
     extra = [{"name": "ball", "shape": "sphere", "position": [0.45, -0.30, 0.55], "radius": 0.06},
              {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.05}]  # fmt: skip

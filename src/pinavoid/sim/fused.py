@@ -70,7 +70,19 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = unsupported(sim.state, sim.controller, sim.distances)
     if why:
         return None, why
-    return FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy), ""
+    loop = FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy)
+    coal_pairs = int((loop.pairs[:, 2] == _loop.COAL).sum())
+    if coal_pairs > COAL_PAIRS_LIMIT:
+        return None, (f"{coal_pairs} pairs only coal measures (convex hulls, boxes, cylinders): the compiled "
+                      f"loop returns to Python for them, slower than the per-step loop above {COAL_PAIRS_LIMIT}")
+    return loop, ""
+
+
+#: more pairs than this that only coal measures send a run to the per-step loop: each return of the compiled loop to
+#: Python for coal's pairs costs ~100 µs of dispatch (measured on the default Panda scenes, force strategy, side by
+#: side: panda-fold's 44 self pairs of convex hulls 2.0× slower on the compiled loop; panda-pose-ball's 16 pairs
+#: 1.3× faster, panda-pole's and xarm7-table-wall's 16 and 14 alike). One coal call a step is issue 17's next step.
+COAL_PAIRS_LIMIT = 32
 
 
 def unsupported(state: RobotState, controller: PriorityController, distances: Distances) -> str:
