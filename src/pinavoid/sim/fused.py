@@ -73,8 +73,10 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
     loop = FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy)
     coal_pairs = int((loop.pairs[:, 2] == _loop.COAL).sum())
     if coal_pairs > COAL_PAIRS_LIMIT:
-        return None, (f"{coal_pairs} pairs only coal measures (convex hulls, boxes, cylinders): the compiled "
-                      f"loop returns to Python for them, slower than the per-step loop above {COAL_PAIRS_LIMIT}")
+        return None, (
+            f"{coal_pairs} pairs only coal measures (convex hulls, boxes, cylinders): the compiled "
+            f"loop returns to Python for them, slower than the per-step loop above {COAL_PAIRS_LIMIT}"
+        )
     return loop, ""
 
 
