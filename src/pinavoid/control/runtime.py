@@ -152,7 +152,8 @@ class AvoidanceController:
     def step(self, t: float, q: np.ndarray, dq: np.ndarray,
              obstacles: Sequence[ObstacleState | pin.SE3 | np.ndarray] | None = None, *, target: Target | None = None,
              out: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
-        """Joint torques τ [N m], shape (nv,), at time ``t`` [s] for the measured (q [rad], q̇ [rad/s]).
+        """Joint torques τ [N m], shape (nv,), at time ``t`` [s] for the measured (q [rad], q̇ [rad/s]); with a
+        safety filter, the torque it commands (:attr:`last_safety`).
 
         ``target`` is the task's reference at ``t`` (default: the scenario's path at ``t``); ``out`` a (6, nv) array
         for the controller's rows (:meth:`PriorityController.compute`).
