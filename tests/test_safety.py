@@ -361,7 +361,32 @@ def test_a_planar_arm_runs_the_filter_with_barriers_only(tmp_path, capsys):
     out = capsys.readouterr()
     assert "safety filter: " in out.out and "warning" not in (out.out + out.err).lower()
     assert main(["run", str(path), "--no-safety", "--no-plots", "--out", str(tmp_path / "p")]) == 0
-    assert "safety filter: " not in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "safety filter: " not in out and "warning" not in out  # (|tau|/tau_max 8.9: placeholder limits)
+
+
+def test_a_run_that_leaves_the_limits_without_the_filter_says_so(tmp_path, capsys):
+    # far and fast with a stiff task: it asks for more than the motors give
+    path = tmp_path / "scene.toml"
+    path.write_text(f"""name = "too-fast"
+[robot]
+model = "panda"
+task = "xyz"
+[path]
+waypoints = [[{HAND[0] + 0.3}, {HAND[1] + 0.3}, {HAND[2]}]]
+duration = 0.2
+[control]
+strategy = "none"
+Kp = 1500.0
+[sim]
+duration = 0.3
+""")
+    assert main(["run", str(path), "--no-plots", "--out", str(tmp_path / "o")]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if "warning" in line]
+    assert len(lines) == 1 and "x its effort limit at t = " in lines[0] and "--safety" in lines[0]
+    assert "panda_joint" in lines[0]
+    assert main(["run", str(path), "--safety", "--no-plots", "--out", str(tmp_path / "p")]) == 0
+    assert "warning" not in capsys.readouterr().out
 
 
 def test_joint_bounds_reject_a_braking_that_is_not_positive():

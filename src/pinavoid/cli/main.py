@@ -243,6 +243,12 @@ def _run(args: argparse.Namespace) -> int:
     if not args.quiet:
         why = result.meta.get("loop_reason") if result.meta.get("loop") == "per-step" else None
         print(summary(scenario.name, strategy, m, out, why, result.meta))
+        if result.meta.get("real_limits") and result.meta.get("safety") is None:  # (the planar arms' are placeholders)
+            from ..sim.result import limit_excursions
+
+            excursions = limit_excursions(result)
+            if excursions:
+                print(f"  warning: the run left the robot's limits: {'; '.join(excursions)}; --safety holds them")
     return status
 
 

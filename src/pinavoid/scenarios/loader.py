@@ -405,7 +405,7 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
         "task_frame": task.frame, "lower": robot.lower.tolist(), "upper": robot.upper.tolist(),
         "velocity_limit": robot.velocity_limit.tolist(), "effort_limit": robot.effort_limit.tolist(),
         "saturate": bool(saturate), "joint_names": list(robot.joint_names), "contact": cfg["sim"]["contact"],
-        "dynamics": "pinocchio" if state.dynamics is None else "compiled",
+        "dynamics": "pinocchio" if state.dynamics is None else "compiled", "real_limits": real_limits(scenario),
     }  # fmt: skip
     sensing = cfg["sensor"]
     sensor = Sensor(distances.obstacles, sensing["rate"], sensing["latency"], sensing["noise"], sensing["seed"])

@@ -96,6 +96,49 @@ def _limit_metrics(a: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> dict
     return out
 
 
+def limit_excursions(result: Result) -> list[str]:
+    """Where a run left the robot's limits: for the joint position range, the speed and the commanded effort, the
+    worst joint, by how much and when ("joint j6 0.221 rad past its lower limit at t = 1.234 s"), from every logged
+    step (read in blocks); empty when it kept them. The limits are ``meta``'s (``lower``, ``upper``,
+    ``velocity_limit``, ``effort_limit``)."""
+    meta = result.meta
+    names = meta.get("joint_names") or [f"joint {i}" for i in range(result.arrays["q"].shape[1])]
+    worst: dict[str, tuple[float, int, float, str]] = {}  # kind -> (amount, joint, t, side)
+
+    def keep(kind: str, amount: np.ndarray, t: np.ndarray, side: str) -> None:
+        if amount.size:
+            row, joint = np.unravel_index(int(np.argmax(amount)), amount.shape)
+            value = float(amount[row, joint])
+            if value > worst.get(kind, (0.0,))[0]:
+                worst[kind] = (value, int(joint), float(t[row]), side)
+
+    lower, upper = meta.get("lower"), meta.get("upper")
+    vmax, tmax = meta.get("velocity_limit"), meta.get("effort_limit")
+    for block in result.blocks(names=("t", "q", "dq", "tau")):
+        t = block["t"]
+        if lower is not None and upper is not None:
+            keep("position", np.asarray(lower) - block["q"], t, "lower")
+            keep("position", block["q"] - np.asarray(upper), t, "upper")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if vmax is not None:
+                v = np.asarray(vmax, dtype=float)
+                keep("speed", np.abs(block["dq"]) / np.where(v > 0, v, np.inf) - 1.0, t, "")
+            if tmax is not None:
+                e = np.asarray(tmax, dtype=float)
+                keep("effort", np.abs(block["tau"]) / np.where(e > 0, e, np.inf) - 1.0, t, "")
+    out = []
+    if "position" in worst:
+        value, joint, when, side = worst["position"]
+        out.append(f"{names[joint]} {value:.3g} rad past its {side} limit at t = {when:.3f} s")
+    if "speed" in worst:
+        value, joint, when, _ = worst["speed"]
+        out.append(f"{names[joint]} at {value + 1.0:.2f}x its speed limit at t = {when:.3f} s")
+    if "effort" in worst:
+        value, joint, when, _ = worst["effort"]
+        out.append(f"{names[joint]} commanded {value + 1.0:.2f}x its effort limit at t = {when:.3f} s")
+    return out
+
+
 def _row_squares(a: np.ndarray) -> np.ndarray:
     """Σ a[:, i]² per row of a (rows, c) array, its columns added in order: a row gives the same bits whatever the
     rows around it and the array's layout (NumPy's pairwise reductions do not promise that)."""
