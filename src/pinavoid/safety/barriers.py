@@ -64,8 +64,17 @@ def point_drifts(J: np.ndarray, dJ: np.ndarray, dq: np.ndarray, points: np.ndarr
     twist = moving @ J.T  # (k, 6): v_O, ω
     rate = moving @ dJ.T  # (k, 6): a_O, α
     omega = twist[:, 3:]
-    v_point = twist[:, :3] + np.cross(omega, points)
-    return rate[:, :3] + np.cross(rate[:, 3:], points) + np.cross(omega, v_point)
+    v_point = twist[:, :3] + _cross(omega, points)
+    return rate[:, :3] + _cross(rate[:, 3:], points) + _cross(omega, v_point)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b of (k, 3) arrays (np.cross costs ~10 µs a call at these sizes)."""
+    out = np.empty_like(b)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def barrier_rows(J: np.ndarray, dJ: np.ndarray, dq: np.ndarray, points: tuple, distance: float,
@@ -83,11 +92,10 @@ def barrier_rows(J: np.ndarray, dJ: np.ndarray, dq: np.ndarray, points: tuple, d
         gain: λ [1/s].
     """
     pairs, d, p_robot, p_other, normals, jacobians, v_other, a_other, masks, other_masks, relative = points
-    nJ = np.einsum("ki,kij->kj", normals, jacobians)  # nᵀ J_F, (k, nv)
+    nJ = (normals[:, :, None] * jacobians).sum(axis=1)  # nᵀ J_F, (k, nv)
     drift = point_drifts(J, dJ, dq, p_robot, masks)
     if relative.any():
         drift[relative] -= point_drifts(J, dJ, dq, p_other[relative], other_masks[relative])
-    rate = np.einsum("ki,ki->k", normals, v_other) - nJ @ dq
-    b = (-np.einsum("ki,ki->k", normals, a_other) + np.einsum("ki,ki->k", normals, drift) - 2.0 * gain * rate
-         - gain * gain * (d - distance))  # fmt: skip
+    rate = (normals * v_other).sum(axis=1) - nJ @ dq
+    b = (normals * (drift - a_other)).sum(axis=1) - 2.0 * gain * rate - gain * gain * (d - distance)
     return BarrierRows(-nJ, b, d, rate, pairs)

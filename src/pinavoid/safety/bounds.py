@@ -61,6 +61,7 @@ class JointBounds:
         self.ranged = np.isfinite(self.lower) & np.isfinite(self.upper)
         #: the joints with a finite speed limit
         self.limited = np.isfinite(self.velocity)
+        self._all_ranged, self._all_limited = bool(self.ranged.all()), bool(self.limited.all())
 
     @property
     def active(self) -> np.ndarray:
@@ -74,7 +75,7 @@ class JointBounds:
         dt, M = self.dt, self.braking
         lo = np.full(q.shape, -np.inf)
         hi = np.full(q.shape, np.inf)
-        r = self.ranged
+        r = slice(None) if self._all_ranged else self.ranged  # (a slice: no copies where every joint has a range)
         with np.errstate(invalid="ignore"):
             # position after the period
             hi[r] = 2.0 * (self.upper[r] - q[r] - dt * dq[r]) / dt**2
@@ -92,7 +93,7 @@ class JointBounds:
             delta = b * b - 4.0 * a * c
             lo[r] = np.maximum(lo[r], np.where(delta >= 0.0, np.minimum(-(-b + np.sqrt(np.maximum(delta, 0.0)))
                                                                         / (2.0 * a), stop), stop))  # fmt: skip
-        v = self.limited
+        v = slice(None) if self._all_limited else self.limited
         hi[v] = np.minimum(hi[v], (self.velocity[v] - dq[v]) / dt)
         lo[v] = np.maximum(lo[v], (-self.velocity[v] - dq[v]) / dt)
         return lo, hi
