@@ -432,6 +432,7 @@ BASE: dict[str, Any] = {
     "sensor": {"rate": 0.0},
     "control": {"K_limits": 0.0},
     "tuning": {name: {"Kn": 50.0} for name in STRATEGY_NAMES},
+    "safety": {"enabled": True, "distance": 0.01},
     "sim": {"duration": 0.02},
 }  # fmt: skip
 
