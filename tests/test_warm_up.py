@@ -38,7 +38,8 @@ def test_the_notice_is_one_line_opened_by_a_compilation_and_closed_with_its_time
         assert notice.compilations == 1
         opened = stream.getvalue()
         assert opened.startswith("pinavoid: compiling its kernels for this CPU") and "\n" not in opened
-        assert "usually 20-35 s" in opened and "pinavoid warm-up" in opened
+        low, high = _jit.USUAL_COMPILE_S
+        assert f"usually {low}-{high} s" in opened and "pinavoid warm-up" in opened
         kernel(_jit.np.eye(3), 2)  # the same types again: no second compilation, the line stays open
         assert notice.compilations == 1 and stream.getvalue() == opened
         elapsed = notice.close()

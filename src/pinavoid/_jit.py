@@ -33,8 +33,9 @@ from numba.core import event as numba_event
 _WARM_UPS: list[Callable[[], None]] = []
 
 #: the usual wall time of a first run's compilation on the CI kind of machine (2 cores) [s], as measured by
-#: ``benchmarks/cold_start.py`` (the compiled default: the dynamics, the tasks, the controller and the loop's step)
-USUAL_COMPILE_S = (20, 35)
+#: ``benchmarks/cold_start.py`` (the compiled default: the dynamics, the tasks, the controller and the loop's step):
+#: 21–23 s on a quiet day, 80 s on a slow and shared one
+USUAL_COMPILE_S = (20, 90)
 
 
 class CompileNotice(numba_event.Listener):
@@ -50,7 +51,6 @@ class CompileNotice(numba_event.Listener):
         self.stream = stream
         self.compilations = 0
         self.opened: float | None = None
-        self._depth = 0
         self._lock = threading.Lock()
         self._ticker: threading.Thread | None = None
 
@@ -64,13 +64,11 @@ class CompileNotice(numba_event.Listener):
         if not self._ours(event):
             return
         self.compilations += 1
-        self._depth += 1
         if self.opened is None:
             self.open()
 
     def on_end(self, event: Any) -> None:
-        if self._ours(event):
-            self._depth -= 1
+        pass  # the line stays open until close(): more kernels may follow
 
     def message(self) -> str:
         low, high = USUAL_COMPILE_S
