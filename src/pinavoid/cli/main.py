@@ -243,7 +243,10 @@ def _run(args: argparse.Namespace) -> int:
     if not args.quiet:
         why = result.meta.get("loop_reason") if result.meta.get("loop") == "per-step" else None
         print(summary(scenario.name, strategy, m, out, why, result.meta))
-        if result.meta.get("real_limits") and result.meta.get("safety") is None:  # (the planar arms' are placeholders)
+        beyond = bool(m.get("max_joint_limit_violation_rad")) or any(
+            (m.get(name) or 0.0) > 1.0 for name in ("max_velocity_ratio", "max_effort_ratio"))  # fmt: skip
+        # (the planar arms' limits are placeholders; the log is read again only when the metrics saw a limit left)
+        if beyond and result.meta.get("real_limits") and result.meta.get("safety") is None:
             from ..sim.result import limit_excursions
 
             excursions = limit_excursions(result)

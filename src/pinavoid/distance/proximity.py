@@ -162,30 +162,29 @@ class Proximity(NamedTuple):
             return self, np.arange(k)
         # the points are in pair order, robot–obstacle pairs first: each kind is a slice (views, no copies)
         index = slice(0, split) if kind == OBSTACLE else slice(split, k)
-        return self._replace(
-            pair_index=self.pair_index[index], point_distances=self.point_distances[index],
-            p_robot=self.p_robot[index], p_other=self.p_other[index], normals=self.normals[index],
-            jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index],
-            n_obstacle_points=split if kind == OBSTACLE else 0,
-            other_velocities=None if self.other_velocities is None else self.other_velocities[index],
-            other_accelerations=None if self.other_accelerations is None else self.other_accelerations[index],
-        ), np.arange(k)[index]  # fmt: skip
+        return self._take(index, split if kind == OBSTACLE else 0), np.arange(k)[index]
 
     def closer_than_kprox(self) -> Proximity:
         """The points closer than their K_prox (a :attr:`within_range` view without the range's extra points)."""
         keep = self.point_distances < self.kprox
         if keep.all():
             return self
-        n_obs = int(np.count_nonzero(keep[: max(self.n_obstacle_points, 0)]))
         if self.n_obstacle_points < 0:
             n_obs = int(np.count_nonzero(keep & (self.kinds == OBSTACLE)))
-        index = np.flatnonzero(keep)
+        else:
+            n_obs = int(np.count_nonzero(keep[: self.n_obstacle_points]))
+        return self._take(np.flatnonzero(keep), n_obs, other_accelerations=None, within_range=None)
+
+    def _take(self, index: slice | np.ndarray, n_obstacle_points: int, **fields: Any) -> Proximity:
+        """The points ``index`` (a slice: views; or indices) of this set, ``n_obstacle_points`` of them robot–obstacle
+        ones; ``fields`` set others."""
+        velocities, accelerations = self.other_velocities, self.other_accelerations
         return self._replace(
             pair_index=self.pair_index[index], point_distances=self.point_distances[index],
             p_robot=self.p_robot[index], p_other=self.p_other[index], normals=self.normals[index],
-            jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index], n_obstacle_points=n_obs,
-            other_velocities=None if self.other_velocities is None else self.other_velocities[index],
-            other_accelerations=None, within_range=None,
+            jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index],
+            n_obstacle_points=n_obstacle_points, other_velocities=None if velocities is None else velocities[index],
+            **{"other_accelerations": None if accelerations is None else accelerations[index], **fields},
         )  # fmt: skip
 
 

@@ -51,13 +51,12 @@ def warm_up_all() -> WarmUp:
     start, before = time.perf_counter(), _jit.NOTICE.compilations
     _jit.warm_up(dynamics=True)
     for name, strategy in SCENES:
-        scenario = load_scenario(name)
-        document = {"sim": {"dynamics": "compiled", "duration": 0.003}}
-        sim = build_simulation(scenario.with_overrides(**document), strategy)
+        scenario = load_scenario(name).with_overrides(sim={"dynamics": "compiled", "duration": 0.003})
+        sim = build_simulation(scenario, strategy)
         sim.run()
-    scenario = load_scenario("panda-pose-ball").with_overrides(sim={"dynamics": "compiled"})
+    # the compiled controller step, on the last scene (a Panda's pose task), from its start
     controller = AvoidanceController.from_scenario(scenario)
-    q = np.asarray(build_simulation(scenario).q0, dtype=float)
+    q = np.asarray(sim.q0, dtype=float)
     controller.step(0.0, q, np.zeros_like(q))
     _jit.compile_done()
     return WarmUp(time.perf_counter() - start, _jit.NOTICE.compilations - before, cache_folder())

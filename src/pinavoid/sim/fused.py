@@ -68,16 +68,16 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = "the safety filter runs per step"
     else:
         why = unsupported(sim.state, sim.controller, sim.distances)
+    if not why:  # counted before the loop is built (its tables, and its kernel loaded on first use)
+        geometries = sim.distances.geometry_model.geometryObjects
+        coal_pairs = sum(_needs_coal(geometries[pair.first].geometry) or _needs_coal(geometries[pair.second].geometry)
+                         for pair in sim.distances.geometry_model.collisionPairs)  # fmt: skip
+        if coal_pairs > COAL_PAIRS_LIMIT:
+            why = (f"{coal_pairs} pairs only coal measures (convex hulls, boxes, cylinders): the compiled loop returns "
+                   f"to Python for them, slower than the per-step loop above {COAL_PAIRS_LIMIT}")  # fmt: skip
     if why:
         return None, why
-    loop = FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy)
-    coal_pairs = int((loop.pairs[:, 2] == _loop.COAL).sum())
-    if coal_pairs > COAL_PAIRS_LIMIT:
-        return None, (
-            f"{coal_pairs} pairs only coal measures (convex hulls, boxes, cylinders): the compiled "
-            f"loop returns to Python for them, slower than the per-step loop above {COAL_PAIRS_LIMIT}"
-        )
-    return loop, ""
+    return FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy), ""
 
 
 #: more pairs than this that only coal measures send a run to the per-step loop: each return of the compiled loop to
@@ -120,6 +120,12 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
 
 #: the geometries the compiled loop computes in closed form (others go to coal between two calls of the kernel)
 _SEGMENTS = (coal.Sphere, coal.Capsule)
+
+
+def _needs_coal(shape: Any) -> bool:
+    """Whether the kernel has no closed form for ``shape``: its pairs go to coal (a half-space's with a sphere or a
+    capsule do not)."""
+    return not isinstance(shape, (*_SEGMENTS, coal.Halfspace))
 
 
 #: the controller terms the compiled loop computes, in the order of :data:`pinavoid.sim._loop.MANIPULABILITY` …
@@ -218,7 +224,7 @@ class FusedLoop:
                 row[_loop.HALF] = shape.d
                 poses[g, :3], poses[g, 3] = placement.rotation, placement.translation  # (the kernel skips it)
                 continue
-            row[_loop.KIND] = _loop.SEGMENT if isinstance(shape, _SEGMENTS) else _loop.COAL
+            row[_loop.KIND] = _loop.COAL if _needs_coal(shape) else _loop.SEGMENT
             row[_loop.ROTATION : _loop.ROTATION + 9] = placement.rotation.reshape(-1)
             row[_loop.TRANSLATION : _loop.TRANSLATION + 3] = placement.translation
             if isinstance(shape, _SEGMENTS):

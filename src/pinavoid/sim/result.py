@@ -70,6 +70,13 @@ SAFETY_ARRAYS: dict[str, tuple[str, str]] = {
 TERM_ARRAYS: dict[str, tuple[str, str]] = {"tau_o_": ("(nv,)", "N m"), "phi_dot_": ("(nv,)", "rad/s")}
 
 
+def _ratio(values: np.ndarray, limit: Any) -> np.ndarray:
+    """|values| / limit per joint (a limit of 0 or less: no limit, ratio 0)."""
+    limit = np.asarray(limit, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.abs(values) / np.where(limit > 0, limit, np.inf)
+
+
 def _limit_metrics(a: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> dict[str, Any]:
     """Joint position, velocity and effort figures against the robot's limits (None when a limit is unknown)."""
     out: dict[str, Any] = dict.fromkeys(("max_joint_limit_violation_rad", "min_joint_limit_margin_rad",
@@ -84,12 +91,9 @@ def _limit_metrics(a: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> dict
         out["min_joint_limit_margin_rad"] = float(margin.min())
         out["max_joint_limit_violation_rad"] = float(max(-margin.min(), 0.0))
     if meta.get("velocity_limit") is not None:
-        vmax = np.asarray(meta["velocity_limit"])
-        with np.errstate(divide="ignore"):
-            out["max_velocity_ratio"] = float(np.max(np.abs(dq) / np.where(vmax > 0, vmax, np.inf)))
+        out["max_velocity_ratio"] = float(np.max(_ratio(dq, meta["velocity_limit"])))
     if meta.get("effort_limit") is not None:
-        tmax = np.asarray(meta["effort_limit"])
-        ratio = np.abs(tau) / np.where(tmax > 0, tmax, np.inf)
+        ratio = _ratio(tau, meta["effort_limit"])
         out["max_effort_ratio"] = float(np.max(ratio))
         if meta.get("saturate"):  # steps at which the plant saturated some joint's torque
             out["saturated_steps"] = int(np.count_nonzero(np.any(ratio > 1.0, axis=1)))
@@ -119,13 +123,10 @@ def limit_excursions(result: Result) -> list[str]:
         if lower is not None and upper is not None:
             keep("position", np.asarray(lower) - block["q"], t, "lower")
             keep("position", block["q"] - np.asarray(upper), t, "upper")
-        with np.errstate(divide="ignore", invalid="ignore"):
-            if vmax is not None:
-                v = np.asarray(vmax, dtype=float)
-                keep("speed", np.abs(block["dq"]) / np.where(v > 0, v, np.inf) - 1.0, t, "")
-            if tmax is not None:
-                e = np.asarray(tmax, dtype=float)
-                keep("effort", np.abs(block["tau"]) / np.where(e > 0, e, np.inf) - 1.0, t, "")
+        if vmax is not None:
+            keep("speed", _ratio(block["dq"], vmax) - 1.0, t, "")
+        if tmax is not None:
+            keep("effort", _ratio(block["tau"], tmax) - 1.0, t, "")
     out = []
     if "position" in worst:
         value, joint, when, side = worst["position"]

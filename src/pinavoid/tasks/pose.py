@@ -20,7 +20,7 @@ def orientation_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
     """log₃(R_d Rᵀ): the world-frame rotation vector from R to R_d [rad], shape (3,) (the compiled loop's kernel,
     :func:`pinavoid.tasks._kernels.log3`; ``pin.log3`` is its oracle)."""
     out = np.empty(3)
-    log3(np.ascontiguousarray(R_d @ R.T), out)
+    log3(R_d @ R.T, out)
     return out
 
 

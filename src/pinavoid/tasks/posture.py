@@ -25,8 +25,8 @@ class Posture(NullSpaceTerm):
 
     def compute(self, ctx: StepContext) -> TermOutput:
         q = ctx.state.q
-        value, rate = np.empty_like(q), np.empty_like(q)
-        K = np.broadcast_to(np.asarray(self.K, dtype=float), q.shape)  # the gain as it is now, scalar or per joint
+        value, rate, K = np.empty_like(q), np.empty_like(q), np.empty_like(q)
+        K[:] = self.K  # the gain as it is now, scalar or per joint (a contiguous array: the kernel's one signature)
         posture_rates(q, ctx.state.dq, self.q_ref, K, value, rate)
         return TermOutput(value, rate)
 
