@@ -12,9 +12,11 @@ from pinavoid import SimulationDiverged, build_simulation, load_scenario, scenar
 from pinavoid.dynamics import compile_chain
 from pinavoid.dynamics._kernels import _motion
 from pinavoid.model import load_example_robot
+from pinavoid.scenarios import builtin_scenarios
 from pinavoid.sim import _loop
 from pinavoid.sim.fused import fused_loop
 from pinavoid.tasks._kernels import log3
+from tolerance import differences
 
 
 def _noop(step: int, t: float, q: np.ndarray) -> None:
@@ -258,8 +260,7 @@ def test_divergence_and_interrupt_keep_the_same_steps():
     ("overrides", "strategy", "reason"),
     [
         ({"sim": {"dynamics": "pinocchio"}}, None, "Pinocchio"),
-        ({"sim": {"dynamics": "compiled"}}, "velocity-mk", "null-space term"),
-        ({"sim": {"dynamics": "compiled"}}, "tactile", "torque term"),
+        ({"sim": {"dynamics": "compiled"}}, "tactile", "tactile have no kernel"),
         ({"sim": {"dynamics": "compiled"}, "sensor": {"noise": 0.001, "seed": 1}}, None, "sensed"),
         ({"scene": "panda-fold"}, None, "44 pairs only coal measures"),
     ],
@@ -623,17 +624,18 @@ def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with(
 def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process(monkeypatch):
     """On a cold cache, `warm_up(dynamics=True)` hands the tasks' and the dynamics' kernels to a second process and
     then loads them (once a process; a helper that fails costs only time); none on a warm cache or with
-    PINAVOID_COMPILE_PROCESS=0; the warm-up that process runs includes the dynamics' kernels."""
+    PINAVOID_COMPILE_PROCESS=0; the warm-up that process runs includes the dynamics' kernels. (`_jit.warm_up`, which
+    the simulator and the compiled dynamics call, runs `pinavoid.warmup`'s.)"""
     import os
     import subprocess
     import sys
 
-    from pinavoid import _jit
+    from pinavoid import _jit, warmup
     from pinavoid.dynamics import _kernels
 
     real_popen, env = subprocess.Popen, dict(os.environ)
     started, code = [], [0]
-    _jit.warm_modules((*_jit._MODULES, "dynamics"))  # loaded here (compiled, if this test runs first on a new clone)
+    warmup.warm_modules((*warmup.MODULES, "dynamics"))  # loaded here (compiled, if this test runs first on a new clone)
 
     class Helper:
         def __init__(self, argv, **kwargs):
@@ -644,7 +646,7 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
 
     monkeypatch.setattr(subprocess, "Popen", Helper)
     monkeypatch.delenv("PINAVOID_COMPILE_PROCESS", raising=False)
-    monkeypatch.setattr(_jit, "_COMPILE_PROCESS_TRIED", False)
+    monkeypatch.setattr(warmup, "_COMPILE_PROCESS_TRIED", False)
     _jit.warm_up(dynamics=True)  # this machine's cache: warm
     assert started == []
     from numba import njit
@@ -653,8 +655,9 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
         return x + 1
 
     # a dispatcher with nothing loaded yet: its index on disk decides
-    assert _jit._cached(njit(cache=True)(_kernels.rk4.py_func)) and not _jit._cached(njit(cache=True)(never_compiled))
-    monkeypatch.setattr(_jit, "_cached", lambda kernel: False)  # as on a new machine
+    assert warmup._cached(njit(cache=True)(_kernels.rk4.py_func))
+    assert not warmup._cached(njit(cache=True)(never_compiled))
+    monkeypatch.setattr(warmup, "_cached", lambda kernel: False)  # as on a new machine
     monkeypatch.setenv("PINAVOID_COMPILE_PROCESS", "0")
     _jit.warm_up(dynamics=True)
     assert started == []
@@ -671,7 +674,7 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
     assert done.returncode == 0, done.stderr
     warmed = []
     monkeypatch.setattr(_kernels, "warm", lambda: warmed.append("dynamics"))
-    _jit.warm_modules(("tasks", "dynamics"))
+    warmup.warm_modules(("tasks", "dynamics"))
     assert warmed == ["dynamics"]
 
 
@@ -744,3 +747,31 @@ def test_a_meshs_holding_capsule_is_fitted_once(monkeypatch):
     fused._HOLDING.clear()
     np.testing.assert_array_equal(fused_loop(sim)[0].G, first.G)
     assert fits
+
+
+#: the strategies whose every built-in scene runs on both loops (tactile has no kernel: its skin remembers)
+LOOP_STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
+#: the scene × strategy runs whose short comparison round-off decides (as tests/test_regression.py lists them): a
+#: singular configuration amplifies the last bits (none today)
+LOOP_ROUND_OFF: tuple[str, ...] = ()
+
+
+@pytest.mark.parametrize("scene", builtin_scenarios())
+def test_every_builtin_scene_and_strategy_gives_the_same_metrics_on_both_loops(scene):
+    """Issue 17's item 7: each built-in scene with each strategy, 0.25 s of it, on the compiled loop (where the scene
+    allows it: else both are per-step and the reason is given) and on the per-step loop: the same metrics within
+    round-off (tests/tolerance.py: relative 1e-9 with a floor at each figure's scale, counts within a step)."""
+    base = load_scenario(scene)
+    duration = min(0.25, float(base.config["sim"]["duration"]))
+    for strategy in LOOP_STRATEGIES:
+        scenario = base.with_overrides(sim={"duration": duration})
+        sim = build_simulation(scenario, strategy)
+        fused, why = fused_loop(sim)
+        if fused is None:  # contact, a point cloud, sensing, many coal pairs: both runs would be the per-step loop's
+            assert why and sim.run().meta["loop_reason"] == why, scene
+            continue
+        compiled, per_step = sim.run(), sim.run(observe=_noop)
+        assert compiled.meta["loop"] == "compiled", f"{scene}/{strategy}"
+        if f"{scene}/{strategy}" in LOOP_ROUND_OFF:
+            continue
+        assert differences(compiled.metrics(), per_step.metrics()) == [], f"{scene}/{strategy}"

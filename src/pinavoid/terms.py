@@ -61,6 +61,31 @@ class TermOutput(NamedTuple):
     diagnostics: Mapping[str, float] = {}
 
 
+class PackedTerm(NamedTuple):
+    """A built-in term's row of the compiled controller's term table (:mod:`pinavoid.control.step`): its kind's
+    code and its parameters, each field at most :data:`TABLE_WIDTH` long.
+
+    Attributes:
+        code: which kernel computes it (:data:`MANIPULABILITY` …).
+        ints: its integer parameters (a pair kind, a method, flags).
+        reals: its scalar parameters (gains [their units]).
+        vectors: its per-joint parameters, arrays of shape (nv,) (a gain per joint, a reference, limits).
+    """
+
+    code: int
+    ints: tuple[int, ...] = ()
+    reals: tuple[float, ...] = ()
+    vectors: tuple[np.ndarray, ...] = ()
+
+
+#: the codes of the built-in terms' kernels in the compiled controller's term table: the null-space terms
+#: (Eq. 17's criterion, posture, joint range, a velocity strategy's φ̇) and the torque terms (joint limits, the
+#: force strategy's artificial forces); 0 is no term
+MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY, JOINT_LIMITS, FORCES = 1, 2, 3, 4, 5, 6
+#: the most ints, reals and vectors a packed term has
+TABLE_WIDTH = 4
+
+
 #: diagnostics a term may report: name -> (unit, how the values of several terms combine)
 DIAGNOSTICS: dict[str, tuple[str, str]] = {
     "max_force": ("N", "max"),
@@ -82,6 +107,11 @@ class Term(ABC):
 
     def reset(self) -> None:  # noqa: B027 - most terms remember nothing
         """Forget what the term remembers over time (a run starts)."""
+
+    def pack(self) -> PackedTerm | None:
+        """The term's row of the compiled controller's term table, or None: a term without a kernel (a user's own,
+        or one that remembers over time), which the per-step loop computes by :meth:`compute`."""
+        return None
 
 
 class NullSpaceTerm(Term):

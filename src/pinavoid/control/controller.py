@@ -126,6 +126,11 @@ class PriorityController:
         """K_n per joint [1/s], shape (nv,)."""
         return self._Kn
 
+    @property
+    def friction(self) -> np.ndarray:
+        """The modelled viscous friction B_v per joint [N m s/rad], shape (nv,)."""
+        return self._friction
+
     def reset(self) -> None:
         """Forget what the terms remember over time (the tactile skin's contacts): a run starts."""
         for term in (*self.null_terms, *self.torque_terms):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..terms import StepContext, TermOutput, TorqueTerm
+from ..terms import JOINT_LIMITS, PackedTerm, StepContext, TermOutput, TorqueTerm
 from ._kernels import joint_limit_torques
 
 
@@ -43,3 +43,7 @@ class JointLimitTorque(TorqueTerm):
 
     def compute(self, ctx: StepContext) -> TermOutput:
         return TermOutput(joint_limit_torques(ctx.state.q, self.lower, self.upper, self.K, self.margin))
+
+    def pack(self) -> PackedTerm:
+        """Its row of the compiled controller's term table: K_lim and ρ, then the lower and upper limits."""
+        return PackedTerm(JOINT_LIMITS, reals=(self.K, self.margin), vectors=(self.lower, self.upper))

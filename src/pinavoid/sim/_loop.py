@@ -29,19 +29,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ..control._kernels import priority_torques
+from ..control import step as _step
+from ..control.step import controller_step, frame_jacobians, workspace
 from ..distance._kernels import point_jacobians, rigid_point_velocities
 from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
-from ..limits._kernels import joint_limit_torques
-from ..strategies._kernels import force_torques
-from ..tasks._kernels import (
-    joint_range_rates,
-    log3,
-    manipulability_measure,
-    manipulability_terms,
-    posture_rates,
-    task_acceleration,
-)
 from ._kernels import saturate
 
 #: kernel statuses: every step done; the kinetic energy above its bound; no joint moves the task frame (JH⁻¹Jᵀ
@@ -53,15 +44,6 @@ JOINT, ROTATION, TRANSLATION, HALF, RADIUS, KIND, CENTRE, BOUND, AXIS = 0, 1, 10
 SEGMENT, HALFSPACE, COAL = 0, 1, 2
 #: the integrators (``sim.integrator``)
 RK4, EULER = 0, 1
-#: the controller's terms, in the order the scenario loader builds them (and their rows of ``ints`` and of the logs):
-#: null-space manipulability, posture, joint range; torque joint limits, obstacle forces, self-collision forces
-MANIPULABILITY, POSTURE, RANGE, LIMITS, OBSTACLE_FORCES, SELF_FORCES = 0, 1, 2, 3, 4, 5
-#: rows of the per-joint table ``joints``: posture gain and reference, range middle and half-range, limits, τ_max
-K_POSTURE, Q_POSTURE, MIDDLE, HALF_RANGE, LOWER, UPPER, EFFORT = 0, 1, 2, 3, 4, 5, 6
-#: columns of ``ints`` after the six term flags, and of ``reals``
-I_JOINT, I_M, I_P, I_OBSTACLE_PAIRS, I_INTEGRATOR, I_SUBSTEPS, I_PLANT = 6, 7, 8, 9, 10, 11, 12
-R_KM, R_EPS_M, R_EPS, R_KS_O, R_P_O, R_KS_S, R_P_S, R_ENERGY, R_H, R_K_LIMITS, R_MARGIN, R_K_RANGE = range(12)
-R_KD_O, R_KD_S = 12, 13  # the forces' damping K_d of each kind
 #: a capsule whose axis is within this of the plane of a half-space [-] (|n·z|) touches it with its centre (coal's
 #: support function: Eigen's dummy precision)
 _PARALLEL = 1e-12
@@ -227,46 +209,6 @@ def _lower_bound(poses: np.ndarray, G: np.ndarray, first: int, second: int) -> f
 
 
 @njit(cache=True, error_model="numpy")
-def frame_jacobians(P: np.ndarray, joint: int, frame: np.ndarray, op: np.ndarray, oR: np.ndarray, S: np.ndarray,
-                    v: np.ndarray, Sd: np.ndarray, x: np.ndarray, R: np.ndarray, J6: np.ndarray,
-                    dJ6: np.ndarray) -> None:  # fmt: skip
-    """The world placement (``x``, ``R``) of a frame fixed to ``joint`` at ``frame`` (4, 3: its rotation, then its
-    translation in the joint frame), its LOCAL_WORLD_ALIGNED Jacobian J6 (6, n) and J̇6 (Pinocchio's
-    ``getFrameJacobian`` and ``getFrameJacobianTimeVariation``): columns S_v + S_ω × x and Ṡ_v + Ṡ_ω × x + S_ω × ẋ of
-    the joints supporting it."""
-    for a in range(3):
-        x[a] = (
-            op[joint, a] + oR[joint, a, 0] * frame[3, 0] + oR[joint, a, 1] * frame[3, 1] + oR[joint, a, 2] * frame[3, 2]
-        )
-        for b in range(3):
-            R[a, b] = oR[joint, a, 0] * frame[0, b] + oR[joint, a, 1] * frame[1, b] + oR[joint, a, 2] * frame[2, b]
-    px, py, pz = x[0], x[1], x[2]
-    w0, w1, w2 = v[joint, 3], v[joint, 4], v[joint, 5]
-    vx = v[joint, 0] + w1 * pz - w2 * py  # ẋ = v + ω × x
-    vy = v[joint, 1] + w2 * px - w0 * pz
-    vz = v[joint, 2] + w0 * py - w1 * px
-    for r in range(6):
-        for c in range(J6.shape[1]):
-            J6[r, c] = 0.0
-            dJ6[r, c] = 0.0
-    i = joint
-    while i > 0:
-        c = i - 1
-        o0, o1, o2 = S[i, 3], S[i, 4], S[i, 5]
-        J6[0, c] = S[i, 0] + o1 * pz - o2 * py
-        J6[1, c] = S[i, 1] + o2 * px - o0 * pz
-        J6[2, c] = S[i, 2] + o0 * py - o1 * px
-        d0, d1, d2 = Sd[i, 3], Sd[i, 4], Sd[i, 5]
-        dJ6[0, c] = Sd[i, 0] + d1 * pz - d2 * py + o1 * vz - o2 * vy
-        dJ6[1, c] = Sd[i, 1] + d2 * px - d0 * pz + o2 * vx - o0 * vz
-        dJ6[2, c] = Sd[i, 2] + d0 * py - d1 * px + o0 * vy - o1 * vx
-        for a in range(3):
-            J6[3 + a, c] = S[i, 3 + a]
-            dJ6[3 + a, c] = Sd[i, 3 + a]
-        i = P[i, 0]
-
-
-@njit(cache=True, error_model="numpy")
 def _nearest(values: np.ndarray, split: int) -> tuple[float, float]:
     """The smallest computed (not NaN) robot–obstacle (pairs before ``split``) and robot–robot distances [m]."""
     best_o, best_s = np.inf, np.inf
@@ -280,69 +222,63 @@ def _nearest(values: np.ndarray, split: int) -> tuple[float, float]:
 
 
 @njit(cache=True, error_model="numpy")
-def run_steps(
-    P: np.ndarray, T: np.ndarray, plant_P: np.ndarray, plant_T: np.ndarray, G: np.ndarray, pairs: np.ndarray,
-    kprox: np.ndarray, masks: np.ndarray, other_masks: np.ndarray, relative: np.ndarray, frame: np.ndarray,
-    ints: np.ndarray, reals: np.ndarray, rows: np.ndarray, Kp: np.ndarray, Kv: np.ndarray, Kn: np.ndarray,
-    friction: np.ndarray, plant_friction: np.ndarray, joints: np.ndarray, before: np.ndarray, q: np.ndarray,
-    dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray, xd_ddot: np.ndarray, Rd: np.ndarray,
-    log_q: np.ndarray, log_dq: np.ndarray, log_x: np.ndarray, log_orientation: np.ndarray, log_phi: np.ndarray,
-    log_pairs: np.ndarray, log_critical: np.ndarray, scalars: np.ndarray, terms: np.ndarray,
-    term_logs: np.ndarray, st: np.ndarray, oR: np.ndarray, op: np.ndarray, S: np.ndarray, v: np.ndarray,
-    Sd: np.ndarray, Y: np.ndarray, ends: np.ndarray, poses: np.ndarray, values: np.ndarray, nearest: np.ndarray,
-    need: np.ndarray, moving: np.ndarray, planes: np.ndarray, motion: np.ndarray, pair_moving: np.ndarray,
-    resume: bool,
-) -> tuple[int, int]:  # fmt: skip
+def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, plant: tuple, reference: tuple,
+              logs: tuple, work: tuple, movers: tuple, q: np.ndarray, dq: np.ndarray, start: int, stop: int,
+              resume: bool) -> tuple[int, int]:  # fmt: skip
     """Steps of rows ``start`` .. ``stop − 1`` of the log from (``q``, ``dq``) (updated in place to the state after
     the last step done); returns (status, the row it stopped at: ``stop`` when OK; the row of the failed step
-    otherwise, written up to its failure). ``P``, ``T``: the controller's model (its state's dynamics and
-    kinematics); ``plant_P``, ``plant_T``: the plant's.
+    otherwise, written up to its failure).
 
-    ``ints``: the six term flags (:data:`MANIPULABILITY` …), then the task frame's joint, the task rows m, its
-    position rows p, the robot–obstacle pairs, the integrator, its substeps and whether to integrate (0: the
-    torques of one step only; ``q``, ``dq`` stay). ``reals``: K_m, the criterion's ε, the
-    controller's ε, K_s and p of the obstacle forces and of the self-collision forces, the kinetic energy bound, the
-    integration step h, K_lim and ρ of the joint limits, K of the joint range. ``joints`` (7, n): the per-joint
-    values (:data:`K_POSTURE` …). ``Rd``: the reference orientations (rows, 3, 3; a pose task's). The logs are the
-    simulator's arrays (rows of its buffer); ``term_logs`` (6, rows, n): each term's value, by term.
+    ``models``: (P, T) of the controller's model (its state's dynamics and kinematics), then the plant's.
+    ``geometry``: (G, ``pairs``, each pair's K_prox, the joints moving each pair's robot point and its other point
+    (masks), whether a pair is robot–robot, the number of robot–obstacle pairs). ``controller`` and ``table``: the
+    controller's parameters and its term table, as :func:`pinavoid.control.step.controller_step` takes them.
+    ``plant``: (whether to integrate (0: the torques of one step only; ``q``, ``dq`` stay), the integrator, its
+    substeps, its step h [s], the kinetic energy bound [J], its friction B_v, its effort limits τ_max (inf: none)).
+    ``reference``: the rows' x_d, ẋ_d, ẍ_d and R_d (rows, 3, 3; a pose task's). ``logs``: the simulator's arrays (q,
+    q̇, x, the orientation error, φ̇, the critical pairs and distances, the scalars, the (6, n) terms) and each term's
+    value by table row (T, rows, n).
 
-    ``st`` … ``nearest``: the step's workspace (the state's terms, the kinematics, the geometries' poses, every pair's
-    distance (NaN: not computed), nearest points and normal). A pair with a geometry of kind :data:`COAL`
+    ``work``: the step's workspace (the state's terms, the kinematics, the geometries' poses, every pair's distance
+    (NaN: not computed), nearest points and normal, ``need``). A pair with a geometry of kind :data:`COAL`
     (``pairs[:, 2]``) that may be within its K_prox or nearer than its kind's nearest is listed in ``need`` (its
     count in ``need[-1]``) and the call returns :data:`COAL_PAIRS` at that step, its kinematics done: the caller
     writes those pairs' ``values`` and ``nearest`` (coal's) and calls again from that row with ``resume``.
 
-    ``moving`` (k,): the geometries of the obstacles that move, placed at each step j by ``motion[j, i]`` (rotation
-    row-major, position, velocity, angular velocity: the obstacle's state at that step's time); ``planes`` (k, 4): a
-    half-space's normal in its own frame and 1 (0 for other shapes); ``pair_moving`` (pairs,): the index in
-    ``moving`` of each pair's obstacle (−1: none, or it does not move), whose twist gives the damped forces' ḋ.
+    ``movers``: (the geometries of the obstacles that move, placed at each step j by ``motion[j, i]`` (rotation
+    row-major, position, velocity, angular velocity: the obstacle's state at that step's time); ``planes`` (k, 4):
+    a half-space's normal in its own frame and 1 (0 for other shapes); ``motion``; ``pair_moving`` (pairs,): the
+    index among them of each pair's obstacle (−1: none, or it does not move), whose twist gives the velocity v₂ of
+    its nearest point (the damped forces' ḋ, a velocity strategy's approach speed)).
     """
-    n = q.shape[0]
-    joint, m, p, n_obstacle_pairs = ints[I_JOINT], ints[I_M], ints[I_P], ints[I_OBSTACLE_PAIRS]
-    integrator, substeps = ints[I_INTEGRATOR], ints[I_SUBSTEPS]
-    Km, max_energy, h = reals[R_KM], reals[R_ENERGY], reals[R_H]
+    P, T, plant_P, plant_T = models
+    G, pairs, kprox, masks, other_masks, relative, n_obstacle_pairs = geometry
+    integrate, integrator, substeps, h, max_energy, plant_friction, effort = plant
+    xd, xd_dot, xd_ddot, Rd = reference
+    log_q, log_dq, log_x, log_orientation, log_phi, log_pairs, log_critical, scalars, terms, term_logs = logs
+    st, oR, op, S, v, Sd, Y, ends, poses, values, nearest, need = work
+    moving, planes, motion, pair_moving = movers
+    rows, p = controller[2], controller[3]
+    n, m = q.shape[0], rows.shape[0]
     count = pairs.shape[0]
     near = np.empty(count, dtype=np.int64)
-    x, Rf, E, rotvec = np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty(3)
-    J6, dJ6, J_world = np.empty((6, n)), np.empty((6, n)), np.empty((6, n))
-    J, dJ = np.empty((m, n)), np.empty((m, n))
-    e, xc, a, dx = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-    phi_dot, phi_ddot, tau_o, applied = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    value, rate = np.empty(n), np.empty(n)
+    J_world = np.empty((6, n))
+    applied = np.empty(n)
     state = np.empty((2, n))
+    cwork = workspace(n, m)
+    x, e, phi_dot = cwork[0], cwork[6], cwork[10]
     width = log_pairs.shape[1]
     for j in range(start, stop):
         resumed = resume and j == start  # the step's kinematics and distances are in the workspace, coal's added
         if not resumed:
             energy = _state_terms(P, T, q, dq, st, oR, op, S, v, Sd, Y)  # and the kinematics (Y: scratch)
             scalars[j, 9] = energy
-            if ints[I_PLANT] and not energy <= max_energy:  # (the controller alone: its torques, as compute's)
+            if integrate and not energy <= max_energy:  # (the controller alone: its torques, as compute's)
                 return ENERGY, j
             for i in range(moving.shape[0]):  # the moving obstacles where their motion puts them at this step
                 _place_obstacle(G, poses, moving[i], planes[i], motion[j, i])
             place(G, oR, op, ends, poses)
         energy = scalars[j, 9]
-        H, H_inv, C, nle = st[:n], st[n : 2 * n], st[2 * n : 3 * n], st[3 * n]
         # every pair within its K_prox, then each kind's nearest: a pair whose bound is not below both is not computed
         wanted = 0  # the pairs for coal
         if not resumed:
@@ -421,107 +357,22 @@ def run_steps(
             for r in range(6):
                 J_world[r, c] = S[c + 1, r]
         jacobians = point_jacobians(J_world, p_robot, p_other, masks, other_masks, relative, critical)
-        # the task (Eq. 12): position rows x_d − x, orientation rows log₃(R_d Rᵀ)
-        frame_jacobians(P, joint, frame, op, oR, S, v, Sd, x, Rf, J6, dJ6)
-        for i in range(m):
-            r = rows[i]
-            for c in range(n):
-                J[i, c] = J6[r, c]
-                dJ[i, c] = dJ6[r, c]
-        for i in range(p):
-            e[i] = xd[j, i] - x[rows[i]]
-        if p < m:
-            for r in range(3):
-                for c in range(3):
-                    E[r, c] = Rd[j, r, 0] * Rf[c, 0] + Rd[j, r, 1] * Rf[c, 1] + Rd[j, r, 2] * Rf[c, 2]
-            log3(E, rotvec)
-            for i in range(3):
-                e[p + i] = rotvec[i]
-        task_acceleration(J, dJ, dq, e, xd_dot[j], xd_ddot[j], Kp, Kv, xc, a, dx)
-        # the null-space terms (Eq. 13, 17), summed in the controller's order
-        manipulability = 0.0
-        first = True
-        for term in range(3):
-            if not ints[term]:
-                continue
-            if term == MANIPULABILITY:
-                pm, grad, grad_rate = manipulability_terms(J6, dJ6, rows, before, dq, Km, reals[R_EPS_M])
-                manipulability = pm / Km if Km > 0.0 else 0.0
-                for c in range(n):
-                    value[c], rate[c] = grad[c], grad_rate[c]
-            elif term == POSTURE:
-                posture_rates(q, dq, joints[Q_POSTURE], joints[K_POSTURE], value, rate)
-            else:
-                joint_range_rates(q, dq, joints[MIDDLE], joints[HALF_RANGE], reals[R_K_RANGE], value, rate)
-            for c in range(n):
-                term_logs[term, j, c] = value[c]
-                phi_dot[c] = value[c] if first else phi_dot[c] + value[c]
-                phi_ddot[c] = rate[c] if first else phi_ddot[c] + rate[c]
-            first = False
-        if first:
-            for c in range(n):
-                phi_dot[c], phi_ddot[c] = 0.0, 0.0
-        if not ints[MANIPULABILITY]:
-            manipulability = manipulability_measure(J)  # √det(JJᵀ)
-        # the torque terms (Eq. 9, 16; joint limits)
-        largest = 0.0
-        first = True
-        for term in range(3, 6):
-            if not ints[term]:
-                continue
-            if term == LIMITS:
-                tau = joint_limit_torques(q, joints[LOWER], joints[UPPER], reals[R_K_LIMITS], reals[R_MARGIN])
-            else:
-                lo, hi = (0, n_obs) if term == OBSTACLE_FORCES else (n_obs, k)
-                Ks, exponent = (reals[R_KS_O], reals[R_P_O]) if term == OBSTACLE_FORCES else (reals[R_KS_S],
-                                                                                          reals[R_P_S])  # fmt: skip
-                if hi > lo:
-                    tau, forces, big = force_torques(distances[lo:hi], normals[lo:hi], jacobians[lo:hi], Ks, kp[lo:hi],
-                                                     exponent)  # fmt: skip
-                    Kd = reals[R_KD_O] if term == OBSTACLE_FORCES else reals[R_KD_S]
-                    if Kd > 0.0:  # damping on the approach speed ḋ = nᵀ(v₂ − J_F q̇) inside K_prox, while it closes
-                        big = 0.0
-                        # v₂: each point's velocity on its obstacle, from the twist of each moving one (as Distances)
-                        v2 = np.zeros((k, 3))
-                        for mi in range(moving.shape[0]):
-                            rows_of = np.flatnonzero(pair_moving[critical[lo:hi]] == mi) + lo
-                            if rows_of.size:
-                                twist = motion[j, mi]
-                                rigid_point_velocities(twist[12:15], twist[15:18], twist[9:12], p_other, rows_of, v2)
-                        rel = np.empty(3)
-                        for c in range(lo, hi):
-                            speed = 0.0
-                            for r in range(3):
-                                jq = 0.0
-                                for col in range(n):
-                                    jq += jacobians[c, r, col] * dq[col]
-                                rel[r] = -jq + v2[c, r]
-                                speed += normals[c, r] * rel[r]
-                            damp = Kd * speed if distances[c] < kp[c] and speed < 0.0 else 0.0
-                            norm = 0.0
-                            for r in range(3):
-                                f = damp * normals[c, r]
-                                forces[c - lo, r] += f
-                                norm += forces[c - lo, r] * forces[c - lo, r]
-                                for col in range(n):
-                                    tau[col] += jacobians[c, r, col] * f
-                            big = max(big, math.sqrt(norm))
-                    largest = max(largest, big)
-                else:
-                    tau = np.zeros(n)
-            for c in range(n):
-                term_logs[term, j, c] = tau[c]
-                tau_o[c] = tau[c] if first else tau_o[c] + tau[c]
-            first = False
-        if first:
-            for c in range(n):
-                tau_o[c] = 0.0
+        # v₂: each point's velocity on its obstacle, from the twist of each moving one (as Distances gives it)
+        others = np.zeros((k, 3))
+        for mi in range(moving.shape[0]):
+            rows_of = np.flatnonzero(pair_moving[critical] == mi)
+            if rows_of.size:
+                twist = motion[j, mi]
+                rigid_point_velocities(twist[12:15], twist[15:18], twist[9:12], p_other, rows_of, others)
+        points = (k, n_obs, distances, normals, jacobians, kp, others)
         out = terms[j]
-        status = priority_torques(H, H_inv, J, dJ, C, nle, dq, dx, a, Kn, friction, phi_dot, phi_ddot, tau_o, out,
-                                  reals[R_EPS], p)  # fmt: skip
-        if not status:
+        reference_j = (xd[j], xd_dot[j], xd_ddot[j], Rd[min(j, Rd.shape[0] - 1)])  # (R_d: one row unless a pose task)
+        status, manipulability, largest, speed, sigma = controller_step(
+            controller, table, (P, st, oR, op, S, v, Sd, q, dq), reference_j, points, out, term_logs[:, j], cwork
+        )
+        if status == _step.SINGULAR:
             return SINGULAR, j
-        damped = 1.0 if status == 2 else 0.0  # the task-space inertia was damped (the controller's DAMPED)
+        damped = 1.0 if status == _step.DAMPED else 0.0  # the task-space inertia was damped (the controller's DAMPED)
         # the step's row of the log
         for c in range(n):
             log_q[j, c] = q[c]
@@ -538,16 +389,16 @@ def run_steps(
             log_pairs[j, c] = critical[c]
             log_critical[j, c] = distances[c]
         scalars[j, 0], scalars[j, 1], scalars[j, 2], scalars[j, 3] = best_o, best_s, n_obs, k - n_obs
-        scalars[j, 4], scalars[j, 5], scalars[j, 6], scalars[j, 7] = manipulability, largest, 0.0, np.nan
+        scalars[j, 4], scalars[j, 5], scalars[j, 6], scalars[j, 7] = manipulability, largest, speed, sigma
         scalars[j, 8], scalars[j, 9], scalars[j, 10] = damped, energy, best_o
         total = 0.0
         for c in range(n):
             total += out[0, c]
         if not math.isfinite(total):
             return TORQUE, j
-        if not ints[I_PLANT]:
+        if not integrate:
             continue
-        saturate(out[0], joints[EFFORT], applied)
+        saturate(out[0], effort, applied)
         if integrator == RK4:  # the plant's own model (a controller's model may be another's)
             rk4(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, state)
         else:

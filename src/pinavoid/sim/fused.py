@@ -30,15 +30,14 @@ import coal
 import numpy as np
 
 from ..control import PriorityController
-from ..distance import OBSTACLE, SELF, Distances
+from ..control.step import packable, term_table
+from ..distance import Distances
 from ..distance.proximity import _bounding_sphere
-from ..limits.joint_limits import JointLimitTorque
 from ..model.geometry import bounding_capsule
 from ..state import RobotState
-from ..strategies.force import ArtificialForces
 from ..tasks import PoseTask, PositionTask
-from ..tasks.manipulability import Manipulability, ancestry
-from ..tasks.posture import JointRange, Posture
+from ..tasks.manipulability import ancestry
+from ..terms import FORCES, VELOCITY
 from . import _loop
 from .plant import Plant
 
@@ -100,11 +99,13 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
     if type(state) is not RobotState or type(distances) is not Distances or any(name in vars(part)
                                                                                  for part, name in parts):  # fmt: skip
         return "a part of the step is a subclass or has a method replaced"
-    if _term_flags(controller) is None:
-        return (
-            "a null-space term other than the manipulability criterion, posture and joint range, or a torque term "
-            "other than the joint limits and the force strategy's forces (or in another order)"
-        )
+    if term_table(controller) is None:
+        terms = (*controller.null_terms, *controller.torque_terms)
+        names = [term.name for term in terms if not packable(term) or term.pack() is None]
+        if names:
+            return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or the tactile "
+                    "skin, which remembers its contacts): the per-step loop computes them")  # fmt: skip
+        return "the manipulability criterion is on another frame or other rows than the task's"
     if distances._clouds is not None:
         return "a point cloud"
     for go in distances.geometry_model.geometryObjects:
@@ -126,29 +127,6 @@ def _needs_coal(shape: Any) -> bool:
     """Whether the kernel has no closed form for ``shape``: its pairs go to coal (a half-space's with a sphere or a
     capsule do not)."""
     return not isinstance(shape, (*_SEGMENTS, coal.Halfspace))
-
-
-#: the controller terms the compiled loop computes, in the order of :data:`pinavoid.sim._loop.MANIPULABILITY` …
-_TERMS = ((Manipulability, None), (Posture, None), (JointRange, None), (JointLimitTorque, None),
-          (ArtificialForces, OBSTACLE), (ArtificialForces, SELF))  # fmt: skip
-
-
-def _term_flags(controller: PriorityController) -> list[Any] | None:
-    """The controller's terms in the compiled loop's slots (None where absent), or None when one has no slot (or the
-    terms are in another order than the slots')."""
-    slots: list[Any] = [None] * len(_TERMS)
-    last = -1
-    task = controller.task
-    for null, term in [(True, t) for t in controller.null_terms] + [(False, t) for t in controller.torque_terms]:
-        kind = getattr(term, "kind", None)
-        slot = next((i for i, (cls, pair) in enumerate(_TERMS) if type(term) is cls and pair in (None, kind)), None)
-        if slot is None or slot <= last or (slot < 3) != null:
-            return None
-        if isinstance(term, Manipulability) and (term.frame_id != task.frame_id
-                                                 or not np.array_equal(term.rows, task.rows)):  # fmt: skip
-            return None  # the criterion on another frame or rows than the task's
-        slots[slot], last = term, slot
-    return slots
 
 
 def _motion_row(row: np.ndarray, state: ObstacleState) -> None:
@@ -204,8 +182,9 @@ class FusedLoop:
     def __init__(self, state: RobotState, controller: PriorityController, distances: Distances, plant: Plant | None,
                  dt: float, max_kinetic_energy: float = np.inf) -> None:  # fmt: skip
         chain, task = state.dynamics, controller.task
-        slots = _term_flags(controller)
-        assert chain is not None and slots is not None
+        table = term_table(controller)
+        assert chain is not None and table is not None
+        self.table = table
         model, nv = state.model, state.nv
         self.P, self.T = chain.P, chain.T
         plant_chain = chain if plant is None else plant.dynamics
@@ -275,31 +254,28 @@ class FusedLoop:
         self.relative = np.ascontiguousarray(distances._relative, dtype=np.bool_)
         frame = model.frames[task.frame_id]
         self.frame = np.ascontiguousarray(np.vstack([frame.placement.rotation, frame.placement.translation]))
-        integrator = _loop.RK4 if plant is None or plant.integrator == "rk4" else _loop.EULER
-        flags = [term is not None for term in slots]
-        self.ints = np.array([*flags, frame.parentJoint, task.m, task.p, distances.n_obstacle_pairs, integrator,
-                              1 if plant is None else plant.substeps, plant is not None], dtype=np.int64)  # fmt: skip
-        self.reals, self.joints = np.zeros(14), np.zeros((7, nv))
         self.Kp, self.Kv, self.Kn, self.friction = np.zeros(task.m), np.zeros(task.m), np.zeros(nv), np.zeros(nv)
-        self._parts = (controller, slots, plant, dt, max_kinetic_energy)
-        self.read_gains()
-        self.rows = np.ascontiguousarray(task.rows, dtype=np.int64)
+        self.effort = np.full(nv, np.inf)
         self.plant_friction = np.zeros(nv) if plant is None else plant.friction.astype(float)
-        self.before = ancestry(model)
-        #: the simulator's log of each slot's term (None: no such term)
-        self.term_logs = [None if term is None else f"{'phi_dot' if i < 3 else 'tau_o'}_{term.name}"
-                          for i, term in enumerate(slots)]  # fmt: skip
+        self.rows = np.ascontiguousarray(task.rows, dtype=np.int64)
+        #: the controller's parameters and the plant's, as run_steps takes them (read_gains fills them)
+        self.controller: tuple = ()
+        self.plant: tuple = ()
+        self._parts = (controller, plant, dt, max_kinetic_energy, frame.parentJoint, task.p, ancestry(model))
+        self.read_gains()
+        self._geometry = (self.G, self.pairs, self.kprox, self.masks, self.other_masks, self.relative,
+                          distances.n_obstacle_pairs)  # fmt: skip
+        #: the simulator's log of each table row's term
+        self.term_logs = table.names
         self._spare = np.empty((1, nv))
         self._no_rotation = np.empty((1, 3, 3))
-        self._terms = np.empty((6, 0, nv))
+        self._terms = np.empty((len(table.names), 0, nv))
         N, count = model.njoints, len(self.pairs)
         #: the step's workspace (see run_steps)
         self.work = (np.empty((3 * nv + 1, nv)), np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6)),
                      np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6)), np.zeros((len(self.G), 2, 3)), poses,
                      np.full(count, np.nan), np.zeros((count, 3, 3)), np.zeros(count + 1, dtype=np.int64))  # fmt: skip
-        self._tables = (self.P, self.T, self.plant_P, self.plant_T, self.G, self.pairs, self.kprox, self.masks,
-                        self.other_masks, self.relative, self.frame, self.ints, self.reals, self.rows, self.Kp,
-                        self.Kv, self.Kn, self.friction, self.plant_friction, self.joints, self.before)  # fmt: skip
+        self._models = (self.P, self.T, self.plant_P, self.plant_T)
         #: the last control_step's row: its arrays (q … critical_pairs), scalars (the simulator's columns) and the
         #: controller's (6, nv) terms (None before the first)
         self.row: tuple | None = None
@@ -314,30 +290,17 @@ class FusedLoop:
     def read_gains(self) -> None:
         """Read the gains and limits of the controller and its terms again (into the tables, in place): what a step
         uses is what they are now (:class:`~pinavoid.control.AvoidanceController` calls it before each step)."""
-        controller, slots, plant, dt, max_kinetic_energy = self._parts
-        manipulability, posture, joint_range, limits, obstacle, self_forces = slots
+        controller, plant, dt, max_kinetic_energy, joint, p, before = self._parts
         task = controller.task
-        self.reals[:] = (
-            0.0 if manipulability is None else manipulability.Km,
-            0.0 if manipulability is None else manipulability.singular,
-            controller.singular,
-            0.0 if obstacle is None else obstacle.Ks, 1.0 if obstacle is None else obstacle.p,
-            0.0 if self_forces is None else self_forces.Ks, 1.0 if self_forces is None else self_forces.p,
-            max_kinetic_energy, dt / (1 if plant is None else plant.substeps),
-            0.0 if limits is None else limits.K, 0.0 if limits is None else limits.margin,
-            0.0 if joint_range is None else joint_range.K,
-            0.0 if obstacle is None else obstacle.Kd, 0.0 if self_forces is None else self_forces.Kd,
-        )  # fmt: skip
-        joints = self.joints
-        if posture is not None:
-            joints[_loop.K_POSTURE] = posture.K
-            joints[_loop.Q_POSTURE] = posture.q_ref
-        if joint_range is not None:
-            joints[_loop.MIDDLE], joints[_loop.HALF_RANGE] = joint_range.middle, joint_range.half_range
-        if limits is not None:
-            joints[_loop.LOWER], joints[_loop.UPPER] = limits.lower, limits.upper
-        joints[_loop.EFFORT] = np.inf if plant is None or plant.effort_limit is None else plant.effort_limit
-        self.Kp[:], self.Kv[:], self.Kn[:], self.friction[:] = task.Kp, task.Kv, controller.Kn, controller._friction
+        self.table.read()
+        self.effort[:] = np.inf if plant is None or plant.effort_limit is None else plant.effort_limit
+        self.Kp[:], self.Kv[:], self.Kn[:], self.friction[:] = task.Kp, task.Kv, controller.Kn, controller.friction
+        self.controller = (np.int64(joint), self.frame, self.rows, np.int64(p), self.Kp, self.Kv, self.Kn,
+                           self.friction, float(controller.singular), before)  # fmt: skip
+        integrator = _loop.RK4 if plant is None or plant.integrator == "rk4" else _loop.EULER
+        substeps = 1 if plant is None else plant.substeps
+        self.plant = (plant is not None, np.int64(integrator), np.int64(substeps), dt / substeps,
+                      float(max_kinetic_energy), self.plant_friction, self.effort)  # fmt: skip
 
     def steps(self, q: np.ndarray, dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray,
               xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
@@ -388,23 +351,25 @@ class FusedLoop:
         motion rows and each pair's index among them, see :func:`pinavoid.sim._loop.run_steps`)."""
         spare, a = self._spare, arrays.get
         if self._terms.shape[1] < terms.shape[0]:  # each term's rows, copied to its log after the call
-            self._terms = np.empty((6, terms.shape[0], q.shape[0]))
-        logs = (np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot), np.ascontiguousarray(xd_ddot),
-                self._no_rotation if Rd is None else np.ascontiguousarray(Rd), a("q", spare), a("dq", spare),
-                a("x", spare), a("orientation_error", spare), a("phi_dot", spare),
+            self._terms = np.empty((len(self.term_logs), terms.shape[0], q.shape[0]))
+        reference = (np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot), np.ascontiguousarray(xd_ddot),
+                     self._no_rotation if Rd is None else np.ascontiguousarray(Rd))  # fmt: skip
+        logs = (a("q", spare), a("dq", spare), a("x", spare), a("orientation_error", spare), a("phi_dot", spare),
                 a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
-                self._terms, *self.work, *movers)  # fmt: skip
+                self._terms)  # fmt: skip
         row, resume = start, False
+        parts = (self._models, self._geometry, self.controller, self.table.arrays(), self.plant, reference, logs,
+                 self.work, movers)  # fmt: skip
         while True:
-            status, row = _loop.run_steps(*self._tables, q, dq, row, stop, *logs, resume)
+            status, row = _loop.run_steps(*parts, q, dq, row, stop, resume)
             if status != _loop.COAL_PAIRS:
                 break
             self._coal(row)
             resume = True
         end = row + 1 if status == _loop.STATE else row  # a step the plant made non-finite is logged
-        for slot, name in enumerate(self.term_logs):
-            if name is not None and name in arrays:
-                arrays[name][start:end] = self._terms[slot, start:end]
+        for t, name in enumerate(self.term_logs):
+            if name in arrays:
+                arrays[name][start:end] = self._terms[t, start:end]
         return int(status), int(row)
 
     def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
@@ -448,7 +413,7 @@ class FusedLoop:
         Rd = None if target.R is None else np.asarray(target.R, dtype=float)[None]
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         movers = self._still_movers
-        if states and self.reals[_loop.R_KD_O] > 0.0:  # their points' velocities, from their twists
+        if states and self._uses_velocities():  # their points' velocities, from their twists
             turning = tuple(j for j, state in states.items() if self._obstacle_geometry[j] is not None
                             and (state.velocity.any() or state.angular_velocity.any()))  # fmt: skip
             if turning:
@@ -459,6 +424,12 @@ class FusedLoop:
         if status == _loop.SINGULAR:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
         return terms[0, 0].copy()
+
+    def _uses_velocities(self) -> bool:
+        """Whether a term reads the obstacles' velocities v₂ (damped forces, K_d > 0; a velocity strategy that adds
+        a moving obstacle's approach speed)."""
+        codes, ints, reals, _ = self.table.arrays()
+        return bool(np.any(((codes == FORCES) & (reals[:, 2] > 0.0)) | ((codes == VELOCITY) & (ints[:, 3] != 0))))
 
     def _movers(self, obstacles: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The kernel's moving-obstacle tables for a control step whose ``obstacles`` (indices) have a twist: their

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from ..distance import OBSTACLE, SELF
-from ..terms import StepContext, Term, TermOutput, TorqueTerm
-from ._kernels import force_torques
+from ..terms import FORCES, PackedTerm, StepContext, Term, TermOutput, TorqueTerm
+from ._kernels import force_damping, force_torques
 from .base import Strategy
 
 
@@ -56,18 +56,16 @@ class ArtificialForces(TorqueTerm):
         # artificial_force and Σ_i J_F,iᵀ F_o,i, fused in one compiled loop
         tau_o, forces, largest = force_torques(points.point_distances, points.normals, points.jacobians, self.Ks,
                                                points.kprox, self.p)  # fmt: skip
-        if self.Kd > 0.0:
-            J, n = points.jacobians, points.normals
-            relative = -np.einsum("kin,n->ki", J, ctx.state.dq)  # v₂ − J_F q̇
-            if points.other_velocities is not None:
-                relative = relative + points.other_velocities
-            rate = np.einsum("ki,ki->k", n, relative)  # ḋ
-            active = (points.point_distances < points.kprox) & (rate < 0.0)
-            damping = np.where(active, self.Kd * rate, 0.0)[:, None] * n
-            forces = forces + damping
-            tau_o = tau_o + np.einsum("kin,ki->n", J, damping)
-            largest = float(np.sqrt((forces**2).sum(axis=1)).max())
+        if self.Kd > 0.0:  # in place on forces and tau_o (v₂: the obstacle's velocity at its point, 0 if static)
+            others = points.other_velocities
+            others = np.zeros((points.n_points, 3)) if others is None else np.ascontiguousarray(others, dtype=float)
+            largest = force_damping(points.point_distances, points.normals, points.jacobians, points.kprox,
+                                    ctx.state.dq, others, self.Kd, forces, tau_o)  # fmt: skip
         return TermOutput(tau_o, forces=forces, points=index, diagnostics={"max_force": largest})
+
+    def pack(self) -> PackedTerm:
+        """Its row of the compiled controller's term table: its pair kind, then K_s, p and K_d."""
+        return PackedTerm(FORCES, ints=(self.kind,), reals=(self.Ks, self.p, self.Kd))
 
 
 class ForceStrategy(Strategy):

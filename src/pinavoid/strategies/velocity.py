@@ -31,56 +31,64 @@ import numpy as np
 
 from ..distance import OBSTACLE, SELF, Proximity
 from ..errors import ConfigError
-from ..linalg import small_inverse
-from ..terms import NullSpaceTerm, StepContext, Term, TermOutput
+from ..terms import VELOCITY, NullSpaceTerm, PackedTerm, StepContext, Term, TermOutput
+from . import _kernels
+from ._kernels import MK, PINV
 from .base import Strategy
 
 #: generalized inverses J# usable in Eq. 3–8
 INVERSES = ("consistent", "pinv")
 #: relative threshold below which a singular value is structural
-STRUCTURAL = 1e-9
+STRUCTURAL = _kernels.STRUCTURAL
 
 
 def dls_pinv(A: np.ndarray, damping: float) -> tuple[np.ndarray, float]:
     """Damped least-squares pseudoinverse of ``A`` (shape (r, c)) and its smallest non-structural singular value.
 
-    Returns ``(A#, σ_min)`` with A# of shape (c, r); σ_min is ``nan`` when ``A`` is zero.
+    Returns ``(A#, σ_min)`` with A# of shape (c, r); σ_min is ``nan`` when ``A`` is zero (the kernel's,
+    ``strategies._kernels.dls_pinv``).
     """
-    U, sigma, Vt = np.linalg.svd(A, full_matrices=False)
-    top = sigma[0] if sigma.size else 0.0
-    if not top > 0.0:
-        return np.zeros(A.T.shape), float("nan")
-    keep = sigma > STRUCTURAL * top
-    inv = np.zeros_like(sigma)
-    inv[keep] = sigma[keep] / (sigma[keep] ** 2 + damping**2)
-    return (Vt.T * inv) @ U.T, float(sigma[keep].min())
+    inverse, sigma = _kernels.dls_pinv(np.ascontiguousarray(A, dtype=float), float(damping))
+    return inverse, float(sigma)
 
 
 def generalized_inverse(J: np.ndarray, H_inv: np.ndarray, kind: str) -> np.ndarray:
-    """J# of Eq. 1: the dynamically consistent J̄ = H⁻¹Jᵀ(JH⁻¹Jᵀ)⁻¹ or the Moore–Penrose J⁺ = Jᵀ(JJᵀ)⁻¹."""
-    W = H_inv if kind == "consistent" else np.eye(J.shape[1])
-    B = W @ J.T
-    return B @ small_inverse(J @ B)[0]
+    """J# of Eq. 1: the dynamically consistent J̄ = H⁻¹Jᵀ(JH⁻¹Jᵀ)⁻¹ or the Moore–Penrose J⁺ = Jᵀ(JJᵀ)⁻¹.
+
+    Raises:
+        numpy.linalg.LinAlgError: JWJᵀ is singular (no joint moves the task frame).
+    """
+    c = np.ascontiguousarray
+    J_inv, ok = _kernels.generalized_inverse(c(J, dtype=float), c(H_inv, dtype=float), kind == "consistent")
+    if not ok:
+        raise np.linalg.LinAlgError(f"singular {J.shape[0]}x{J.shape[0]} matrix J W Jᵀ (no joint moves the task frame)")
+    return J_inv
 
 
 def avoidance_speed(distance: np.ndarray, Kprox: float | np.ndarray, v_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """(‖ẋ_o‖ [m/s], α_h [-]) for signed distances ``distance`` [m]: v_max s(d) and 3s² − 2s³."""
-    s = np.clip((Kprox - np.asarray(distance, dtype=float)) / Kprox, 0.0, 1.0)
-    return v_max * s, s * s * (3.0 - 2.0 * s)
+    """(‖ẋ_o‖ [m/s], α_h [-]) for signed distances ``distance`` [m]: v_max s(d) and 3s² − 2s³ (the kernel's, point
+    by point)."""
+    d, kp = np.broadcast_arrays(np.asarray(distance, dtype=float), np.asarray(Kprox, dtype=float))
+    pairs = [_kernels.avoidance_speed(float(a), float(b), float(v_max))
+             for a, b in zip(d.ravel(), kp.ravel(), strict=True)]  # fmt: skip
+    speed = np.array([p[0] for p in pairs], dtype=float).reshape(d.shape)
+    return speed, np.array([p[1] for p in pairs], dtype=float).reshape(d.shape)
 
 
 def mk_null_velocity(
     J_F: np.ndarray, N: np.ndarray, J_inv: np.ndarray, xe_dot: np.ndarray, xo_dot: np.ndarray, damping: float
 ) -> tuple[np.ndarray, float]:
     """Eq. 5 (Maciejewski & Klein): φ̇ = [J_F N]# (ẋ_o − J_F J# ẋ_e); returns (φ̇, σ_min of J_F N)."""
-    A_inv, sigma = dls_pinv(J_F @ N, damping)
-    return A_inv @ (xo_dot - J_F @ (J_inv @ xe_dot)), sigma
+    c = np.ascontiguousarray
+    phi, sigma = _kernels.mk_null_velocity(c(J_F, dtype=float), c(N, dtype=float), c(J_inv, dtype=float),
+                                           c(xe_dot, dtype=float), c(xo_dot, dtype=float), float(damping))  # fmt: skip
+    return phi, float(sigma)
 
 
 def pinv_null_velocity(J_F: np.ndarray, xo_dot: np.ndarray, damping: float) -> tuple[np.ndarray, float]:
     """Eq. 7: φ̇ = J_F# ẋ_o; returns (φ̇, σ_min of J_F)."""
     A_inv, sigma = dls_pinv(J_F, damping)
-    return A_inv @ xo_dot, sigma
+    return A_inv @ np.asarray(xo_dot, dtype=float), sigma
 
 
 class AvoidanceVelocity(NullSpaceTerm):
@@ -109,46 +117,44 @@ class AvoidanceVelocity(NullSpaceTerm):
         self.obstacle_velocity = bool(obstacle_velocity)
         self.name = "obstacle_avoidance" if kind == OBSTACLE else "self_collision_avoidance"
 
+    def pack(self) -> PackedTerm:
+        """The term's entry in the compiled controller's term table (:mod:`pinavoid.control.terms`)."""
+        return PackedTerm(VELOCITY, (self.kind, MK if self.method == "mk" else PINV, self.inverse == "consistent",
+                                     self.obstacle_velocity), (self.v_max, self.damping))  # fmt: skip
+
+    def _sum(self, points: Proximity, J: np.ndarray, H_inv: np.ndarray, xe_dot: np.ndarray, phi: np.ndarray,
+             index: slice = slice(None)) -> tuple[float, float]:  # fmt: skip
+        """Σ_i α_h φ̇_i over the points ``index`` into ``phi``, and (max ‖ẋ_o‖, σ_min): the kernel's."""
+        others = points.other_velocities if self.obstacle_velocity else None
+        d = points.point_distances[index]
+        c = np.ascontiguousarray
+        ok, speed, sigma = _kernels.velocity_null_velocities(
+            MK if self.method == "mk" else PINV, self.inverse == "consistent", c(J, dtype=float), H_inv,
+            c(xe_dot, dtype=float), c(d), c(points.normals[index]), c(points.jacobians[index]), c(points.kprox[index]),
+            np.zeros((d.size, 3)) if others is None else c(others[index], dtype=float), self.v_max, self.damping,
+            phi)  # fmt: skip
+        if not ok:
+            raise np.linalg.LinAlgError("singular J W Jᵀ (no joint moves the task frame)")
+        return speed, sigma
+
     def null_velocities(
         self, points: Proximity, J: np.ndarray, H_inv: np.ndarray, xe_dot: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per critical point: (α_h φ̇_i of shape (k, nv), ẋ_o,i of shape (k, 3), σ_min,i of shape (k,)) for the task
-        Jacobian ``J``, H⁻¹ and the task velocity ``xe_dot`` of Eq. 5."""
+        """Per critical point: (α_h φ̇_i of shape (k, nv), ‖ẋ_o,i‖ of shape (k,), σ_min,i of shape (k,)) for the task
+        Jacobian ``J``, H⁻¹ and the task velocity ``xe_dot`` of Eq. 5 (the kernel's, a point at a time)."""
         k, nv = points.n_points, J.shape[1]
-        speed, alpha = avoidance_speed(points.point_distances, points.kprox, self.v_max)
-        xo_dot = -speed[:, None] * points.normals
-        if self.obstacle_velocity and points.other_velocities is not None and k:
-            # a moving obstacle's approach speed along n (as NEO's velocity damper adds n̂ᵀv_obs), scaled with the
-            # rest of φ̇ by α_h: in full only at contact (α_h = 0.5 at half K_prox, 0 at K_prox)
-            approach = np.minimum(np.einsum("ki,ki->k", points.normals, points.other_velocities), 0.0)
-            xo_dot = xo_dot + approach[:, None] * points.normals
-        phi = np.zeros((k, nv))
-        sigma = np.full(k, np.nan)
-        if k == 0:
-            return phi, xo_dot, sigma
-        if self.method == "mk":
-            J_inv = generalized_inverse(J, H_inv, self.inverse)
-            N = np.eye(nv) - J_inv @ J
-            for i in range(k):
-                phi[i], sigma[i] = mk_null_velocity(points.jacobians[i], N, J_inv, xe_dot, xo_dot[i], self.damping)
-        else:
-            for i in range(k):
-                phi[i], sigma[i] = pinv_null_velocity(points.jacobians[i], xo_dot[i], self.damping)
-        return alpha[:, None] * phi, xo_dot, sigma
+        phi, speeds, sigma = np.zeros((k, nv)), np.zeros(k), np.full(k, np.nan)
+        for i in range(k):
+            speeds[i], sigma[i] = self._sum(points, J, H_inv, xe_dot, phi[i], slice(i, i + 1))
+        return phi, speeds, sigma
 
     def compute(self, ctx: StepContext) -> TermOutput:
         points, _ = ctx.proximity.select(self.kind)
-        zero = np.zeros(ctx.state.nv)
+        phi = np.zeros(ctx.state.nv)
         if points.n_points == 0:
-            return TermOutput(zero, diagnostics={"max_avoid_speed": 0.0})
-        phi, xo_dot, sigma = self.null_velocities(points, ctx.task.J, ctx.state.H_inv, ctx.target.dx)
-        speeds = np.sqrt((xo_dot**2).sum(axis=1))
-        finite = sigma[np.isfinite(sigma)]
-        return TermOutput(
-            phi.sum(axis=0),  # Eq. 14
-            diagnostics={"max_avoid_speed": float(speeds.max()),
-                         "min_singular_value": float(finite.min()) if finite.size else float("nan")},
-        )  # fmt: skip
+            return TermOutput(phi, diagnostics={"max_avoid_speed": 0.0})
+        speed, sigma = self._sum(points, ctx.task.J, ctx.state.H_inv, ctx.target.dx, phi)
+        return TermOutput(phi, diagnostics={"max_avoid_speed": speed, "min_singular_value": sigma})  # Eq. 14
 
 
 class VelocityStrategy(Strategy):

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..terms import NullSpaceTerm, StepContext, TermOutput
+from ..terms import MANIPULABILITY, NullSpaceTerm, PackedTerm, StepContext, TermOutput
 from ._kernels import manipulability_gradient, manipulability_terms
 from .base import Task
 
@@ -58,6 +58,11 @@ class Manipulability(NullSpaceTerm):
     def compute(self, ctx: StepContext) -> TermOutput:
         p, grad, rate = self.gradient_and_rate(ctx.task.J6, ctx.task.dJ6, ctx.state.dq)
         return TermOutput(grad, rate, diagnostics={"manipulability": p / self.Km if self.Km > 0.0 else 0.0})
+
+    def pack(self) -> PackedTerm:
+        """Its row of the compiled controller's term table: K_m and the damping threshold (the criterion of the task's
+        own frame and rows: the table computes it from the task's Jacobian)."""
+        return PackedTerm(MANIPULABILITY, reals=(self.Km, self.singular))
 
     def gradient_and_rate(
         self, J6: np.ndarray, dJ6: np.ndarray, dq: np.ndarray

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..terms import NullSpaceTerm, StepContext, TermOutput
+from ..terms import JOINT_RANGE, POSTURE, NullSpaceTerm, PackedTerm, StepContext, TermOutput
 from ._kernels import joint_range_rates, posture_rates
 
 
@@ -29,6 +29,12 @@ class Posture(NullSpaceTerm):
         K[:] = self.K  # the gain as it is now, scalar or per joint (a contiguous array: the kernel's one signature)
         posture_rates(q, ctx.state.dq, self.q_ref, K, value, rate)
         return TermOutput(value, rate)
+
+    def pack(self) -> PackedTerm:
+        """Its row of the compiled controller's term table: the gain per joint and q_ref."""
+        K = np.empty_like(self.q_ref)
+        K[:] = self.K
+        return PackedTerm(POSTURE, vectors=(K, self.q_ref))
 
 
 class JointRange(NullSpaceTerm):
@@ -52,3 +58,7 @@ class JointRange(NullSpaceTerm):
         value, rate = np.empty_like(q), np.empty_like(q)
         joint_range_rates(q, ctx.state.dq, self.middle, self.half_range, float(self.K), value, rate)
         return TermOutput(value, rate)
+
+    def pack(self) -> PackedTerm:
+        """Its row of the compiled controller's term table: K, then each joint's middle and half range."""
+        return PackedTerm(JOINT_RANGE, reals=(float(self.K),), vectors=(self.middle, self.half_range))

@@ -1,0 +1,351 @@
+"""The compiled controller step: Eq. 12's task, the controller's terms from a *term table*, and Eq. 15, in one
+compiled call (:func:`controller_step`), the same arithmetic as :meth:`PriorityController.compute` through the same
+kernels.
+
+**The term table.** Each built-in term packs its own parameters (:meth:`pinavoid.terms.Term.pack`, a
+:class:`~pinavoid.terms.PackedTerm`: a code, ints, reals, per-joint vectors) into one row of four arrays
+(:func:`term_table`): ``codes`` (T,), ``ints`` (T, 4), ``reals`` (T, 4) and ``vectors`` (T, 4, nv), the null-space
+terms first, then the torque terms, each in the controller's order. :func:`null_space_term` and
+:func:`torque_term` dispatch a row on its code to its kernel (:data:`pinavoid.terms.MANIPULABILITY` …), so a new
+built-in term is its kernel, its ``pack`` and one line of dispatch. A term without ``pack`` (a user's own, the
+tactile skin that remembers) makes the table None: the controller then runs term by term in Python (the per-step
+loop), and ``loop_reason`` says so.
+
+:func:`frame_jacobians` gives the task frame's placement, LOCAL_WORLD_ALIGNED Jacobian and its rate from the
+kinematics of ``dynamics._kernels._state_terms`` (Pinocchio's to 1e-12, tests/test_fused.py).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .._jit import warms_up
+from ..limits._kernels import joint_limit_torques
+from ..strategies._kernels import force_damping, force_torques, velocity_null_velocities
+from ..tasks._kernels import (
+    joint_range_rates,
+    log3,
+    manipulability_measure,
+    manipulability_terms,
+    posture_rates,
+    task_acceleration,
+)
+from ..terms import FORCES, JOINT_LIMITS, JOINT_RANGE, MANIPULABILITY, POSTURE, TABLE_WIDTH, VELOCITY, Term
+from ._kernels import priority_torques
+
+if TYPE_CHECKING:
+    from .controller import PriorityController
+
+#: the null-space terms' codes (the others are torque terms)
+NULL_SPACE = (MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY)
+#: controller_step's statuses: done; JH⁻¹Jᵀ singular (no joint moves the task frame); done with the task-space
+#: inertia damped (the controller's DAMPED)
+SINGULAR, DONE, DAMPED = 0, 1, 2
+
+
+class TermTable(NamedTuple):
+    """The controller's terms as the compiled step reads them (see the module's notes).
+
+    Attributes:
+        codes: each term's kernel, shape (T,).
+        ints, reals: its integer and scalar parameters, shape (T, 4).
+        vectors: its per-joint parameters, shape (T, 4, nv).
+        names: each row's log, ``phi_dot_<name>`` or ``tau_o_<name>``.
+        terms: the term objects, in the table's order.
+    """
+
+    codes: np.ndarray
+    ints: np.ndarray
+    reals: np.ndarray
+    vectors: np.ndarray
+    names: tuple[str, ...]
+    terms: tuple[Term, ...]
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(codes, ints, reals, vectors): what the kernels take."""
+        return self.codes, self.ints, self.reals, self.vectors
+
+    def read(self) -> None:
+        """Pack the terms again, in place: a step uses their parameters as they are now (a user who retunes a gain
+        between two steps of :class:`~pinavoid.control.AvoidanceController`)."""
+        for t, term in enumerate(self.terms):
+            _fill(self, t, term.pack())  # type: ignore[arg-type]
+
+
+def _defines(cls: type, name: str) -> type | None:
+    """The class of ``cls``'s MRO that defines ``name``."""
+    return next((c for c in cls.__mro__ if name in vars(c)), None)
+
+
+def packable(term: Term) -> bool:
+    """Whether ``term`` has a kernel: it packs itself, and neither a subclass nor the instance replaced its
+    ``compute`` after the class that packs it."""
+    cls = type(term)
+    return ("compute" not in vars(term) and "pack" not in vars(term) and _defines(cls, "pack") is not Term
+            and _defines(cls, "compute") is _defines(cls, "pack"))  # fmt: skip
+
+
+def term_table(controller: PriorityController) -> TermTable | None:
+    """The controller's term table, or None when a term has no kernel (:func:`packable`), or the manipulability
+    criterion is another frame's or other rows' than the task's (the table computes it from the task's Jacobian)."""
+    task, nv = controller.task, controller.task.model.nv
+    terms = (*controller.null_terms, *controller.torque_terms)
+    packed = []
+    for i, term in enumerate(terms):
+        row = term.pack() if packable(term) else None
+        if row is None or (row.code in NULL_SPACE) != (i < len(controller.null_terms)):
+            return None
+        if row.code == MANIPULABILITY and (getattr(term, "frame_id", None) != task.frame_id
+                                           or not np.array_equal(getattr(term, "rows", None), task.rows)):  # fmt: skip
+            return None
+        packed.append(row)
+    T = len(terms)
+    table = TermTable(np.zeros(T, dtype=np.int64), np.zeros((T, TABLE_WIDTH), dtype=np.int64),
+                      np.zeros((T, TABLE_WIDTH)), np.zeros((T, TABLE_WIDTH, nv)),
+                      tuple(f"{'phi_dot' if i < len(controller.null_terms) else 'tau_o'}_{term.name}"
+                            for i, term in enumerate(terms)), terms)  # fmt: skip
+    for t, row in enumerate(packed):
+        _fill(table, t, row)
+    return table
+
+
+def _fill(table: TermTable, t: int, row: object) -> None:
+    """Row ``t`` of the table from a packed term."""
+    code, ints, reals, vectors = row  # type: ignore[misc]
+    table.codes[t] = code
+    table.ints[t], table.reals[t], table.vectors[t] = 0, 0.0, 0.0
+    table.ints[t, : len(ints)] = ints
+    table.reals[t, : len(reals)] = reals
+    for i, vector in enumerate(vectors):
+        table.vectors[t, i] = vector
+
+
+@njit(cache=True, error_model="numpy")
+def frame_jacobians(P: np.ndarray, joint: int, frame: np.ndarray, op: np.ndarray, oR: np.ndarray, S: np.ndarray,
+                    v: np.ndarray, Sd: np.ndarray, x: np.ndarray, R: np.ndarray, J6: np.ndarray,
+                    dJ6: np.ndarray) -> None:  # fmt: skip
+    """The world placement (``x``, ``R``) of a frame fixed to ``joint`` at ``frame`` (4, 3: its rotation, then its
+    translation in the joint frame), its LOCAL_WORLD_ALIGNED Jacobian J6 (6, n) and J̇6 (Pinocchio's
+    ``getFrameJacobian`` and ``getFrameJacobianTimeVariation``): columns S_v + S_ω × x and Ṡ_v + Ṡ_ω × x + S_ω × ẋ of
+    the joints supporting it."""
+    for a in range(3):
+        x[a] = (
+            op[joint, a] + oR[joint, a, 0] * frame[3, 0] + oR[joint, a, 1] * frame[3, 1] + oR[joint, a, 2] * frame[3, 2]
+        )
+        for b in range(3):
+            R[a, b] = oR[joint, a, 0] * frame[0, b] + oR[joint, a, 1] * frame[1, b] + oR[joint, a, 2] * frame[2, b]
+    px, py, pz = x[0], x[1], x[2]
+    w0, w1, w2 = v[joint, 3], v[joint, 4], v[joint, 5]
+    vx = v[joint, 0] + w1 * pz - w2 * py  # ẋ = v + ω × x
+    vy = v[joint, 1] + w2 * px - w0 * pz
+    vz = v[joint, 2] + w0 * py - w1 * px
+    for r in range(6):
+        for c in range(J6.shape[1]):
+            J6[r, c] = 0.0
+            dJ6[r, c] = 0.0
+    i = joint
+    while i > 0:
+        c = i - 1
+        o0, o1, o2 = S[i, 3], S[i, 4], S[i, 5]
+        J6[0, c] = S[i, 0] + o1 * pz - o2 * py
+        J6[1, c] = S[i, 1] + o2 * px - o0 * pz
+        J6[2, c] = S[i, 2] + o0 * py - o1 * px
+        d0, d1, d2 = Sd[i, 3], Sd[i, 4], Sd[i, 5]
+        dJ6[0, c] = Sd[i, 0] + d1 * pz - d2 * py + o1 * vz - o2 * vy
+        dJ6[1, c] = Sd[i, 1] + d2 * px - d0 * pz + o2 * vx - o0 * vz
+        dJ6[2, c] = Sd[i, 2] + d0 * py - d1 * px + o0 * vy - o1 * vx
+        for a in range(3):
+            J6[3 + a, c] = S[i, 3 + a]
+            dJ6[3 + a, c] = Sd[i, 3 + a]
+        i = P[i, 0]
+
+
+@njit(cache=True, error_model="numpy")
+def _span(ints: np.ndarray, t: int, n_obs: int, k: int) -> tuple[int, int]:
+    """The critical points (a range) of row ``t``'s pair kind: robot–obstacle ones first, then robot–robot."""
+    return (0, n_obs) if ints[t, 0] == 0 else (n_obs, k)
+
+
+@njit(cache=True, error_model="numpy")
+def null_space_term(table: tuple, t: int, kinematics: tuple, points: tuple, value: np.ndarray,
+                    rate: np.ndarray) -> tuple[bool, float, float, float]:  # fmt: skip
+    """Row ``t``'s φ̇ and φ̈ [rad/s, rad/s²] into ``value`` and ``rate``; returns (whether J W Jᵀ was invertible, the
+    criterion's manipulability (NaN: not this term's), max ‖ẋ_o‖ [m/s], σ_min (NaN: none)).
+
+    ``kinematics``: (q, q̇, J6, J̇6 of the task frame, the task's rows, each joint's ancestry, the task's J, H⁻¹,
+    ẋ_d); ``points``: (their count k, the robot–obstacle ones among them, d, n, J_F, K_prox, v₂)."""
+    codes, ints, reals, vectors = table
+    q, dq, J6, dJ6, rows, before, J, H_inv, xe_dot = kinematics
+    k, n_obs, distances, normals, jacobians, kprox, others = points
+    code = codes[t]
+    manipulability, speed, sigma = np.nan, 0.0, np.nan
+    if code == MANIPULABILITY:
+        Km = reals[t, 0]
+        pm, grad, grad_rate = manipulability_terms(J6, dJ6, rows, before, dq, Km, reals[t, 1])
+        manipulability = pm / Km if Km > 0.0 else 0.0
+        value[:] = grad
+        rate[:] = grad_rate
+    elif code == POSTURE:
+        posture_rates(q, dq, vectors[t, 1], vectors[t, 0], value, rate)
+    elif code == JOINT_RANGE:
+        joint_range_rates(q, dq, vectors[t, 0], vectors[t, 1], reals[t, 0], value, rate)
+    elif code == VELOCITY:
+        lo, hi = _span(ints, t, n_obs, k)
+        v2 = others[lo:hi] if ints[t, 3] else np.zeros((hi - lo, 3))
+        ok, speed, sigma = velocity_null_velocities(ints[t, 1], ints[t, 2] != 0, J, H_inv, xe_dot,
+                                                    distances[lo:hi], normals[lo:hi], jacobians[lo:hi], kprox[lo:hi],
+                                                    v2, reals[t, 0], reals[t, 1], value)  # fmt: skip
+        rate[:] = 0.0
+        if not ok:
+            return False, manipulability, speed, sigma
+    return True, manipulability, speed, sigma
+
+
+@njit(cache=True, error_model="numpy")
+def torque_term(table: tuple, t: int, kinematics: tuple, points: tuple, tau: np.ndarray) -> float:
+    """Row ``t``'s τ_o [N m] into ``tau``; returns its largest artificial force ‖F‖ [N] (0 for joint limits).
+    ``kinematics`` and ``points`` as :func:`null_space_term`'s."""
+    codes, ints, reals, vectors = table
+    q, dq = kinematics[0], kinematics[1]
+    k, n_obs, distances, normals, jacobians, kprox, others = points
+    code = codes[t]
+    largest = 0.0
+    if code == JOINT_LIMITS:
+        tau[:] = joint_limit_torques(q, vectors[t, 0], vectors[t, 1], reals[t, 0], reals[t, 1])
+    elif code == FORCES:
+        lo, hi = _span(ints, t, n_obs, k)
+        if hi > lo:
+            values, forces, largest = force_torques(distances[lo:hi], normals[lo:hi], jacobians[lo:hi], reals[t, 0],
+                                                    kprox[lo:hi], reals[t, 1])  # fmt: skip
+            if reals[t, 2] > 0.0:  # the damping K_d
+                largest = force_damping(distances[lo:hi], normals[lo:hi], jacobians[lo:hi], kprox[lo:hi], dq,
+                                        others[lo:hi], reals[t, 2], forces, values)  # fmt: skip
+            tau[:] = values
+        else:
+            tau[:] = 0.0
+    return largest
+
+
+@njit(cache=True, error_model="numpy")
+def controller_step(controller: tuple, table: tuple, state: tuple, reference: tuple, points: tuple, out: np.ndarray,
+                    term_log: np.ndarray, work: tuple) -> tuple[int, float, float, float, float]:  # fmt: skip
+    """One step of :meth:`PriorityController.compute`: the task's error and Eq. 12, the table's terms summed
+    (Eq. 13, 14, 17; Eq. 9, 16), Eq. 15 into ``out`` (6, n: τ, τ_task, τ_null, τ_obstacle, τ_bias, ė_n) and each
+    term's value into ``term_log`` (T, n). Returns (:data:`DONE`, :data:`DAMPED` or :data:`SINGULAR`, the
+    manipulability, the largest force [N], the largest ‖ẋ_o‖ [m/s], σ_min).
+
+    ``controller``: (the task frame's joint, its placement (4, 3), the task's rows, its position rows p, K_p, K_v,
+    K_n, B_v, the task-space inertia's damping threshold, each joint's ancestry). ``state``: (the model's parents P,
+    the state's terms H, H⁻¹, C, h stacked (3n + 1, n), oR, op, S, v, Ṡ of the kinematics, q, q̇). ``reference``:
+    the step's x_d, ẋ_d, ẍ_d and R_d (3, 3; a pose task's). ``points``: as :func:`null_space_term`'s. ``work``: (x
+    (3,), R (3, 3), J6, J̇6 (6, n), J, J̇ (m, n), e, x_c, a, ẋ (m,), and (n,) scratch: φ̇, φ̈, τ_o, a term's value
+    and rate), where x, e and φ̇ hold the task frame's position, its error and the null-space velocity after the
+    call."""
+    joint, frame, rows, p, Kp, Kv, Kn, friction, singular, before = controller
+    P, st, oR, op, S, v, Sd, q, dq = state
+    xd, xd_dot, xd_ddot, Rd = reference
+    x, Rf, J6, dJ6, J, dJ, e, xc, a, dx, phi_dot, phi_ddot, tau_o, value, rate = work
+    n, m = q.shape[0], J.shape[0]
+    H, H_inv, C, nle = st[:n], st[n : 2 * n], st[2 * n : 3 * n], st[3 * n]
+    # the task (Eq. 12): position rows x_d − x, orientation rows log₃(R_d Rᵀ)
+    frame_jacobians(P, joint, frame, op, oR, S, v, Sd, x, Rf, J6, dJ6)
+    for i in range(m):
+        r = rows[i]
+        for c in range(n):
+            J[i, c] = J6[r, c]
+            dJ[i, c] = dJ6[r, c]
+    for i in range(p):
+        e[i] = xd[i] - x[rows[i]]
+    if p < m:
+        E, rotvec = np.empty((3, 3)), np.empty(3)
+        for r in range(3):
+            for c in range(3):
+                E[r, c] = Rd[r, 0] * Rf[c, 0] + Rd[r, 1] * Rf[c, 1] + Rd[r, 2] * Rf[c, 2]
+        log3(E, rotvec)
+        for i in range(3):
+            e[p + i] = rotvec[i]
+    task_acceleration(J, dJ, dq, e, xd_dot, xd_ddot, Kp, Kv, xc, a, dx)
+    kinematics = (q, dq, J6, dJ6, rows, before, J, H_inv, xd_dot)
+    codes = table[0]
+    manipulability, largest, speed, sigma = np.nan, 0.0, 0.0, np.nan
+    nulls, torques = False, False
+    for t in range(codes.shape[0]):
+        if codes[t] == MANIPULABILITY or codes[t] == POSTURE or codes[t] == JOINT_RANGE or codes[t] == VELOCITY:
+            ok, measure, s, smallest = null_space_term(table, t, kinematics, points, value, rate)
+            if not ok:
+                return SINGULAR, manipulability, largest, speed, sigma
+            if measure == measure:
+                manipulability = measure if manipulability != manipulability else max(manipulability, measure)
+            speed = max(speed, s)
+            if smallest == smallest:
+                sigma = smallest if sigma != sigma else min(sigma, smallest)
+            for c in range(n):
+                term_log[t, c] = value[c]
+                phi_dot[c] = phi_dot[c] + value[c] if nulls else value[c]
+                phi_ddot[c] = phi_ddot[c] + rate[c] if nulls else rate[c]
+            nulls = True
+        else:
+            largest = max(largest, torque_term(table, t, kinematics, points, value))
+            for c in range(n):
+                term_log[t, c] = value[c]
+                tau_o[c] = tau_o[c] + value[c] if torques else value[c]
+            torques = True
+    if not nulls:
+        phi_dot[:] = 0.0
+        phi_ddot[:] = 0.0
+    if not torques:
+        tau_o[:] = 0.0
+    if manipulability != manipulability:
+        manipulability = manipulability_measure(J)  # √det(JJᵀ)
+    status = priority_torques(H, H_inv, J, dJ, C, nle, dq, dx, a, Kn, friction, phi_dot, phi_ddot, tau_o, out,
+                              singular, p)  # fmt: skip
+    return status, manipulability, largest, speed, sigma
+
+
+@njit(cache=True)
+def workspace(nv: int, m: int) -> tuple:
+    """The ``work`` of :func:`controller_step` for n = ``nv`` joints and m task rows."""
+    return (np.empty(3), np.empty((3, 3)), np.empty((6, nv)), np.empty((6, nv)), np.empty((m, nv)),
+            np.empty((m, nv)), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(nv), np.empty(nv),
+            np.empty(nv), np.empty(nv), np.empty(nv))  # fmt: skip
+
+
+def no_points(nv: int) -> tuple:
+    """``points`` with none (a step without critical points)."""
+    return (0, 0, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, nv)), np.zeros(0), np.zeros((0, 3)))
+
+
+def codes_of(terms: Sequence[Term]) -> list[int | None]:
+    """Each term's code (None: no kernel), for messages."""
+    return [None if not packable(t) or t.pack() is None else t.pack().code for t in terms]  # type: ignore[union-attr]
+
+
+@warms_up
+def _warm() -> None:
+    n = 2
+    P = np.zeros((n + 1, 2), dtype=np.int64)
+    P[2, 0] = 1
+    frame, oR, op = np.zeros((4, 3)), np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3))
+    oR[:, 0, 0] = oR[:, 1, 1] = oR[:, 2, 2] = 1.0
+    S, v, Sd = np.zeros((n + 1, 6)), np.zeros((n + 1, 6)), np.zeros((n + 1, 6))
+    S[1:, 5], S[2, 0] = 1.0, 1.0
+    rows = np.arange(2, dtype=np.int64)
+    st = np.zeros((3 * n + 1, n))
+    st[:n] = st[n : 2 * n] = np.eye(n)
+    q, dq = np.zeros(n), np.zeros(n)
+    T = 6
+    codes = np.array([MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY, JOINT_LIMITS, FORCES], dtype=np.int64)
+    table = (codes, np.zeros((T, TABLE_WIDTH), dtype=np.int64), np.ones((T, TABLE_WIDTH)),
+             np.ones((T, TABLE_WIDTH, n)))  # fmt: skip
+    controller = (2, frame, rows, 2, np.ones(2), np.ones(2), np.ones(n), np.zeros(n), 0.005,
+                  np.ones((n, n), dtype=np.bool_))  # fmt: skip
+    reference = (np.zeros(2), np.zeros(2), np.zeros(2), np.eye(3))
+    points = (1, 1, np.full(1, 0.05), np.array([[1.0, 0.0, 0.0]]), np.ones((1, 3, n)), np.full(1, 0.1),
+              np.zeros((1, 3)))  # fmt: skip
+    state = (P, st, oR, op, S, v, Sd, q, dq)
+    controller_step(controller, table, state, reference, points, np.zeros((6, n)), np.zeros((T, n)),
+                    workspace(n, 2))  # fmt: skip
