@@ -617,7 +617,7 @@ def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with(
     found = json.loads(out.stdout.strip().splitlines()[-1])
     assert found["loop"] == "compiled" and found["compiled"] == 1
     warmed = found["warmed"]
-    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound", "frame_jacobians"))
+    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound"))
     assert found["after"] == warmed
 
 

@@ -25,7 +25,8 @@ from tolerance import differences
 DEFAULT_DYNAMICS = SCHEMA.fields["sim"].fields["dynamics"].default  # type: ignore[union-attr]
 BASELINE = json.loads((Path(__file__).parent / "data" / "planar_baseline.json").read_text())
 #: scene/strategy runs whose metrics move with round-off: the damped task at its singularity (torques of 9e4 N m)
-#: turns a 1e-15 rad change of q0 into a different run (test_round_off_decides_these_runs)
+#: turns a 1e-15 rad change of q0 into a different run (test_round_off_decides_these_runs); they are not compared
+#: with the stored figures (no arithmetic but 0.1's own reproduces them)
 ROUND_OFF = ("singular-stress/velocity-mk",)
 #: the stored runs that must hold with q0 changed by 1e-15 rad: each strategy once, each scene once
 GUARDED = ("contact-start/force", "narrow-passage/velocity-mk", "singular-stress/velocity-pinv", "paper-fig2/none")
@@ -54,7 +55,7 @@ def test_every_stored_figure_is_compared():
         assert "wall_time_s" not in expected and "realtime_factor" not in expected
 
 
-@pytest.mark.parametrize("key", sorted(BASELINE))
+@pytest.mark.parametrize("key", sorted(set(BASELINE) - set(ROUND_OFF)))
 def test_planar_scene_metrics_unchanged(key):
     assert differences(run(key, "pinocchio"), BASELINE[key]) == []
 
@@ -88,6 +89,7 @@ def test_round_off_decides_these_runs(key):
     perturbed = run(key, "pinocchio", 1e-15)
     for name in ("max_tracking_error_m", "max_abs_torque_Nm"):
         assert not math.isclose(perturbed[name], expected[name], rel_tol=1e-6), name
-    compiled = run(key, "compiled")
-    assert compiled["status"] == expected["status"]
-    assert all(np.isfinite(compiled[name]) for name, value in expected.items() if isinstance(value, float))
+    for dynamics in ("compiled", "pinocchio"):  # (the velocity law is the kernel's since 0.1: other last bits)
+        now = run(key, dynamics)
+        assert now["status"] == expected["status"], dynamics
+        assert all(np.isfinite(now[name]) for name, value in expected.items() if isinstance(value, float)), dynamics

@@ -347,5 +347,5 @@ def _warm() -> None:
     points = (1, 1, np.full(1, 0.05), np.array([[1.0, 0.0, 0.0]]), np.ones((1, 3, n)), np.full(1, 0.1),
               np.zeros((1, 3)))  # fmt: skip
     state = (P, st, oR, op, S, v, Sd, q, dq)
-    controller_step(controller, table, state, reference, points, np.zeros((6, n)), np.zeros((T, n)),
-                    workspace(n, 2))  # fmt: skip
+    term_log = np.zeros((T, 2, n))[:, 0]  # (a step's rows of the loop's (T, rows, n) term logs: not contiguous)
+    controller_step(controller, table, state, reference, points, np.zeros((6, n)), term_log, workspace(n, 2))

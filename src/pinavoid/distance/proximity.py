@@ -188,6 +188,30 @@ class Proximity(NamedTuple):
         )  # fmt: skip
 
 
+class PairTables(NamedTuple):
+    """What a compiled loop needs of :class:`Distances`' pairs (:meth:`Distances.pair_tables`).
+
+    Attributes:
+        kprox: each pair's critical distance K_prox [m], shape (n_pairs,).
+        masks, other_masks: the joints that move each pair's first and second body, shape (n_pairs, nv) (zeros for
+            an obstacle).
+        relative: whether each pair is robot–robot (its J_F the relative Jacobian), shape (n_pairs,).
+        pair_obstacle: each pair's obstacle (an index of :attr:`Distances.obstacles`; −1: robot–robot).
+        obstacle_geometries: each obstacle's geometry in the geometry model (None: a point cloud).
+        moving: the obstacles that move, as (index in :attr:`Distances.obstacles`, geometry).
+        clouds: whether a point cloud is among the obstacles.
+    """
+
+    kprox: np.ndarray
+    masks: np.ndarray
+    other_masks: np.ndarray
+    relative: np.ndarray
+    pair_obstacle: np.ndarray
+    obstacle_geometries: tuple[int | None, ...]
+    moving: tuple[tuple[int, int], ...]
+    clouds: bool
+
+
 class Distances:
     """The collision pairs of a robot in a static scene, evaluated with one batched coal call per update.
 
@@ -450,6 +474,12 @@ class Distances:
     def moving(self) -> bool:
         """Whether an obstacle moves (then :meth:`compute` needs the time)."""
         return bool(self._moving)
+
+    def pair_tables(self) -> PairTables:
+        """The pairs as a compiled loop reads them (copies: :class:`PairTables`)."""
+        return PairTables(self._kprox.copy(), self._masks.copy(), self._other_masks.copy(), self._relative.copy(),
+                          self._pair_obstacle.copy(), tuple(self._obstacle_ids), tuple(self._moving),
+                          self._clouds is not None)  # fmt: skip
 
     def obstacle_states(self, t: float) -> list[ObstacleState]:
         """Pose and twist of every obstacle at time ``t`` [s], in :attr:`obstacles` order."""

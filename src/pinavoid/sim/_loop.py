@@ -3,12 +3,12 @@
 One step is the simulator's (:meth:`pinavoid.sim.Simulation.run`), in the same order and through the same kernels:
 the state's dynamic terms and the kinematics (``dynamics._kernels._state_terms``); the distances of the sphere,
 capsule and half-space pairs in closed form (coal's, tests/test_fused.py), coal's own for the other shapes (the
-caller's, between two calls); the critical points' Jacobians (``distance._kernels.point_jacobians``); the task of
-Eq. 12 (``tasks._kernels.task_acceleration``) on the task frame's LOCAL_WORLD_ALIGNED Jacobian and its rate
-(:func:`frame_jacobians`, Pinocchio's to 1e-12); the null-space terms (Eq. 17's ``tasks._kernels.manipulability_terms``,
-posture, joint range) and the torque terms (joint limits, the artificial forces of Eq. 9 and 16,
-``strategies._kernels.force_torques``); Eq. 15 (``control._kernels.priority_torques``); the plant's step
-(``dynamics._kernels.rk4`` or ``semi_implicit_euler``). Each step's row of the log goes where the simulator puts it.
+caller's, between two calls); the critical points' Jacobians (``distance._kernels.point_jacobians``) and their
+obstacles' velocities; the controller's step (:func:`pinavoid.control.step.controller_step`: the task of Eq. 12,
+the term table's null-space and torque terms, Eq. 15 — the same kernels :class:`~pinavoid.control.PriorityController`
+calls term by term); the plant's step (``dynamics._kernels.rk4`` or ``semi_implicit_euler``). This module owns no
+law: it composes distances, the controller step and the plant. Each step's row of the log goes where the simulator
+puts it.
 
 Tables (built by :class:`pinavoid.sim.fused.FusedLoop`):
 
@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from ..control import step as _step
-from ..control.step import controller_step, frame_jacobians, workspace
+from ..control.step import controller_step, frame_jacobians, workspace  # noqa: F401 (frame_jacobians: tests)
 from ..distance._kernels import point_jacobians, rigid_point_velocities
 from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
 from ._kernels import saturate
@@ -420,9 +420,7 @@ def warm() -> None:
     G[1, JOINT], G[:, ROTATION], G[:, ROTATION + 4], G[:, ROTATION + 8], G[:, RADIUS] = 1.0, 1.0, 1.0, 1.0, 0.1
     oR, op = np.zeros((2, 3, 3)), np.zeros((2, 3))
     oR[:, 0, 0] = oR[:, 1, 1] = oR[:, 2, 2] = 1.0
-    P, frame = np.zeros((2, 2), dtype=np.int64), np.zeros((4, 3))
-    S, v, Sd, x, R = np.zeros((2, 6)), np.zeros((2, 6)), np.zeros((2, 6)), np.zeros(3), np.eye(3)
-    J6, dJ6, out, pose = np.zeros((6, 1)), np.zeros((6, 1)), np.zeros((3, 3)), np.zeros(12)
+    out, pose = np.zeros((3, 3)), np.zeros(12)
     one, two = 0, 1  # (int64, as the table entries run_steps passes)
     place(G, oR, op, ends, poses)
     _place_obstacle(G, poses, two, np.zeros(4), pose)
@@ -430,4 +428,4 @@ def warm() -> None:
     pair_distance(ends, G, one, two, out)
     _lower_bound(poses, G, one, two)
     _nearest(np.zeros(2), one)
-    frame_jacobians(P, two, frame, op, oR, S, v, Sd, x, R, J6, dJ6)
+

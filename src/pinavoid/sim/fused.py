@@ -11,12 +11,13 @@ It is what ``sim.dynamics = "compiled"`` runs when the scene allows it (:func:`f
 the result is the per-step loop's to round-off (tests/test_fused.py compares whole runs: `paper-fig2` to 1e-11 rad).
 It covers the compiled dynamics (:class:`~pinavoid.dynamics.ChainDynamics`) in the plant and the state; pinavoid's
 own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-implicit-euler``); a position or pose
-task; the manipulability criterion, posture, joint range and joint limits; the force strategy (Eq. 9, 16, with or
-without its damping K_d); obstacles of any shape (spheres, capsules and half-spaces in closed form, as coal computes
+task; every controller term with a kernel (its row of the term table, :mod:`pinavoid.control.step`): the
+manipulability criterion, posture, joint range, joint limits, the force strategy (Eq. 9, 16, with or without its
+damping K_d) and the velocity strategies (Eq. 5, 7, 14); obstacles of any shape (spheres, capsules and half-spaces in closed form, as coal computes
 them; the other shapes by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step
 loop), static or moving (placed at each step by their motion, evaluated in Python for the block ahead); perfect
-sensing; no live viewer. Anything else (the velocity and tactile strategies, sensed obstacles, point clouds, contact,
-MuJoCo) runs the per-step loop. :class:`~pinavoid.control.AvoidanceController`
+sensing; no live viewer. Anything else (a term without a kernel: a user's own, the tactile skin; sensed obstacles,
+point clouds, contact, MuJoCo, the safety filter) runs the per-step loop, and ``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController`
 steps the same kernel without the plant, the obstacles placed as sensed (:meth:`FusedLoop.control_step`).
 """
 
@@ -106,7 +107,7 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
             return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or the tactile "
                     "skin, which remembers its contacts): the per-step loop computes them")  # fmt: skip
         return "the manipulability criterion is on another frame or other rows than the task's"
-    if distances._clouds is not None:
+    if distances.pair_tables().clouds:
         return "a point cloud"
     for go in distances.geometry_model.geometryObjects:
         shape = go.geometry
@@ -232,14 +233,15 @@ class FusedLoop:
         self._requests = list(distances.geometry_data.distanceRequests)
         self._results = [coal.DistanceResult() for _ in self._requests]
         #: each obstacle's geometry (None: a point cloud) and a half-space's normal and offset in its own frame
-        self._obstacle_geometry = list(distances._obstacle_ids)
+        tables = distances.pair_tables()
+        self._obstacle_geometry = list(tables.obstacle_geometries)
         planes = [g for g in self._obstacle_geometry if g is not None and isinstance(self._shapes[g], coal.Halfspace)]
         self._planes = {g: (np.array(self._shapes[g].n, dtype=float), float(self._shapes[g].d)) for g in planes}
         self._one: tuple | None = None  # the buffers of control_step, made at its first call
         #: the obstacles that move (their index, their geometry), placed by the kernel from `motion` at each step
-        self._moving = [(j, g) for j, g in distances._moving]
+        self._moving = list(tables.moving)
         self._obstacles = distances.obstacles
-        self._pair_obstacle = distances._pair_obstacle
+        self._pair_obstacle = tables.pair_obstacle
         #: their geometries, planes, motion rows (grown to the buffer's rows) and each pair's index among them (−1: a
         #: static obstacle or a robot–robot pair)
         self.moving, self.planes, self._motion, self.pair_moving = self._mover_tables(tuple(j for j, _ in self._moving))
@@ -248,10 +250,10 @@ class FusedLoop:
         self._still_movers = (self._still, self.planes, self._motion, self._no_pair_moving)
         #: a control step's obstacles with a twist (their indices) → their tables (:meth:`_movers`)
         self._step_movers: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-        self.kprox = np.ascontiguousarray(distances._kprox, dtype=float)
-        self.masks = np.ascontiguousarray(distances._masks, dtype=float)
-        self.other_masks = np.ascontiguousarray(distances._other_masks, dtype=float)
-        self.relative = np.ascontiguousarray(distances._relative, dtype=np.bool_)
+        self.kprox = np.ascontiguousarray(tables.kprox, dtype=float)
+        self.masks = np.ascontiguousarray(tables.masks, dtype=float)
+        self.other_masks = np.ascontiguousarray(tables.other_masks, dtype=float)
+        self.relative = np.ascontiguousarray(tables.relative, dtype=np.bool_)
         frame = model.frames[task.frame_id]
         self.frame = np.ascontiguousarray(np.vstack([frame.placement.rotation, frame.placement.translation]))
         self.Kp, self.Kv, self.Kn, self.friction = np.zeros(task.m), np.zeros(task.m), np.zeros(nv), np.zeros(nv)
