@@ -428,4 +428,3 @@ def warm() -> None:
     pair_distance(ends, G, one, two, out)
     _lower_bound(poses, G, one, two)
     _nearest(np.zeros(2), one)
-

@@ -13,12 +13,13 @@ It covers the compiled dynamics (:class:`~pinavoid.dynamics.ChainDynamics`) in t
 own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-implicit-euler``); a position or pose
 task; every controller term with a kernel (its row of the term table, :mod:`pinavoid.control.step`): the
 manipulability criterion, posture, joint range, joint limits, the force strategy (Eq. 9, 16, with or without its
-damping K_d) and the velocity strategies (Eq. 5, 7, 14); obstacles of any shape (spheres, capsules and half-spaces in closed form, as coal computes
-them; the other shapes by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step
-loop), static or moving (placed at each step by their motion, evaluated in Python for the block ahead); perfect
-sensing; no live viewer. Anything else (a term without a kernel: a user's own, the tactile skin; sensed obstacles,
-point clouds, contact, MuJoCo, the safety filter) runs the per-step loop, and ``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController`
-steps the same kernel without the plant, the obstacles placed as sensed (:meth:`FusedLoop.control_step`).
+damping K_d) and the velocity strategies (Eq. 5, 7, 14); obstacles of any shape (spheres, capsules and half-spaces
+in closed form, as coal computes them; the other shapes by coal, at the kernel's poses: a distance then carries
+GJK's tolerance, as in the per-step loop), static or moving (placed at each step by their motion, evaluated in
+Python for the block ahead); perfect sensing; no live viewer. Anything else (a term without a kernel: a user's own,
+the tactile skin; sensed obstacles, point clouds, contact, MuJoCo, the safety filter) runs the per-step loop, and
+``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController` steps the same kernel without the plant,
+the obstacles placed as sensed (:meth:`FusedLoop.control_step`).
 """
 
 from __future__ import annotations
