@@ -341,12 +341,14 @@ def test_shapes_only_coal_computes_go_to_coal_between_kernel_calls():
     assert fused.metrics()["min_clearance_m"] == pytest.approx(per_step.metrics()["min_clearance_m"], abs=1e-7)
 
 
-@pytest.mark.parametrize("Kd", [0.0, 30.0])
-def test_the_compiled_controller_step_is_the_per_step_one(Kd):
+@pytest.mark.parametrize(("strategy", "Kd"), [("force", 0.0), ("force", 30.0), ("velocity-mk", 0.0),
+                                             ("velocity-pinv", 0.0)])  # fmt: skip
+def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
     """AvoidanceController.step on the compiled kernel (from_scenario with sim.dynamics = "compiled"): the torques
     of the per-step path to round-off with the obstacles as sensed (moved, a half-space turned, each with a twist:
-    the damped forces' obstacle velocities with K_d), from the scenario's motion (obstacles=None: a moving ball)
-    and back where the scenario puts them; `last` and `proximity` on demand."""
+    the damped forces' obstacle velocities with K_d, a velocity strategy's approach speed), from the scenario's
+    motion (obstacles=None: a moving ball) and back where the scenario puts them; `last` and `proximity` on
+    demand."""
     base = load_scenario("panda-pose-ball")
     obstacles = [*base.config["obstacles"],
                  {"name": "orbit", "shape": "sphere", "position": [0.3, -0.3, 0.5], "radius": 0.05,
@@ -355,7 +357,8 @@ def test_the_compiled_controller_step_is_the_per_step_one(Kd):
                  {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.02}]  # fmt: skip
     document = {**base.config, "obstacles": obstacles,
                 "robot": {**base.config["robot"], "collision": "capsules", "self_collision": True},
-                "control": {**base.config["control"], "Kprox": 0.3, "Kprox_self": 0.1, "Kd_o": Kd}}  # fmt: skip
+                "control": {**base.config["control"], "strategy": strategy, "Kprox": 0.3, "Kprox_self": 0.1,
+                            "Kd_o": Kd}}  # fmt: skip
     scenario = scenario_from_dict(document, base_dir=base.base_dir)
     from pinavoid.control import AvoidanceController
 
@@ -393,8 +396,9 @@ def test_the_compiled_controller_step_is_the_per_step_one(Kd):
             np.testing.assert_allclose(fast.last.tau, tau_fast, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
             np.testing.assert_array_equal(fast.proximity.pair_index, plain.proximity.pair_index)
     assert max(counts) > 3 and min(counts) < max(counts)
-    assert (damping > 1e-3) == (Kd > 0.0)  # the sensed twists matter with damping only
-    assert (len(fast._fused._step_movers) > 2) == (Kd > 0.0)  # several subsets of obstacles with a twist
+    twists = Kd > 0.0 or strategy != "force"  # (the velocity strategies add an obstacle's approach speed)
+    assert (damping > 1e-3) == twists  # the sensed twists matter with damping or a velocity strategy only
+    assert (len(fast._fused._step_movers) > 2) == twists  # several subsets of obstacles with a twist
     fast.reset()
     assert fast.last is None and fast.proximity is None and fast.n_critical == 0
 

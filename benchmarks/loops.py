@@ -1,0 +1,166 @@
+"""The compiled default against the per-step reference path (``sim.dynamics = "pinocchio"``), side by side in one run:
+issue 17's targets.
+
+    .venv/bin/python benchmarks/loops.py [--repeat 3] [--calls 20000] [--skip-cli]
+
+1. Every built-in scene but those that need MuJoCo, each strategy with a kernel (force, velocity-mk, velocity-pinv,
+   none) for ``--duration`` simulated seconds: the wall time of ``Simulation.run`` as shipped (the compiled default;
+   ``loop`` says which loop ran) and with ``sim.dynamics = "pinocchio"``, interleaved, the best of ``--repeat``
+   (targets: ≥ 4× where every pair has a closed form, ≥ 2× where coal must measure).
+2. ``pinavoid run paper-fig2`` (warm cache; a process each, plots included) on the default and with
+   ``--dynamics pinocchio``: wall time and the realtime factor it reports (target: ≥ 30× real time, warm run ≤ 3.5 s);
+   ``pinavoid compare paper-fig2`` (five strategies, plots included) both ways (target: ≤ ⅓ of 22.3 s).
+3. ``AvoidanceController.step`` on the built-in Panda scenes as shipped, compiled step and per-step (the scene with
+   ``sim.dynamics = "pinocchio"``), over ``--calls`` calls on the states of the scene's own run: p50, p99, p99.9
+   and max [µs] (targets: median ≤ ⅓ of the per-step one where every pair has a closed form, ≤ ½ where coal must
+   measure; p99.9 ≤ 3× its own median).
+
+Figures only: nothing is asserted (the tests check behaviour, never speed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pinavoid import build_simulation, load_scenario
+from pinavoid.control import AvoidanceController
+from pinavoid.scenarios import builtin_scenarios
+from pinavoid.sim.fused import _needs_coal
+
+STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
+PANDA_SCENES = ("panda-pole", "panda-pose-ball", "panda-fold")
+
+
+def coal_pairs(sim) -> int:
+    """How many of the scene's pairs only coal measures."""
+    gm = sim.distances.geometry_model
+    shapes = [go.geometry for go in gm.geometryObjects]
+    return sum(_needs_coal(shapes[p.first]) or _needs_coal(shapes[p.second]) for p in gm.collisionPairs)
+
+
+def run_time(scene: str, strategy: str, dynamics: str | None, duration: float) -> tuple[float, str]:
+    scenario = load_scenario(scene)
+    over = {"sim": {"duration": min(duration, float(scenario.config["sim"]["duration"]))}}
+    if dynamics:
+        over["sim"]["dynamics"] = dynamics
+    sim = build_simulation(scenario.with_overrides(**over), strategy)
+    start = time.perf_counter()
+    try:
+        result = sim.run()
+        loop = result.meta["loop"]
+    except Exception as exc:  # a diverged run: its time is still the loop's
+        loop = f"({type(exc).__name__})"
+    return time.perf_counter() - start, loop
+
+
+def scenes_table(repeat: int, duration: float) -> None:
+    print(f"## 1. Simulation.run, {duration:g} s simulated, best of {repeat}: the default against sim.dynamics = "
+          "'pinocchio'\n")  # fmt: skip
+    print("| scene | strategy | coal pairs | loop | default [s] | pinocchio [s] | speed-up |")
+    print("|---|---|---:|---|---:|---:|---:|")
+    for scene in builtin_scenarios():
+        scenario = load_scenario(scene)
+        if scenario.config["sim"].get("engine", "pinavoid") == "mujoco":
+            continue
+        coal = coal_pairs(build_simulation(scenario.with_overrides(sim={"duration": 0.01})))
+        for strategy in STRATEGIES:
+            best = {"default": np.inf, "pinocchio": np.inf}
+            loop = ""
+            for _ in range(repeat):  # interleaved: the machine's load falls on both alike
+                t, loop = run_time(scene, strategy, None, duration)
+                best["default"] = min(best["default"], t)
+                t, _ = run_time(scene, strategy, "pinocchio", duration)
+                best["pinocchio"] = min(best["pinocchio"], t)
+            print(f"| {scene} | {strategy} | {coal} | {loop} | {best['default']:.3f} | {best['pinocchio']:.3f} | "
+                  f"{best['pinocchio'] / best['default']:.1f}× |", flush=True)  # fmt: skip
+
+
+def cli(*args: str) -> tuple[float, dict]:
+    """Wall time of ``python -m pinavoid <args>`` in a fresh process, and the metrics it wrote (run)."""
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "pinavoid", *args, "--quiet", "--out", out], check=True,
+                       env={**os.environ, "MPLBACKEND": "Agg"})  # fmt: skip
+        wall = time.perf_counter() - start
+        metrics = Path(out, "metrics.json")
+        return wall, json.loads(metrics.read_text()) if metrics.exists() else {}
+
+
+def cli_table(repeat: int) -> None:
+    print("\n## 2. The CLI on paper-fig2, warm cache, a fresh process each, best of", repeat, "\n")
+    print("| command | default [s] | --dynamics pinocchio [s] | ratio | realtime × (default / pinocchio) |")
+    print("|---|---:|---:|---:|---:|")
+    cli("run", "paper-fig2")  # the cache warm
+    for command in (("run", "paper-fig2"), ("compare", "paper-fig2")):
+        best, rt = {"default": np.inf, "pinocchio": np.inf}, {"default": 0.0, "pinocchio": 0.0}
+        for _ in range(repeat):
+            for name, extra in (("default", ()), ("pinocchio", ("--dynamics", "pinocchio"))):
+                wall, metrics = cli(*command, *extra)
+                best[name] = min(best[name], wall)
+                rt[name] = max(rt[name], float(metrics.get("realtime_factor", 0.0)))
+        factor = f"{rt['default']:.1f} / {rt['pinocchio']:.1f}" if rt["default"] else "—"
+        print(f"| pinavoid {' '.join(command)} | {best['default']:.2f} | {best['pinocchio']:.2f} | "
+              f"{best['pinocchio'] / best['default']:.1f}× | {factor} |", flush=True)  # fmt: skip
+
+
+def step_times(controller: AvoidanceController, states: list, calls: int) -> np.ndarray:
+    times = np.empty(calls)
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        t, q, dq = states[i % len(states)]
+        start = clock()
+        controller.step(q, dq, t)
+        times[i] = clock() - start
+    return times / 1e3
+
+
+def step_table(calls: int) -> None:
+    print(f"\n## 3. AvoidanceController.step on the Panda scenes as shipped, {calls} calls [µs]\n")
+    print("| scene | coal pairs | step | p50 | p99 | p99.9 | max | p99.9/p50 | p50 / per-step p50 |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|")
+    for scene in PANDA_SCENES:
+        scenario = load_scenario(scene)
+        sim = build_simulation(scenario.with_overrides(sim={"duration": 1.0}))
+        result = sim.run()
+        a = result.arrays
+        states = [(float(t), q, dq) for t, q, dq in zip(a["t"], a["q"], a["dq"], strict=True)]
+        coal = coal_pairs(sim)
+        medians = {}
+        for name, dynamics in (("per-step", "pinocchio"), ("compiled", None)):
+            over = {"sim": {"dynamics": dynamics}} if dynamics else {}
+            controller = AvoidanceController.from_scenario(scenario.with_overrides(**over))
+            step_times(controller, states, 200)  # loaded and warm
+            times = step_times(controller, states, calls)
+            p50, p99, p999 = np.percentile(times, [50, 99, 99.9])
+            medians[name] = p50
+            reason = getattr(controller, "compiled_reason", "")
+            label = name if name == "per-step" or not reason else f"{name} (not: {reason[:40]})"
+            ratio = f"{p50 / medians['per-step']:.2f}" if name == "compiled" else "—"
+            print(f"| {scene} | {coal} | {label} | {p50:.0f} | {p99:.0f} | {p999:.0f} | {times.max():.0f} | "
+                  f"{p999 / p50:.1f} | {ratio} |", flush=True)  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds of each run of part 1")
+    parser.add_argument("--calls", type=int, default=20000)
+    parser.add_argument("--skip-cli", action="store_true", help="leave out part 2 (its processes take minutes)")
+    args = parser.parse_args()
+    scenes_table(args.repeat, args.duration)
+    if not args.skip_cli:
+        cli_table(args.repeat)
+    step_table(args.calls)
+
+
+if __name__ == "__main__":
+    main()
