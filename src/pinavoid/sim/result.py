@@ -59,11 +59,13 @@ ARRAYS: dict[str, tuple[str, str]] = {
 
 #: the arrays of a run with the safety filter (:mod:`pinavoid.safety`; ``tau`` is then the torque commanded):
 #: ``tau_safety`` its correction τ − τ_nom, ``safety_rows`` how many constraint rows bind (0: the strategy's torque
-#: unchanged), ``safety_slack`` the largest slack (0: no barrier or joint bound gave way)
+#: unchanged), ``safety_slack`` the largest slack (0: no barrier or joint bound gave way), ``safety_barriers`` 1 for
+#: each robot collision geometry (G of them, ``meta["geometries"]``) with a binding barrier row at the step, else 0
 SAFETY_ARRAYS: dict[str, tuple[str, str]] = {
     "tau_safety": ("(nv,)", "N m"),
     "safety_rows": ("()", "-"),
     "safety_slack": ("()", "m/s^2, rad/s^2"),
+    "safety_barriers": ("(G,)", "-"),
 }
 
 #: per-term arrays: prefix -> (shape, unit) (the term's name follows the prefix)

@@ -17,10 +17,10 @@ import numpy as np
 
 from .._jit import compile_done, warm_up
 from ..control import AvoidanceController, ControlOutput, PriorityController
-from ..distance import PAIR_KINDS, Distances, Proximity, Sensor
+from ..distance import PAIR_KINDS, SELF, Distances, Proximity, Sensor
 from ..errors import ConfigError, SimulationDiverged
 from ..provenance import build_info
-from ..safety import SafetyFilter
+from ..safety import SafetyFilter, SafetyOutput
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
 from ._loop import ENERGY, SINGULAR, STATE, TORQUE, WIDEN
@@ -166,7 +166,9 @@ class Simulation:
         """The shape of one row of each kind of :data:`~pinavoid.sim.result.ARRAYS` array, by its label."""
         task, K = self.task, self._critical_columns
         nv, m, p, C = self.state.nv, task.m, task.p, self.plant.normal_forces.size
-        return {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(K,)": (K,), "(C,)": (C,), "()": ()}
+        G = self.state.robot.collision_model.ngeoms  # the robot's collision geometries (safety_barriers)
+        return {"(nv,)": (nv,), "(m,)": (m,), "(p,)": (p,), "(o,)": (m - p,), "(K,)": (K,), "(C,)": (C,), "(G,)": (G,),
+                "()": ()}  # fmt: skip
 
     def _allocate(self, n: int) -> dict[str, np.ndarray]:
         shapes, nv, K, C = self._row_shapes(), self.state.nv, self._critical_columns, self.plant.normal_forces.size
@@ -248,6 +250,7 @@ class Simulation:
         sensor, true_distances, runtime, safety = self.sensor, self.true_distances, self.runtime, self.safety
         if safety is not None:
             a_correction, a_rows, a_slack = arrays["tau_safety"], arrays["safety_rows"], arrays["safety_slack"]
+            a_barriers, pair_geometries = arrays["safety_barriers"], _pair_geometries(self.distances)
         if true_distances is not None:
             true_distances.reset()
         k = done = 0  # the step under way, the steps complete
@@ -326,6 +329,9 @@ class Simulation:
                 if guard is not None:
                     a_correction[j], a_rows[j] = guard.correction, guard.active_rows
                     a_slack[j] = max(guard.barrier_slack, guard.joint_slack)
+                    a_barriers[j] = 0.0
+                    if guard.active_rows and guard.barriers.b.size:
+                        a_barriers[j, _binding_geometries(guard, pair_geometries)] = 1.0
                 diagnostics = out.diagnostics
                 a_q[j], a_dq[j], a_x[j], a_phi[j] = q, dq, out.task.x, out.phi_dot
                 critical = true.pair_index.size
@@ -426,6 +432,8 @@ class Simulation:
             loop_reason=self._loop_reason,
             build=build_info(),
         )
+        if self.safety is not None:  # the columns of safety_barriers
+            meta["geometries"] = [g.name for g in self.state.robot.collision_model.geometryObjects]
         return meta
 
     def _result(self, arrays: dict[str, np.ndarray], start: float, status: str, error: str | None) -> Result:
@@ -513,6 +521,24 @@ def _deferred_signals() -> Iterator[None]:
             signal.signal(number, handler)
         for number in dict.fromkeys(pending):
             signal.raise_signal(number)
+
+
+def _pair_geometries(distances: Distances) -> np.ndarray:
+    """The robot collision geometries (ids) of every pair, shape (n_pairs, 2): the link of a robot–obstacle pair and
+    −1, both links of a robot–robot pair."""
+    model = distances.robot.collision_model
+    ids = [(model.getGeometryId(first), model.getGeometryId(second) if kind == SELF else -1)
+           for (first, second), kind in zip(distances.pairs, distances.kinds.tolist(), strict=True)]  # fmt: skip
+    return np.array(ids, dtype=np.int64).reshape(len(ids), 2)
+
+
+def _binding_geometries(guard: SafetyOutput, pair_geometries: np.ndarray) -> np.ndarray:
+    """The robot collision geometries of the barrier rows that bind in the filter's solution (A q̈ ≤ b to 1e-6
+    relative: at equality, or relaxed)."""
+    rows = guard.barriers
+    binding = rows.A @ guard.ddq <= rows.b + 1e-6 * (1.0 + np.abs(rows.b))
+    ids = pair_geometries[rows.pairs[binding]].ravel()
+    return ids[ids >= 0]
 
 
 def _widen(arrays: dict[str, np.ndarray], name: str, columns: int) -> np.ndarray:
