@@ -118,7 +118,7 @@ def step_times(controller: AvoidanceController, states: list, calls: int) -> np.
     for i in range(calls):
         t, q, dq = states[i % len(states)]
         start = clock()
-        controller.step(q, dq, t)
+        controller.step(t, q, dq)
         times[i] = clock() - start
     return times / 1e3
 

@@ -485,12 +485,18 @@ def test_panda_critical_points_target_and_triad(panda):
 def test_live_view_does_not_change_the_run():
     # fresh simulations: coal's warm start also carries over from one run of a Simulation to its next
     scene = scenario_from_dict(dict(PANDA, sim={"duration": 0.5}))
-    plain = build_simulation(scene).run(observe=lambda step, t, q: None)  # the viewer's loop (per step), no viewer
+    scene = scene.with_overrides(robot={"collision": "capsules"})  # (its convex hulls: the per-step loop, faster)
+    plain = build_simulation(scene).run()  # no viewer
     sim = build_simulation(scene)
     view = LiveView(SceneViewer(sim), fps=50.0, realtime=False)
     watched = sim.run(observe=view)
     assert view.frames == 25 and not view.failed
+    # the frames end the compiled loop's blocks (a LiveView has a period): the same loop, the same bits
+    assert watched.meta["loop"] == plain.meta["loop"] == "compiled"
     np.testing.assert_array_equal(watched.q, plain.q)  # the viewer's distance queries are its own
+    every = build_simulation(scene).run(observe=lambda step, t, q: None)  # an observer of every step: per step
+    assert every.meta["loop"] == "per-step" and "observe" in every.meta["loop_reason"]
+    np.testing.assert_allclose(every.q, plain.q, rtol=0, atol=1e-9)
 
 
 UNDRAWN_MATERIALS = (

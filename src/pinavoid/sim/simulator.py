@@ -203,7 +203,9 @@ class Simulation:
 
         Args:
             progress: called as ``progress(done_steps, total_steps)`` every ``progress_every`` steps.
-            observe: called as ``observe(step, t, q)`` before every step (a live viewer; it must not modify ``q``).
+            observe: called as ``observe(step, t, q)`` before every step (a live viewer; it must not modify ``q``);
+                one with a ``period`` [s] attribute (:class:`~pinavoid.viz.LiveView`'s frames) only before the steps
+                at multiples of it, so that the compiled loop can run the steps between, in blocks ending at frames.
             log_dir: stream the log to this folder (created; an earlier log there is replaced).
 
         Raises:
@@ -260,8 +262,13 @@ class Simulation:
         if self.plant.world is not None:
             self.plant.world.reset()
         warm_up()  # numba's start-up is not part of the loop's wall time
-        # the compiled loop where the scene allows it (the live viewer needs every step: the per-step loop)
-        fused, why = fused_loop(self) if observe is None else (None, "every step is observed (the live viewer)")
+        # the compiled loop where the scene allows it (an observer of every step needs the per-step loop; one of
+        # frames, every `period` simulated seconds, is called between blocks that end at them)
+        period = getattr(observe, "period", None)
+        periodic = isinstance(period, (int, float)) and period > 0
+        frame = max(1, math.ceil((float(period) - 1e-12) / dt)) if periodic else 0  # (LiveView's own spacing)
+        every = observe is not None and not frame
+        fused, why = fused_loop(self) if not every else (None, "every step is observed (an observe without a period)")
         self._loop, self._loop_reason = "per-step" if fused is None else "compiled", why
         compile_done()  # the compile notice's line, if one is open, ends before the progress bar
         start = time.perf_counter()
@@ -277,6 +284,10 @@ class Simulation:
                 stop = min(n, base + B, k + _BLOCK)  # (a signal waits for the block's end: ≤ _BLOCK steps)
                 if progress is not None:
                     stop = min(stop, (k // progress_every + 1) * progress_every)
+                if frame:  # a frame before this step, and the block ends at the next one
+                    if k % frame == 0:
+                        cast(Callable, observe)(k, k * dt, q)
+                    stop = min(stop, (k // frame + 1) * frame)
                 with _deferred_signals():  # a Ctrl-C lands once the block's steps are counted
                     status, row = fused.steps(q, dq, j, j + stop - k, xd, xd_dot, xd_ddot, Rd, arrays, scalars,
                                               terms)  # fmt: skip
@@ -301,7 +312,7 @@ class Simulation:
                     base, j = k, 0
                     xd, xd_dot, xd_ddot, Rd = self._reference(arrays, k, min(B, n - k))
                 t = k * dt
-                if observe is not None:
+                if observe is not None and (not frame or k % frame == 0):
                     observe(k, t, q)
                 state.update(q, dq)
                 energy = state.kinetic_energy()
