@@ -19,6 +19,7 @@ and beyond.
 
 from __future__ import annotations
 
+import bisect
 import math
 import warnings
 from collections.abc import Callable, Sequence
@@ -164,27 +165,36 @@ class Proximity(NamedTuple):
         index = slice(0, split) if kind == OBSTACLE else slice(split, k)
         return self._take(index, split if kind == OBSTACLE else 0), np.arange(k)[index]
 
-    def closer_than_kprox(self) -> Proximity:
-        """The points closer than their K_prox (a :attr:`within_range` view without the range's extra points)."""
-        keep = self.point_distances < self.kprox
-        if keep.all():
-            return self
+    def closer_than_kprox(self, **fields: Any) -> Proximity:
+        """The points closer than their K_prox (a :attr:`within_range` view without the range's extra points);
+        ``fields`` set others of the result."""
+        # plain floats and lists: at a few tens of points NumPy's comparisons and index searches cost more
+        keep = [i for i, (d, kprox) in enumerate(zip(self.point_distances.tolist(), self.kprox.tolist(), strict=True))
+                if d < kprox]  # fmt: skip
+        if len(keep) == self.pair_index.size:
+            return self._replace(**fields) if fields else self
         if self.n_obstacle_points < 0:
-            n_obs = int(np.count_nonzero(keep & (self.kinds == OBSTACLE)))
+            kinds = self.kinds.tolist()
+            n_obs = sum(1 for i in keep if kinds[i] == OBSTACLE)
         else:
-            n_obs = int(np.count_nonzero(keep[: self.n_obstacle_points]))
-        return self._take(np.flatnonzero(keep), n_obs, other_accelerations=None, within_range=None)
+            n_obs = bisect.bisect_left(keep, self.n_obstacle_points)
+        return self._take(np.array(keep, dtype=np.int64), n_obs,
+                          **{"other_accelerations": None, "within_range": None, **fields})  # fmt: skip
 
     def _take(self, index: slice | np.ndarray, n_obstacle_points: int, **fields: Any) -> Proximity:
-        """The points ``index`` (a slice: views; or indices) of this set, ``n_obstacle_points`` of them robot–obstacle
-        ones; ``fields`` set others."""
+        """The points ``index`` (a slice: views; or indices: copies, by ``take``, cheaper than fancy indexing at
+        these sizes) of this set, ``n_obstacle_points`` of them robot–obstacle ones; ``fields`` set others."""
+
+        def pick(a: np.ndarray) -> np.ndarray:
+            return a[index] if isinstance(index, slice) else a.take(index, axis=0)
+
         velocities, accelerations = self.other_velocities, self.other_accelerations
         return self._replace(
-            pair_index=self.pair_index[index], point_distances=self.point_distances[index],
-            p_robot=self.p_robot[index], p_other=self.p_other[index], normals=self.normals[index],
-            jacobians=self.jacobians[index], kprox=self.kprox[index], kinds=self.kinds[index],
-            n_obstacle_points=n_obstacle_points, other_velocities=None if velocities is None else velocities[index],
-            **{"other_accelerations": None if accelerations is None else accelerations[index], **fields},
+            pair_index=pick(self.pair_index), point_distances=pick(self.point_distances),
+            p_robot=pick(self.p_robot), p_other=pick(self.p_other), normals=pick(self.normals),
+            jacobians=pick(self.jacobians), kprox=pick(self.kprox), kinds=pick(self.kinds),
+            n_obstacle_points=n_obstacle_points, other_velocities=None if velocities is None else pick(velocities),
+            **{"other_accelerations": None if accelerations is None else pick(accelerations), **fields},
         )  # fmt: skip
 
 
@@ -535,12 +545,12 @@ class Distances:
             return proximity
         accelerations = np.zeros((len(near), 3))
         obstacle_of = self._obstacle_of
-        for k, i in enumerate(near):
+        for k, i in enumerate(near if states else ()):
             state = states.get(obstacle_of[i])
             if state is not None and (state.acceleration is not None or state.angular_velocity.any()):
                 accelerations[k] = state.point_acceleration(proximity.p_other[k])
         wide = proximity._replace(other_accelerations=accelerations)
-        return wide.closer_than_kprox()._replace(within_range=wide)
+        return wide.closer_than_kprox(within_range=wide)
 
     def pair_masks(self, pair_index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For pairs ``pair_index``: which joints move the first body (k, nv), the second (k, nv) (0/1), and

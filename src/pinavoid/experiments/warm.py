@@ -23,6 +23,7 @@ from ..scenarios import build_simulation, load_scenario
 #: the scenes whose first steps a warm-up runs (strategy; the planar arm's compiled loop, and a 3-D arm's pose task
 #: with self-collision and meshes through the compiled loop and the controller step)
 SCENES = (("paper-fig2", "force"), ("paper-fig2", "velocity-mk"), ("paper-fig2", "tactile"),
+          (str(Path(__file__).resolve().parents[1] / "safety" / "warm-up.toml"), "none"),  # the filter's kernels
           ("panda-pose-ball", "force"))  # fmt: skip
 
 

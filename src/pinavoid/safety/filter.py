@@ -22,7 +22,18 @@ barrier row starts at d = range, which is continuous too as long as it is then s
 (ḋ > −λ(range − d_s)/2: 1.4 m/s at the defaults).
 
 The QP is solved by DAQP (a dual active-set solver for small dense QPs, MIT licence): measured against ProxQP in
-``benchmarks/safety_qp.py``.
+``benchmarks/safety_qp.py``. It is solved in two steps, with the same optimum: first without the slacks (nv
+variables, the joint bounds as DAQP's box: ~1/6 of the time of the 30 variables of the Panda's with 16 barrier
+rows); its solution is the QP's above, slacks at zero, whenever it exists and its multipliers are below the
+penalties (the slacks' KKT conditions then hold at zero). Only where that problem is infeasible, or a multiplier is
+above its penalty, is the QP with a slack per row solved (the step relaxes). DAQP's own soft rows were measured and
+not taken: one quadratic weight (``rho_soft``) for every soft row, so no order between barriers and joint bounds in
+one solve, and a binding soft row gives way by ρλ even where the hard problem is feasible (its hierarchy,
+``break_points``, orders the levels but gives way likewise and returns the slacks in place of the multipliers).
+
+Everything up to the solver is one compiled call (:mod:`._kernels`: the barrier rows, the joint bounds, q̈_nom and
+its test against every row, the QP's assembly into the filter's workspace); the NumPy functions of
+:mod:`.barriers`, :mod:`.bounds` and :meth:`SafetyFilter.problem` are its oracles.
 """
 
 from __future__ import annotations
@@ -34,7 +45,8 @@ import daqp
 import numpy as np
 
 from ..errors import PinavoidError
-from .barriers import BarrierRows, barrier_rows
+from . import _kernels as kernels
+from .barriers import BarrierRows
 from .bounds import JointBounds
 
 if TYPE_CHECKING:
@@ -65,6 +77,9 @@ class SafetyOutput(NamedTuple):
         joint_slack: the largest joint-bound slack [rad/s²] (0: every joint bound held).
         ddq: the joint accelerations the torque gives in the model [rad/s²], shape (nv,).
         barriers: the step's barrier rows (their distances and rates).
+
+    Where no row is active, ``ddq`` (q̈_nom) and the arrays of ``barriers`` are views of the filter's workspace:
+    its next step overwrites them (copy them to keep them); the rest is the step's own.
     """
 
     tau: np.ndarray
@@ -82,10 +97,13 @@ class SafetyOutput(NamedTuple):
 
 
 class QPSolution(NamedTuple):
-    """A solution of the filter's QP ½xᵀPx + fᵀx s.t. lower ≤ C x ≤ upper, C = [I; A] (DAQP's form).
+    """A solution of the filter's QP ½xᵀPx + fᵀx s.t. lower ≤ C x ≤ upper, C = [I; A] (DAQP's form): the one
+    without slacks (x = q̈, the joint bounds its box, A = [H_e; A_b]) where it gives the optimum, else the one with a
+    slack per row (:meth:`SafetyFilter.problem`).
 
     Attributes:
-        x: the primal solution, shape (nx,): q̈ [rad/s²], then the barrier slacks, then the joint slacks.
+        x: the primal solution, shape (nx,): q̈ [rad/s²], then (with slacks) the barrier slacks, then the joint
+            slacks.
         multipliers: λ of every row of C, shape (nx + rows,) (> 0 an upper bound binds, < 0 a lower one):
             P x + f + Cᵀλ = 0 at the optimum.
         P, f, A, lower, upper: the problem.
@@ -100,6 +118,31 @@ class QPSolution(NamedTuple):
     lower: np.ndarray
     upper: np.ndarray
     status: int
+
+
+class _Workspace:
+    """The arrays a step of the filter writes, allocated once (and again, larger, when a step has more points than
+    ever before): see :func:`._kernels.prepare`."""
+
+    def __init__(self, nv: int, ne: int, capacity: int) -> None:
+        self.capacity = capacity
+        #: q̈_min, q̈_max, q̈_nom and the QP's f, shape (4, nv)
+        self.vectors = np.zeros((4, nv))
+        #: the QP's P (= H, a contiguous copy), shape (nv, nv)
+        self.P = np.zeros((nv, nv))
+        #: the QP's rows [H_e; A_b], shape (ne + capacity, nv)
+        self.A = np.zeros((ne + capacity, nv))
+        #: the QP's upper and lower bounds (the box, then the rows), shape (2, nv + ne + capacity)
+        self.bounds = np.zeros((2, nv + ne + capacity))
+        #: each barrier row's d and ḋ, shape (2, capacity)
+        self.rates = np.zeros((2, capacity))
+        self.pairs = np.zeros(capacity, dtype=np.int64)
+        #: DAQP's row types: every one an inequality
+        self.sense = np.zeros(nv + ne + capacity, dtype=np.intc)
+        #: the other bodies' velocities or accelerations where a proximity has none, shape (capacity, 3)
+        self.still = np.zeros((capacity, 3))
+        #: the barrier rows as views of these arrays, by their number (:meth:`SafetyFilter._rows`)
+        self.views: dict[int, BarrierRows] = {}
 
 
 class SafetyFilter:
@@ -145,63 +188,116 @@ class SafetyFilter:
         self.joint_rows = np.zeros(0, dtype=np.int64) if bounds is None else np.flatnonzero(bounds.active)
         self._no_rows = BarrierRows(np.zeros((0, nv)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64))
         self._zero = np.zeros(nv)
+        # the kernels' tables: each joint's limits (._kernels LOWER … EFFORT) and the parameters (RANGE … DT)
+        free = np.full(nv, np.inf)
+        self._limits = np.ascontiguousarray(np.vstack((
+            -free if bounds is None else bounds.lower, free if bounds is None else bounds.upper,
+            free if bounds is None else bounds.velocity, np.ones(nv) if bounds is None else bounds.braking,
+            self.effort)), dtype=float)  # fmt: skip
+        self._params = np.array([self.range, self.distance, self.gain, self.dt])
+        self._weights = np.array([BARRIER_WEIGHT, BARRIER_PENALTY, JOINT_WEIGHT, JOINT_PENALTY])
+        self._tables: tuple[object, np.ndarray, np.ndarray, np.ndarray] | None = None
+        pairs = 0 if distances is None else distances.n_pairs  # room for a point of each (a point cloud's grow it)
+        self._workspace = _Workspace(self.nv, self.effort_rows.size, max(1, pairs))
+        self._empty = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, self.nv)), np.zeros(0, dtype=np.int64))
+        kernels.warm()  # loaded (or compiled) now, not in a timed loop
+
+    def __copy__(self) -> SafetyFilter:
+        """A shallow copy with its own workspace and pair tables (``AvoidanceController`` gives a copy its own
+        distances)."""
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new._workspace = _Workspace(self.nv, self.effort_rows.size, self._workspace.capacity)
+        new._tables = None
+        return new
 
     @property
     def empty(self) -> bool:
         """Whether the filter has no row at all (no efforts, joint bounds or pairs): it then never acts."""
         return not self.effort_rows.size and not self.joint_rows.size and self.distances is None
 
+    def _pair_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every pair's joint masks (first body, second body) and whether it is robot–robot, for the kernels (read
+        once from :attr:`distances`, again if it is replaced)."""
+        tables = self._tables
+        if tables is None or tables[0] is not self.distances:
+            distances = self.distances
+            n = 0 if distances is None else distances.n_pairs
+            if distances is None or n == 0:
+                masks, others, relative = np.zeros((0, self.nv)), np.zeros((0, self.nv)), np.zeros(0, dtype=np.bool_)
+            else:
+                masks, others, relative = distances.pair_masks(np.arange(n))
+            tables = (distances, np.ascontiguousarray(masks, dtype=float), np.ascontiguousarray(others, dtype=float),
+                      np.ascontiguousarray(relative, dtype=np.bool_))  # fmt: skip
+            self._tables = tables
+        return tables[1], tables[2], tables[3]  # type: ignore[return-value]
+
+    def _prepare(self, state: RobotState, tau: np.ndarray, tau_bias: np.ndarray,
+                 proximity: Proximity | None) -> tuple[int, bool]:  # fmt: skip
+        """:func:`._kernels.prepare` for this step: (its barrier rows, whether τ keeps every row)."""
+        ws = self._workspace
+        masks, others, relative = self._pair_tables()
+        wide = None
+        if self.distances is not None and proximity is not None:
+            wide = proximity.within_range if proximity.within_range is not None else proximity
+        if wide is None or wide.pair_index.size == 0:
+            d, points, jacobians, index = self._empty
+            v_other = a_other = p_robot = p_other = normals = points
+        else:
+            n = wide.pair_index.size
+            if n > ws.capacity:
+                ws = self._workspace = _Workspace(self.nv, self.effort_rows.size, max(n, 2 * ws.capacity))
+            d, p_robot, p_other, normals = wide.point_distances, wide.p_robot, wide.p_other, wide.normals
+            jacobians, index = wide.jacobians, wide.pair_index
+            v_other, a_other = wide.other_velocities, wide.other_accelerations
+            if v_other is None:
+                v_other = ws.still[:n]
+            if a_other is None:
+                a_other = ws.still[:n]
+        data = state.data
+        J, dJ = data.J, data.dJ
+        if J.ndim != 2:  # eigenpy gives a 1-joint robot's as (6,)
+            J, dJ = J.reshape(6, -1), dJ.reshape(6, -1)
+        return kernels.prepare(J, dJ, state.q, state.dq, state.H, state.H_inv, tau, tau_bias, d, p_robot, p_other,
+                               normals, jacobians, v_other, a_other, index, masks, others, relative, self._limits,
+                               self.effort_rows, self.joint_rows, self._params, ws.vectors, ws.P, ws.A, ws.bounds,
+                               ws.rates, ws.pairs)  # fmt: skip
+
+    def _rows(self, k: int) -> BarrierRows:
+        """The workspace's k barrier rows (views, made once for each k: the kernels write into the same arrays)."""
+        ws = self._workspace
+        rows = ws.views.get(k)
+        if rows is None:
+            ne, nv = self.effort_rows.size, self.nv
+            rows = ws.views[k] = BarrierRows(ws.A[ne : ne + k], ws.bounds[1, nv + ne : nv + ne + k], ws.rates[0, :k],
+                                             ws.rates[1, :k], ws.pairs[:k])  # fmt: skip
+        return rows
+
     def barriers(self, state: RobotState, proximity: Proximity) -> BarrierRows:
         """The barrier rows of the pairs closer than :attr:`range` (``proximity.within_range`` when the distances
-        have a safety range, else the strategy's own points)."""
+        have a safety range, else the strategy's own points); arrays of their own."""
         if self.distances is None:
             return self._no_rows
-        wide = proximity.within_range if proximity.within_range is not None else proximity
-        if wide.n_points == 0:
-            return self._no_rows
-        keep = np.flatnonzero(wide.point_distances < self.range)
-        if not keep.size:
-            return self._no_rows
-        pairs = wide.pair_index[keep]
-        masks, other_masks, relative = self.distances.pair_masks(pairs)
-        k = keep.size
-        v_other = np.zeros((k, 3)) if wide.other_velocities is None else wide.other_velocities[keep]
-        a_other = np.zeros((k, 3)) if wide.other_accelerations is None else wide.other_accelerations[keep]
-        data = state.data
-        J = data.J if data.J.ndim == 2 else data.J.reshape(6, -1)
-        dJ = data.dJ if data.dJ.ndim == 2 else data.dJ.reshape(6, -1)
-        points = (pairs, wide.point_distances[keep], wide.p_robot[keep], wide.p_other[keep], wide.normals[keep],
-                  wide.jacobians[keep], v_other, a_other, masks, other_masks, relative)  # fmt: skip
-        return barrier_rows(J, dJ, state.dq, points, self.distance, self.gain)
+        zero = np.zeros(self.nv)
+        k, _ = self._prepare(state, zero, zero, proximity)
+        rows = self._rows(k)
+        return BarrierRows(*(a.copy() for a in rows))
 
     def filter(self, state: RobotState, tau: np.ndarray, tau_bias: np.ndarray, proximity: Proximity) -> SafetyOutput:
         """The filtered torque for the strategy's ``tau`` [N m] and the controller's bias ``tau_bias`` [N m] (h + g +
         B_v q̇) at the updated ``state``, with the step's ``proximity``."""
-        H, nv = state.H, self.nv
-        ddq_nom = state.H_inv @ (tau - tau_bias)
-        rows = self.barriers(state, proximity)
-        lo = hi = None
-        if self.joint_rows.size:
-            lo, hi = self.bounds.acceleration_bounds(state.q, state.dq)  # type: ignore[union-attr]
-        e = self.effort_rows
-        feasible = bool(np.all(np.abs(tau[e]) <= self.effort[e]))
-        if feasible and lo is not None:
-            j = self.joint_rows
-            feasible = bool(np.all(ddq_nom[j] >= lo[j]) and np.all(ddq_nom[j] <= hi[j]))  # type: ignore[index]
-        if feasible and rows.b.size:
-            feasible = bool(np.all(rows.A @ ddq_nom >= rows.b))
+        k, feasible = self._prepare(state, tau, tau_bias, proximity)
+        ws = self._workspace
+        rows = self._rows(k)
         if feasible:
-            return SafetyOutput(tau, self._zero, 0, 0.0, 0.0, ddq_nom, rows)
-        solution = self.solve(H, tau_bias, ddq_nom, rows, lo, hi)
-        ddq = solution.x[:nv]
-        k = rows.b.size
-        out = H @ ddq + tau_bias
-        out[e] = np.clip(out[e], -self.effort[e], self.effort[e])  # the solver's tolerance (1e-6) off the hard rows
-        s_b = float(solution.x[nv : nv + k].max(initial=0.0))
-        s_j = float(solution.x[nv + k :].max(initial=0.0))
-        active = int(np.count_nonzero(solution.multipliers[solution.x.size :]))
-        return SafetyOutput(out, out - tau, max(active, 1), s_b if s_b > SLACK_TOLERANCE else 0.0,
-                            s_j if s_j > SLACK_TOLERANCE else 0.0, ddq, rows)  # fmt: skip
+            return SafetyOutput(tau, self._zero, 0, 0.0, 0.0, ws.vectors[kernels.DDQ_NOM], rows)
+        H = state.H
+        x, lam, first, slacks = self._solve_workspace(H, tau_bias, k, rows)
+        out, correction = np.empty(self.nv), np.empty(self.nv)
+        active, s_b, s_j = kernels.finish(H, tau_bias, tau, x, lam, first, slacks, self.effort, self.effort_rows, out,
+                                          correction)  # fmt: skip
+        return SafetyOutput(out, correction, max(active, 1), s_b if s_b > SLACK_TOLERANCE else 0.0,
+                            s_j if s_j > SLACK_TOLERANCE else 0.0, x[: self.nv], rows)  # fmt: skip
 
     def apply(self, state: RobotState, out: ControlOutput, proximity: Proximity) -> SafetyOutput:
         """:meth:`filter` the controller's output ``out`` and write the commanded torque into ``out.tau`` (in place:
@@ -212,23 +308,69 @@ class SafetyFilter:
             result = result._replace(tau=out.tau)
         return result
 
+    def _solve_workspace(self, H: np.ndarray, tau_bias: np.ndarray, k: int, rows: BarrierRows,
+                         keep: list | None = None) -> tuple[np.ndarray, np.ndarray, int, int]:  # fmt: skip
+        """The QP of the workspace (:func:`._kernels.prepare` assembled it without slacks): that one, where it gives
+        the optimum, else the one with a slack per row. Returns (x, the multipliers, the first one of a general row
+        or of a box that is a joint bound, the barrier slacks in x); ``keep`` (a list) receives (P, f, A, lower,
+        upper, status) of the problem solved.
+
+        Raises:
+            PinavoidError: DAQP did not find the optimum of the problem with slacks (it always exists: the problem
+                is feasible and strictly convex).
+        """
+        ws, nv, ne = self._workspace, self.nv, self.effort_rows.size
+        m = nv + ne + k
+        upper, lower, A = ws.bounds[0, :m], ws.bounds[1, :m], ws.A[: ne + k]
+        f = ws.vectors[kernels.F]
+        x, _, status, info = daqp.solve(ws.P, f, A, upper, lower, ws.sense[:m])
+        lam = info["lam"]
+        if status == 1 and kernels.exact(H, lam, ne, self._weights):
+            if keep is not None:
+                keep.extend((ws.P.copy(), f.copy(), A.copy(), lower.copy(), upper.copy(), int(status)))
+            return x, lam, 0, 0
+        vectors = ws.vectors
+        joints = self.joint_rows
+        P, f, A, lower, upper = kernels.penalty_problem(H, tau_bias, vectors[kernels.DDQ_NOM], rows.A, rows.b,
+                                                        vectors[kernels.LO], vectors[kernels.HI], self.effort,
+                                                        self.effort_rows, joints, self._weights)  # fmt: skip
+        x, _, status, info = daqp.solve(P, f, A, upper, lower)
+        if status < 1:
+            raise PinavoidError(f"safety filter: DAQP did not solve the QP (exit flag {status})")
+        if keep is not None:
+            keep.extend((P, f, A, lower, upper, int(status)))
+        return x, info["lam"], f.size, k
+
     def solve(self, H: np.ndarray, tau_bias: np.ndarray, ddq_nom: np.ndarray, rows: BarrierRows,
               lo: np.ndarray | None, hi: np.ndarray | None) -> QPSolution:  # fmt: skip
-        """The QP of the module's notes, by DAQP.
+        """The QP of the module's notes, by DAQP: without slacks where that gives its optimum, else with a slack per
+        row (:meth:`problem`).
 
         Raises:
             PinavoidError: DAQP did not find the optimum (it always exists: the problem is feasible and strictly
                 convex).
         """
-        P, f, A, lower, upper = self.problem(H, tau_bias, ddq_nom, rows, lo, hi)
-        x, _, status, info = daqp.solve(P, f, A, upper, lower)
-        if status < 1:
-            raise PinavoidError(f"safety filter: DAQP did not solve the QP (exit flag {status})")
-        return QPSolution(np.asarray(x), np.asarray(info["lam"]), P, f, A, lower, upper, int(status))
+        nv, ne, k = self.nv, self.effort_rows.size, rows.b.size
+        ws = self._workspace
+        if k > ws.capacity:
+            ws = self._workspace = _Workspace(nv, ne, max(k, 2 * ws.capacity))
+        ws.vectors[kernels.LO] = -np.inf if lo is None or not self.joint_rows.size else lo
+        ws.vectors[kernels.HI] = np.inf if hi is None or not self.joint_rows.size else hi
+        ws.vectors[kernels.DDQ_NOM] = ddq_nom
+        ws.A[ne : ne + k] = rows.A
+        ws.bounds[1, nv + ne : nv + ne + k] = rows.b
+        H = np.ascontiguousarray(H, dtype=float)
+        tau_bias = np.ascontiguousarray(tau_bias, dtype=float)
+        kernels.hard_problem_into(H, tau_bias, self.effort, self.effort_rows, k, ws.vectors, ws.P, ws.A, ws.bounds)
+        keep: list = []
+        x, lam, _, _ = self._solve_workspace(H, tau_bias, k, self._rows(k), keep)
+        P, f, A, lower, upper, status = keep
+        return QPSolution(np.asarray(x), np.asarray(lam), P, f, A, lower, upper, status)
 
     def problem(self, H: np.ndarray, tau_bias: np.ndarray, ddq_nom: np.ndarray, rows: BarrierRows,
                 lo: np.ndarray | None, hi: np.ndarray | None) -> tuple[np.ndarray, ...]:  # fmt: skip
-        """(P, f, A, lower, upper) of the QP ½xᵀPx + fᵀx s.t. lower ≤ [I; A] x ≤ upper, x = (q̈, s_b, s_j)."""
+        """(P, f, A, lower, upper) of the QP with a slack per row, ½xᵀPx + fᵀx s.t. lower ≤ [I; A] x ≤ upper, x =
+        (q̈, s_b, s_j) (NumPy: the oracle of :func:`._kernels.penalty_problem`, which the filter uses)."""
         nv, k = self.nv, rows.b.size
         joints = self.joint_rows if lo is not None else np.zeros(0, dtype=np.int64)
         m = joints.size
