@@ -42,6 +42,12 @@ OK, ENERGY, SINGULAR, TORQUE, STATE, WIDEN, COAL_PAIRS = 0, 1, 2, 3, 4, 5, 6
 #: columns of the geometry table G, and its kinds: a sphere or capsule, a half-space, a shape only coal computes
 JOINT, ROTATION, TRANSLATION, HALF, RADIUS, KIND, CENTRE, BOUND, AXIS = 0, 1, 10, 13, 14, 15, 16, 19, 20
 SEGMENT, HALFSPACE, COAL = 0, 1, 2
+#: the per-step scalars of the log, one row of a (steps, 11) block each step (the simulator's arrays of these names
+#: are its columns), and their columns
+SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
+           "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy", "sensed_clearance")  # fmt: skip
+(CLEARANCE, SELF_CLEARANCE, N_CRITICAL, N_SELF_CRITICAL, MANIPULABILITY, MAX_FORCE, MAX_AVOID_SPEED, MIN_SINGULAR,
+ TASK_DAMPED, KINETIC_ENERGY, SENSED_CLEARANCE) = range(len(SCALARS))  # fmt: skip
 #: the integrators (``sim.integrator``)
 RK4, EULER = 0, 1
 #: a capsule whose axis is within this of the plane of a half-space [-] (|n·z|) touches it with its centre (coal's
@@ -272,13 +278,13 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
         resumed = resume and j == start  # the step's kinematics and distances are in the workspace, coal's added
         if not resumed:
             energy = _state_terms(P, T, q, dq, st, oR, op, S, v, Sd, Y)  # and the kinematics (Y: scratch)
-            scalars[j, 9] = energy
+            scalars[j, KINETIC_ENERGY] = energy
             if integrate and not energy <= max_energy:  # (the controller alone: its torques, as compute's)
                 return ENERGY, j
             for i in range(moving.shape[0]):  # the moving obstacles where their motion puts them at this step
                 _place_obstacle(G, poses, moving[i], planes[i], motion[j, i])
             place(G, oR, op, ends, poses)
-        energy = scalars[j, 9]
+        energy = scalars[j, KINETIC_ENERGY]
         # every pair within its K_prox, then each kind's nearest: a pair whose bound is not below both is not computed
         wanted = 0  # the pairs for coal
         if not resumed:
@@ -337,7 +343,7 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
                 near[k] = i
                 k += 1
         if k > width:
-            scalars[j, 2] = k  # how many columns the log needs
+            scalars[j, N_CRITICAL] = k  # how many columns the log needs
             return WIDEN, j
         critical = near[:k]
         n_obs = 0
@@ -388,9 +394,15 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
         for c in range(k):
             log_pairs[j, c] = critical[c]
             log_critical[j, c] = distances[c]
-        scalars[j, 0], scalars[j, 1], scalars[j, 2], scalars[j, 3] = best_o, best_s, n_obs, k - n_obs
-        scalars[j, 4], scalars[j, 5], scalars[j, 6], scalars[j, 7] = manipulability, largest, speed, sigma
-        scalars[j, 8], scalars[j, 9], scalars[j, 10] = damped, energy, best_o
+        row = scalars[j]
+        row[CLEARANCE], row[SELF_CLEARANCE], row[N_CRITICAL], row[N_SELF_CRITICAL] = best_o, best_s, n_obs, k - n_obs
+        row[MANIPULABILITY], row[MAX_FORCE], row[MAX_AVOID_SPEED], row[MIN_SINGULAR] = (
+            manipulability,
+            largest,
+            speed,
+            sigma,
+        )
+        row[TASK_DAMPED], row[KINETIC_ENERGY], row[SENSED_CLEARANCE] = damped, energy, best_o
         total = 0.0
         for c in range(n):
             total += out[0, c]

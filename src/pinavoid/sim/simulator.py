@@ -23,16 +23,16 @@ from ..provenance import build_info
 from ..safety import SafetyFilter, SafetyOutput
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
-from ._loop import ENERGY, SINGULAR, STATE, TORQUE, WIDEN
+from ._loop import ENERGY, KINETIC_ENERGY, N_CRITICAL, SCALARS, SINGULAR, STATE, TORQUE, WIDEN
 from .fused import fused_loop
 from .plant import Plant
 from .result import ARRAYS, SAFETY_ARRAYS, Result, RunningMetrics, StreamedLog, empty_slot
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
 _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
-#: the per-step scalars, logged as one row of a (steps, 11) block (each array is a column view of it)
-_SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
-            "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy", "sensed_clearance")  # fmt: skip
+#: the per-step scalars, logged as one row of a (steps, 11) block (each array is a column view of it): the compiled
+#: loop's, which writes them by their columns
+_SCALARS = SCALARS
 #: steps per call of the compiled loop at most (a Ctrl-C waits for its end: ~5–50 ms)
 _BLOCK = 256
 #: disk a streamed run leaves free beyond its log's 5 % margin [bytes] (packing a short log into trajectory.npz, plots)
@@ -293,10 +293,10 @@ class Simulation:
                                               terms)  # fmt: skip
                     k = done = base + row
                 if status == WIDEN:  # more critical points than ever before: a wider log, and the step again
-                    _widen(arrays, "critical_pairs", int(scalars[row, 2]))
-                    _widen(arrays, "critical_distances", int(scalars[row, 2]))
+                    _widen(arrays, "critical_pairs", int(scalars[row, N_CRITICAL]))
+                    _widen(arrays, "critical_distances", int(scalars[row, N_CRITICAL]))
                 elif status == ENERGY:
-                    raise self._diverged(ENERGY, k, scalars[row, 9])
+                    raise self._diverged(ENERGY, k, scalars[row, KINETIC_ENERGY])
                 elif status in (SINGULAR, TORQUE):
                     raise self._diverged(status, k)
                 elif status == STATE:
@@ -354,10 +354,19 @@ class Simulation:
                 if p < out.task.e.size:
                     a_oe[j] = out.task.e[p:]
                 n_obs = proximity.n_obstacle_points
-                scalars[j] = (true.clearance, true.self_clearance, n_obs, proximity.n_points - n_obs,
-                              diagnostics["manipulability"], diagnostics.get("max_force", 0.0),
-                              diagnostics.get("max_avoid_speed", 0.0), diagnostics.get("min_singular_value", nan),
-                              diagnostics["task_damped"], energy, proximity.clearance)  # fmt: skip
+                scalars[j] = (
+                    true.clearance,
+                    true.self_clearance,
+                    n_obs,
+                    proximity.n_points - n_obs,
+                    diagnostics["manipulability"],
+                    diagnostics.get("max_force", 0.0),
+                    diagnostics.get("max_avoid_speed", 0.0),
+                    diagnostics.get("min_singular_value", nan),
+                    diagnostics["task_damped"],
+                    energy,
+                    proximity.clearance,
+                )  # fmt: skip (SCALARS' order)
                 for name, log in term_logs:
                     log[j] = out.terms[name].value
                 if not math.isfinite(out.tau.sum()):
