@@ -593,11 +593,11 @@ import json
 from numba import njit
 from numba.core.registry import CPUDispatcher
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
+from pinavoid.distance import _pairs
 from pinavoid.sim import _loop
 
 _loop.warm()
-pieces = {name: f for name, f in vars(_loop).items()
-          if isinstance(f, CPUDispatcher) and f.__module__ == _loop.__name__ and name != "run_steps"}
+pieces = {name: f for name, f in vars(_pairs).items() if isinstance(f, CPUDispatcher) and f.__module__ == _pairs.__name__}
 warmed = {name: [str(s) for s in f.signatures] for name, f in pieces.items()}
 _loop.run_steps = njit(error_model="numpy")(_loop.run_steps.py_func)  # compiled here, not loaded from the cache
 base = load_scenario("paper-fig2")  # (the kernel's argument types are the same for any scene)
@@ -621,7 +621,7 @@ def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with(
     found = json.loads(out.stdout.strip().splitlines()[-1])
     assert found["loop"] == "compiled" and found["compiled"] == 1
     warmed = found["warmed"]
-    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound"))
+    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound", "critical_points"))
     assert found["after"] == warmed
 
 

@@ -10,16 +10,8 @@ calls term by term); the plant's step (``dynamics._kernels.rk4`` or ``semi_impli
 law: it composes distances, the controller step and the plant. Each step's row of the log goes where the simulator
 puts it.
 
-Tables (built by :class:`pinavoid.sim.fused.FusedLoop`):
-
-* ``G`` (geometries, 23): the parent joint (0: the world), the placement in its frame (rotation 1:10 row-major,
-  translation 10:13), the half-length of the segment (13; 0 for a sphere), the radius (14), the kind (15:
-  :data:`SEGMENT` for a sphere or capsule; :data:`HALFSPACE` for a half-space fixed to the world, whose world normal
-  n is in 1:4, a point of its plane's origin in 10:13 and its offset d in 13: the solid is (x − t)·n ≤ d;
-  :data:`COAL` for a shape only coal computes, whose 13 and 14 are those of a capsule holding it, centred at 16:19
-  along 20:23 in its frame), and a sphere holding it (centre 16:19 in its frame, radius 19).
-* ``pairs`` (pairs, 2): the geometries of every pair (robot–obstacle pairs first, then robot–robot), the first one
-  the robot's link (the normal points from it to the second, as coal's).
+The pairs' tables are :mod:`pinavoid.distance._pairs`' (built by
+:class:`~pinavoid.distance.compiled.CompiledPairs`).
 """
 
 from __future__ import annotations
@@ -31,17 +23,35 @@ from numba import njit
 
 from ..control import step as _step
 from ..control.step import controller_step, frame_jacobians, workspace  # noqa: F401 (frame_jacobians: tests)
-from ..distance._kernels import point_jacobians, rigid_point_velocities
+from ..distance._pairs import (  # noqa: F401 (the geometry table's columns and kinds, the pieces: for the tests)
+    AXIS,
+    BOUND,
+    CENTRE,
+    COAL,
+    COAL_PAIRS,
+    HALF,
+    HALFSPACE,
+    JOINT,
+    KIND,
+    RADIUS,
+    ROTATION,
+    SEGMENT,
+    TRANSLATION,
+    WIDEN,
+    critical_points,
+    pair_distance,
+    place,
+    place_all,
+    warm,
+)
 from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
 from ._kernels import saturate
 
 #: kernel statuses: every step done; the kinetic energy above its bound; no joint moves the task frame (JH⁻¹Jᵀ
 #: singular); a non-finite torque; a non-finite state after the step; more critical points than the log's columns;
 #: pairs for coal (``need``): the step stopped after its kinematics, to be resumed once their results are in
-OK, ENERGY, SINGULAR, TORQUE, STATE, WIDEN, COAL_PAIRS = 0, 1, 2, 3, 4, 5, 6
-#: columns of the geometry table G, and its kinds: a sphere or capsule, a half-space, a shape only coal computes
-JOINT, ROTATION, TRANSLATION, HALF, RADIUS, KIND, CENTRE, BOUND, AXIS = 0, 1, 10, 13, 14, 15, 16, 19, 20
-SEGMENT, HALFSPACE, COAL = 0, 1, 2
+#: (:data:`WIDEN` and :data:`COAL_PAIRS` are critical_points')
+OK, ENERGY, SINGULAR, TORQUE, STATE = 0, 1, 2, 3, 4
 #: the per-step scalars of the log, one row of a (steps, 11) block each step (the simulator's arrays of these names
 #: are its columns), and their columns
 SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
@@ -50,181 +60,6 @@ SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "mani
  TASK_DAMPED, KINETIC_ENERGY, SENSED_CLEARANCE) = range(len(SCALARS))  # fmt: skip
 #: the integrators (``sim.integrator``)
 RK4, EULER = 0, 1
-#: a capsule whose axis is within this of the plane of a half-space [-] (|n·z|) touches it with its centre (coal's
-#: support function: Eigen's dummy precision)
-_PARALLEL = 1e-12
-#: nearest points of two segments closer than this [m] give no direction but round-off's: the pair goes to coal
-_COINCIDENT = 1e-12
-
-
-@njit(cache=True, error_model="numpy")
-def place(G: np.ndarray, oR: np.ndarray, op: np.ndarray, ends: np.ndarray, poses: np.ndarray) -> None:
-    """The world pose of every geometry but the half-spaces into ``poses`` (g, 4, 3: rotation, then translation) and
-    the world segment of every sphere or capsule (its axis is its local z, as coal's) into ``ends`` (g, 2, 3): its
-    start p = c − d/2 and its direction d = 2 h z (a sphere: d = 0), coal's parametrization; for a :data:`COAL`
-    shape, the segment of the capsule holding it."""
-    for g in range(G.shape[0]):
-        if G[g, KIND] == HALFSPACE:
-            continue
-        j = int(G[g, JOINT])
-        for a in range(3):
-            c = op[j, a]
-            for b in range(3):
-                c += oR[j, a, b] * G[g, TRANSLATION + b]
-                r = 0.0
-                for k in range(3):
-                    r += oR[j, a, k] * G[g, ROTATION + 3 * k + b]
-                poses[g, a, b] = r
-            poses[g, 3, a] = c
-        half = G[g, HALF]
-        if G[g, KIND] == SEGMENT:
-            for a in range(3):
-                d = 2.0 * half * poses[g, a, 2]
-                ends[g, 0, a] = poses[g, 3, a] - d / 2.0
-                ends[g, 1, a] = d
-        else:  # the capsule holding it: the bound of its pairs
-            for a in range(3):
-                c, z = poses[g, 3, a], 0.0
-                for b in range(3):
-                    c += poses[g, a, b] * G[g, CENTRE + b]
-                    z += poses[g, a, b] * G[g, AXIS + b]
-                ends[g, 0, a] = c - half * z
-                ends[g, 1, a] = 2.0 * half * z
-
-
-@njit(cache=True, error_model="numpy")
-def _place_obstacle(G: np.ndarray, poses: np.ndarray, g: int, plane: np.ndarray, pose: np.ndarray) -> None:
-    """Geometry ``g`` (fixed to the world) at ``pose`` (12,: rotation row-major, position); a half-space
-    (``plane[3]``) gets its world normal R n (n = ``plane[:3]``, its own frame's) and its pose for coal."""
-    if plane[3] != 0.0:
-        for a in range(3):
-            G[g, ROTATION + a] = pose[3 * a] * plane[0] + pose[3 * a + 1] * plane[1] + pose[3 * a + 2] * plane[2]
-            for b in range(3):
-                poses[g, a, b] = pose[3 * a + b]
-            poses[g, 3, a] = pose[9 + a]
-    else:
-        for a in range(9):
-            G[g, ROTATION + a] = pose[a]
-    for a in range(3):
-        G[g, TRANSLATION + a] = pose[9 + a]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _clamped(num: float, den: float) -> float:
-    """num / den clamped to [0, 1] (den ≥ 0)."""
-    if num <= 0.0:
-        return 0.0
-    if num >= den:
-        return 1.0
-    return num / den
-
-
-@njit(cache=True, error_model="numpy")
-def segments_nearest(ends: np.ndarray, first: int, second: int, w: np.ndarray) -> None:
-    """The nearest points of two segments (Ericson, Real-Time Collision Detection §5.1.9, with coal's treatment of
-    degenerate and parallel segments: the same points where the nearest pair is not unique) into ``w`` (2, 3)."""
-    eps = 100.0 * 2.220446049250313e-16
-    d1, d2 = ends[first, 1], ends[second, 1]
-    p1, p2 = ends[first, 0], ends[second, 0]
-    r0, r1, r2 = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
-    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
-    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
-    c = d1[0] * r0 + d1[1] * r1 + d1[2] * r2
-    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
-    f = d2[0] * r0 + d2[1] * r1 + d2[2] * r2
-    s, t = 0.0, 0.0  # parameters along d1 and d2, in [0, 1]
-    if a <= eps:
-        if e > eps:
-            t = _clamped(f, e)
-    elif e <= eps:
-        s = _clamped(-c, a)
-    else:
-        denom = max(a * e - b * b, 0.0)  # 0 for parallel segments
-        if denom > eps:
-            s = _clamped(b * f - c * e, denom)
-            u = b * s + f
-        else:
-            u = f
-        if u <= 0.0:
-            s, t = _clamped(-c, a), 0.0
-        elif u >= e:
-            s, t = _clamped(b - c, a), 1.0
-        else:
-            t = u / e
-    for k in range(3):
-        w[0, k] = p1[k] + s * d1[k] if s != 1.0 else p1[k] + d1[k]
-        w[1, k] = p2[k] + t * d2[k] if t != 1.0 else p2[k] + d2[k]
-
-
-@njit(cache=True, error_model="numpy")
-def pair_distance(ends: np.ndarray, G: np.ndarray, first: int, second: int, out: np.ndarray) -> float:
-    """Signed distance [m] of two geometries (spheres, capsules; the second may be a half-space), and into ``out``
-    (3, 3) the nearest point on the first, on the second and the unit normal from the first to the second (coal's:
-    inside each other the points are where each surface is deepest in the other). Segments whose nearest points
-    coincide (a sphere centred on a capsule's axis, crossing axes, concentric spheres) have no normal but
-    round-off's: it is NaN then, for the caller to ask coal."""
-    r1 = G[first, RADIUS]
-    if G[second, KIND] == HALFSPACE:  # the first's support point against the plane (its centre if parallel)
-        n0, n1, n2 = G[second, ROTATION], G[second, ROTATION + 1], G[second, ROTATION + 2]
-        p, d = ends[first, 0], ends[first, 1]
-        half = G[first, HALF]
-        along = -(n0 * d[0] + n1 * d[1] + n2 * d[2]) / (2.0 * half) if half > 0.0 else 0.0  # −n·z, as coal: its
-        s = 1.0 if along > _PARALLEL else (0.0 if along < -_PARALLEL else 0.5)  # support's end, or centre if ⟂ n
-        x0, x1, x2 = p[0] + s * d[0] - r1 * n0, p[1] + s * d[1] - r1 * n1, p[2] + s * d[2] - r1 * n2
-        gap = ((x0 - G[second, TRANSLATION]) * n0 + (x1 - G[second, TRANSLATION + 1]) * n1
-               + (x2 - G[second, TRANSLATION + 2]) * n2) - G[second, HALF]  # fmt: skip
-        out[0, 0], out[0, 1], out[0, 2] = x0, x1, x2
-        out[1, 0], out[1, 1], out[1, 2] = x0 - gap * n0, x1 - gap * n1, x2 - gap * n2
-        out[2, 0], out[2, 1], out[2, 2] = -n0, -n1, -n2
-        return gap
-    segments_nearest(ends, first, second, out)  # the segments' nearest points into rows 0 and 1 first
-    dx, dy, dz = out[1, 0] - out[0, 0], out[1, 1] - out[0, 1], out[1, 2] - out[0, 2]
-    length = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if not length > _COINCIDENT:  # no direction but round-off's: NaN normal (the caller asks coal)
-        out[2, 0], out[2, 1], out[2, 2] = np.nan, np.nan, np.nan
-        return length - (r1 + G[second, RADIUS])
-    dx, dy, dz = dx / length, dy / length, dz / length
-    r2 = G[second, RADIUS]
-    out[0, 0], out[0, 1], out[0, 2] = out[0, 0] + r1 * dx, out[0, 1] + r1 * dy, out[0, 2] + r1 * dz
-    out[1, 0], out[1, 1], out[1, 2] = out[1, 0] - r2 * dx, out[1, 1] - r2 * dy, out[1, 2] - r2 * dz
-    out[2, 0], out[2, 1], out[2, 2] = dx, dy, dz
-    return length - (r1 + r2)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _centre(poses: np.ndarray, G: np.ndarray, g: int, a: int) -> float:
-    """World coordinate ``a`` of geometry ``g``'s bounding-sphere centre."""
-    return (poses[g, 3, a] + poses[g, a, 0] * G[g, CENTRE] + poses[g, a, 1] * G[g, CENTRE + 1]
-            + poses[g, a, 2] * G[g, CENTRE + 2])  # fmt: skip
-
-
-@njit(cache=True, error_model="numpy")
-def _lower_bound(poses: np.ndarray, G: np.ndarray, first: int, second: int) -> float:
-    """A lower bound of the pair's distance [m] from each geometry's bounding sphere (a half-space's plane)."""
-    f0, f1, f2 = _centre(poses, G, first, 0), _centre(poses, G, first, 1), _centre(poses, G, first, 2)
-    if G[second, KIND] == HALFSPACE:
-        bound = ((f0 - G[second, TRANSLATION]) * G[second, ROTATION] + (f1 - G[second, TRANSLATION + 1])
-                 * G[second, ROTATION + 1] + (f2 - G[second, TRANSLATION + 2]) * G[second, ROTATION + 2]
-                 - G[second, HALF] - G[first, BOUND])  # fmt: skip
-    else:
-        g0 = f0 - _centre(poses, G, second, 0)
-        g1 = f1 - _centre(poses, G, second, 1)
-        g2 = f2 - _centre(poses, G, second, 2)
-        bound = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) - G[first, BOUND] - G[second, BOUND]
-    return bound - 1e-9 * (1.0 + abs(bound))  # below the distance whatever the rounding
-
-
-@njit(cache=True, error_model="numpy")
-def _nearest(values: np.ndarray, split: int) -> tuple[float, float]:
-    """The smallest computed (not NaN) robot–obstacle (pairs before ``split``) and robot–robot distances [m]."""
-    best_o, best_s = np.inf, np.inf
-    for i in range(values.shape[0]):
-        if values[i] == values[i]:
-            if i < split:
-                best_o = min(best_o, values[i])
-            else:
-                best_s = min(best_s, values[i])
-    return best_o, best_s
 
 
 @njit(cache=True, error_model="numpy")
@@ -258,17 +93,13 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
     its nearest point (the damped forces' ḋ, a velocity strategy's approach speed)).
     """
     P, T, plant_P, plant_T = models
-    G, pairs, kprox, masks, other_masks, relative, n_obstacle_pairs = geometry
+    G = geometry[0]
     integrate, integrator, substeps, h, max_energy, plant_friction, effort = plant
     xd, xd_dot, xd_ddot, Rd = reference
     log_q, log_dq, log_x, log_orientation, log_phi, log_pairs, log_critical, scalars, terms, term_logs = logs
     st, oR, op, S, v, Sd, Y, ends, poses, values, nearest, need = work
-    moving, planes, motion, pair_moving = movers
     rows, p = controller[2], controller[3]
     n, m = q.shape[0], rows.shape[0]
-    count = pairs.shape[0]
-    near = np.empty(count, dtype=np.int64)
-    J_world = np.empty((6, n))
     applied = np.empty(n)
     state = np.empty((2, n))
     cwork = workspace(n, m)
@@ -281,96 +112,16 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
             scalars[j, KINETIC_ENERGY] = energy
             if integrate and not energy <= max_energy:  # (the controller alone: its torques, as compute's)
                 return ENERGY, j
-            for i in range(moving.shape[0]):  # the moving obstacles where their motion puts them at this step
-                _place_obstacle(G, poses, moving[i], planes[i], motion[j, i])
-            place(G, oR, op, ends, poses)
+            place_all(G, oR, op, ends, poses, movers, j)  # the moving obstacles where their motion puts them
         energy = scalars[j, KINETIC_ENERGY]
-        # every pair within its K_prox, then each kind's nearest: a pair whose bound is not below both is not computed
-        wanted = 0  # the pairs for coal
-        if not resumed:
-            for i in range(count):
-                values[i] = np.nan
-            for sweep in range(2):  # the closed-form pairs: those within K_prox, then those below their kind's nearest
-                best_o, best_s = _nearest(values, n_obstacle_pairs)
-                for i in range(count):
-                    if pairs[i, 2] == COAL or (sweep == 1 and values[i] == values[i]):
-                        continue
-                    bound = _lower_bound(poses, G, pairs[i, 0], pairs[i, 1])
-                    best = best_o if i < n_obstacle_pairs else best_s
-                    if bound >= kprox[i] and (sweep == 0 or bound >= best):
-                        continue
-                    d = pair_distance(ends, G, pairs[i, 0], pairs[i, 1], nearest[i])
-                    if math.isnan(nearest[i, 2, 0]):  # coincident nearest points: coal's own choice
-                        need[wanted] = i
-                        wanted += 1
-                        values[i] = -np.inf  # (a placeholder below any bound; coal's value replaces it)
-                        continue
-                    values[i] = d
-                    if i < n_obstacle_pairs:
-                        best_o = min(best_o, d)
-                    else:
-                        best_s = min(best_s, d)
-        # the coal pairs within K_prox or below their kind's nearest so far (a kind with none so far: the pair of
-        # the smallest bound first); coal's results come back with `resume`, and this is asked again until none is left
-        best_o, best_s = _nearest(values, n_obstacle_pairs)
-        listed = np.zeros(2, dtype=np.bool_)  # a pair of each kind listed
-        least, lowest = np.empty(2, dtype=np.int64), np.empty(2)  # each kind's unlisted pair of least bound
-        least[0], least[1], lowest[0], lowest[1] = -1, -1, np.inf, np.inf
-        scratch = np.empty((3, 3))
-        for i in range(count):
-            if pairs[i, 2] != COAL or values[i] == values[i]:
-                continue
-            kind = 0 if i < n_obstacle_pairs else 1
-            bound = pair_distance(ends, G, pairs[i, 0], pairs[i, 1], scratch)  # of the capsules holding them
-            bound -= 1e-9 * (1.0 + abs(bound))
-            if (not resumed and bound < kprox[i]) or bound < (best_o if kind == 0 else best_s):
-                need[wanted] = i
-                wanted += 1
-                listed[kind] = True
-            elif bound < lowest[kind]:
-                least[kind], lowest[kind] = i, bound
-        for kind in range(2):
-            if not listed[kind] and least[kind] >= 0 and (best_o if kind == 0 else best_s) == np.inf:
-                need[wanted] = least[kind]
-                wanted += 1
-        if wanted:
-            need[need.shape[0] - 1] = wanted
+        status, best_o, best_s, points, critical = critical_points(geometry, (ends, poses, values, nearest, need),
+                                                                   movers, S, j, resumed, width)  # fmt: skip
+        if status == COAL_PAIRS:
             return COAL_PAIRS, j
-        best_o, best_s = _nearest(values, n_obstacle_pairs)
-        k = 0
-        for i in range(count):
-            if values[i] < kprox[i]:
-                near[k] = i
-                k += 1
-        if k > width:
+        k, n_obs, distances = points[0], points[1], points[2]
+        if status == WIDEN:
             scalars[j, N_CRITICAL] = k  # how many columns the log needs
             return WIDEN, j
-        critical = near[:k]
-        n_obs = 0
-        for c in range(k):
-            if critical[c] < n_obstacle_pairs:
-                n_obs += 1
-        p_robot, p_other = np.empty((k, 3)), np.empty((k, 3))
-        normals, distances, kp = np.empty((k, 3)), np.empty(k), np.empty(k)
-        for c in range(k):
-            i = critical[c]
-            for r in range(3):
-                p_robot[c, r] = nearest[i, 0, r]
-                p_other[c, r] = nearest[i, 1, r]
-                normals[c, r] = nearest[i, 2, r]
-            distances[c], kp[c] = values[i], kprox[i]
-        for c in range(n):
-            for r in range(6):
-                J_world[r, c] = S[c + 1, r]
-        jacobians = point_jacobians(J_world, p_robot, p_other, masks, other_masks, relative, critical)
-        # v₂: each point's velocity on its obstacle, from the twist of each moving one (as Distances gives it)
-        others = np.zeros((k, 3))
-        for mi in range(moving.shape[0]):
-            rows_of = np.flatnonzero(pair_moving[critical] == mi)
-            if rows_of.size:
-                twist = motion[j, mi]
-                rigid_point_velocities(twist[12:15], twist[15:18], twist[9:12], p_other, rows_of, others)
-        points = (k, n_obs, distances, normals, jacobians, kp, others)
         out = terms[j]
         reference_j = (xd[j], xd_dot[j], xd_ddot[j], Rd[min(j, Rd.shape[0] - 1)])  # (R_d: one row unless a pose task)
         status, manipulability, largest, speed, sigma = controller_step(
@@ -422,21 +173,3 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
         if not math.isfinite(total):
             return STATE, j
     return OK, stop
-
-
-def warm() -> None:
-    """Load (or compile) the pieces :func:`run_steps` calls that live here, with the argument types it calls them
-    with (C-contiguous float64 and int64 arrays, int64 indices), so its own compilation finds them ready:
-    :func:`pinavoid._jit.warm_up` runs this beside the process compiling the dynamics' kernels."""
-    G, poses, ends = np.zeros((2, 23)), np.zeros((2, 4, 3)), np.zeros((2, 2, 3))
-    G[1, JOINT], G[:, ROTATION], G[:, ROTATION + 4], G[:, ROTATION + 8], G[:, RADIUS] = 1.0, 1.0, 1.0, 1.0, 0.1
-    oR, op = np.zeros((2, 3, 3)), np.zeros((2, 3))
-    oR[:, 0, 0] = oR[:, 1, 1] = oR[:, 2, 2] = 1.0
-    out, pose = np.zeros((3, 3)), np.zeros(12)
-    one, two = 0, 1  # (int64, as the table entries run_steps passes)
-    place(G, oR, op, ends, poses)
-    _place_obstacle(G, poses, two, np.zeros(4), pose)
-    segments_nearest(ends, one, two, out)
-    pair_distance(ends, G, one, two, out)
-    _lower_bound(poses, G, one, two)
-    _nearest(np.zeros(2), one)
