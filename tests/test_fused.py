@@ -597,7 +597,8 @@ from pinavoid.distance import _pairs
 from pinavoid.sim import _loop
 
 _loop.warm()
-pieces = {name: f for name, f in vars(_pairs).items() if isinstance(f, CPUDispatcher) and f.__module__ == _pairs.__name__}
+pieces = {name: f for name, f in vars(_pairs).items()
+          if isinstance(f, CPUDispatcher) and f.__module__ == _pairs.__name__}
 warmed = {name: [str(s) for s in f.signatures] for name, f in pieces.items()}
 _loop.run_steps = njit(error_model="numpy")(_loop.run_steps.py_func)  # compiled here, not loaded from the cache
 base = load_scenario("paper-fig2")  # (the kernel's argument types are the same for any scene)
