@@ -15,7 +15,8 @@ it lets a row give way where the hard problem is feasible, and how far its q̈ i
 
 Part 2 times what the filter adds, side by side with it off in the same process: SafetyFilter.filter alone, a
 control step (state, distances, Eq. 15, the filter) with the filter off and on at the same states, and whole
-per-step runs off and on (the filter on also computes the pairs within safety.range, which it needs). Scene: the
+per-step runs off and on, their median step (the filter on also computes the pairs within safety.range, which it
+needs). Medians throughout: on a shared machine a few steps take milliseconds of someone else's time. Scene: the
 Panda holding its hand among four balls, 16 pairs within the range; "nothing binds" at rest, "rows bind" with the
 nominal torque pushing at 300 rad/s².
 
@@ -282,19 +283,22 @@ def per_step(count: int, runs: int) -> None:
               f"{m_on - m_off:6.1f} µs, of which SafetyFilter.apply {statistics.median(t_filter) * 1e6:5.1f} µs and "
               "the pairs within safety.range the rest")  # fmt: skip
     for obstacles, label in ((BALLS, "at rest"), ([*BALLS[:3], FAST], "a ball at 1 m/s into the elbow")):
-        walls: dict[str, list[float]] = {"off": [], "on": []}
+        steps: dict[str, list[float]] = {"off": [], "on": []}
         active = 0
         for _ in range(runs):  # interleaved: the machine's load falls on both alike
             for enabled in (False, True):
                 run = build_simulation(panda(obstacles, enabled=enabled))
-                result = run.run(observe=lambda k, t, q: None)  # both on the per-step loop, side by side
-                walls["on" if enabled else "off"].append(result.meta["wall_time_s"] / result.steps * 1e6)
+                stamps: list[float] = []
+                # both on the per-step loop; each step timed from its start to the next's (the median: a loaded
+                # machine's pauses of several ms fall on a few steps, and would dominate a mean)
+                result = run.run(observe=lambda k, t, q, s=stamps: s.append(time.perf_counter()))
+                steps["on" if enabled else "off"].append(statistics.median(np.diff(stamps)) * 1e6)
                 if enabled:
                     active = result.metrics()["safety_active_steps"]
-        off_us, on_us = statistics.median(walls["off"]), statistics.median(walls["on"])
+        off_us, on_us = statistics.median(steps["off"]), statistics.median(steps["on"])
         print(f"  a per-step run, {label:30s}: filter off {off_us:7.1f} µs a step, on {on_us:7.1f} µs: adds "
-              f"{on_us - off_us:6.1f} µs ({active} of 1000 steps with a row binding; median of {runs} "
-              "runs)")  # fmt: skip
+              f"{on_us - off_us:6.1f} µs ({active} of 1000 steps with a row binding; the median step, median of "
+              f"{runs} runs)")  # fmt: skip
 
 
 def main() -> None:

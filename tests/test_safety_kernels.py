@@ -171,6 +171,27 @@ def test_the_filter_against_its_numpy_version(balls):
     assert all(count > 0 for count in seen.values()), seen
 
 
+def test_the_range_feeds_each_obstacles_acceleration_forward():
+    """Proximity.within_range's accelerations, one call an obstacle: a + ω × (ω × r) of each point for a spinning box
+    on a circle, the centre's alone for a ball on a circle without a spin, zero for the static balls."""
+    box = {"name": "box", "shape": "box", "position": [-0.165, 0.25, 0.615], "size": [0.06, 0.06, 0.06],
+           "motion": {"kind": "circle", "center": [-0.165, 0.2, 0.615], "axis": [0.0, 0.0, 1.0], "angular_speed": 4.0,
+                      "angular_velocity": [0.0, 1.0, 3.0]}}  # fmt: skip
+    sim = build_simulation(panda([*BALLS, FAST, box]))
+    state = sim.state.update(sim.q0, np.zeros(sim.state.nv))
+    distances = sim.distances
+    seen = set()
+    for t in (0.0, 0.1, 0.2, 0.3):
+        wide = distances.compute(state.data, t, q=sim.q0).within_range
+        states = distances.query_states(t)
+        for k, pair in enumerate(wide.pair_index.tolist()):
+            j = distances._obstacle_of[pair]
+            expected = states[j].point_acceleration(wide.p_other[k][None])[0] if j in states else np.zeros(3)
+            assert close(wide.other_accelerations[k], expected, 1e-12, 1e-12)
+            seen.add(distances.obstacles[j].name if j in states else "static")
+    assert seen == {"fast", "box", "static"}, seen
+
+
 def test_the_qp_assembly_against_numpy(balls):
     sim, safety = balls, balls.safety
     rng = np.random.default_rng(8)

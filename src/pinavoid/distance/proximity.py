@@ -545,10 +545,17 @@ class Distances:
             return proximity
         accelerations = np.zeros((len(near), 3))
         obstacle_of = self._obstacle_of
+        groups: dict[int, list[int]] = {}  # the points of each obstacle with a state, in one pass
         for k, i in enumerate(near if states else ()):
-            state = states.get(obstacle_of[i])
-            if state is not None and (state.acceleration is not None or state.angular_velocity.any()):
-                accelerations[k] = state.point_acceleration(proximity.p_other[k])
+            j = obstacle_of[i]
+            if j in states:
+                groups.setdefault(j, []).append(k)
+        for j, rows in groups.items():  # one call an obstacle: a + ω × (ω × r), just a without a spin
+            state = states[j]
+            if state.angular_velocity.any():
+                accelerations[rows] = state.point_acceleration(proximity.p_other[rows])
+            elif state.acceleration is not None:
+                accelerations[rows] = state.acceleration
         wide = proximity._replace(other_accelerations=accelerations)
         return wide.closer_than_kprox(within_range=wide)
 
