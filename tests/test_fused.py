@@ -398,7 +398,7 @@ def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
     assert max(counts) > 3 and min(counts) < max(counts)
     twists = Kd > 0.0 or strategy != "force"  # (the velocity strategies add an obstacle's approach speed)
     assert (damping > 1e-3) == twists  # the sensed twists matter with damping or a velocity strategy only
-    assert (len(fast._fused._step_movers) > 2) == twists  # several subsets of obstacles with a twist
+    assert (len(fast._fused.pairs.step_movers) > 2) == twists  # several subsets of obstacles with a twist
     fast.reset()
     assert fast.last is None and fast.proximity is None and fast.n_critical == 0
 
@@ -738,7 +738,7 @@ def test_a_target_that_does_not_fit_the_task_is_refused_by_both_paths():
 def test_a_meshs_holding_capsule_is_fitted_once(monkeypatch):
     """A run builds the compiled loop's tables again (the scene may have changed), not the capsules fitted to its
     meshes: a second build fits none and gives the same geometry table."""
-    from pinavoid.sim import fused
+    from pinavoid.distance import compiled as fused
 
     sim = build_simulation(load_scenario("panda-pole").with_overrides(sim={"dynamics": "compiled"}))
     first = fused_loop(sim)[0]

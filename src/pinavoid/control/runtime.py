@@ -59,9 +59,9 @@ class AvoidanceController:
         controller: the Eq. 15 controller (its task and terms).
         distances: the collision pairs it watches.
         state: the robot state it updates (default: its own).
-        compiled: step in one compiled call (:mod:`pinavoid.sim.fused`, the simulator's compiled kernel without the
+        compiled: step in one compiled call (:mod:`pinavoid.control.compiled`, the simulator's compiled kernel without the
             plant) when the state has the compiled dynamics (``sim.dynamics = "compiled"``) and the controller's
-            terms and shapes have kernels (:func:`pinavoid.sim.fused.unsupported`); the torques are the per-step
+            terms and shapes have kernels (:func:`pinavoid.control.compiled.unsupported`); the torques are the per-step
             path's to round-off, and :attr:`last` and :attr:`proximity` are then computed on demand by that path from
             the same inputs (a call given ``out`` takes the per-step path). :meth:`from_scenario` turns it on.
         safety: the safety filter (:mod:`pinavoid.safety`) applied after Eq. 15 at every step (then always the
@@ -86,11 +86,11 @@ class AvoidanceController:
         if compiled and safety is not None:
             self.compiled_reason = "the safety filter runs per step"
         elif compiled:
-            from ..sim.fused import FusedLoop, unsupported
+            from .compiled import CompiledStep, unsupported
 
             self.compiled_reason = unsupported(self.state, controller, distances)
             if not self.compiled_reason:
-                self._fused = FusedLoop(self.state, controller, distances, None, 0.0)
+                self._fused = CompiledStep(self.state, controller, distances)
             compile_done()  # the compile notice's line, if the kernels compiled now, ends here
         self._displaced = False
 
@@ -172,7 +172,7 @@ class AvoidanceController:
         sensed = None if obstacles is None else [_state(o, f"obstacles[{i}]", self.distances.obstacles[i])
                                                  for i, o in enumerate(obstacles)]  # fmt: skip
         if self._fused is not None and out is None:
-            tau = self._compiled_step(t, q, dq, sensed, target)  # (FusedLoop.control_step checks the target's sizes)
+            tau = self._compiled_step(t, q, dq, sensed, target)  # (CompiledStep.control_step checks the target's sizes)
         else:
             if target is not None:
                 self.controller.task.check_target(target, finite=False)

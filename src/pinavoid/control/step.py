@@ -17,6 +17,7 @@ kinematics of ``dynamics._kernels._state_terms`` (Pinocchio's to 1e-12, tests/te
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -24,6 +25,9 @@ import numpy as np
 from numba import njit
 
 from .._jit import warms_up
+from ..distance import _pairs
+from ..distance._pairs import critical_points, place_all
+from ..dynamics._kernels import _state_terms
 from ..limits._kernels import joint_limit_torques
 from ..strategies._kernels import force_damping, force_torques, velocity_null_velocities
 from ..tasks._kernels import (
@@ -45,6 +49,17 @@ NULL_SPACE = (MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY)
 #: controller_step's statuses: done; JH⁻¹Jᵀ singular (no joint moves the task frame); done with the task-space
 #: inertia damped (the controller's DAMPED)
 SINGULAR, DONE, DAMPED = 0, 1, 2
+#: the statuses of a row (:func:`control_row`, :func:`control_once`) and of the compiled loop's steps: done; the
+#: kinetic energy above its bound; no joint moves the task frame; a non-finite torque; a non-finite state after the
+#: plant's step; more critical points than the log's columns; pairs for coal (``need``): the step stopped after its
+#: kinematics, to be resumed once their results are in
+OK, ENERGY, SINGULAR_TASK, TORQUE, STATE, WIDEN, COAL_PAIRS = 0, 1, 2, 3, 4, _pairs.WIDEN, _pairs.COAL_PAIRS
+#: the per-step scalars of the log, one row of a (steps, 11) block each step (the simulator's arrays of these names
+#: are its columns), and their columns
+SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
+           "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy", "sensed_clearance")  # fmt: skip
+(CLEARANCE, SELF_CLEARANCE, N_CRITICAL, N_SELF_CRITICAL, MANIPULABILITY_COLUMN, MAX_FORCE, MAX_AVOID_SPEED,
+ MIN_SINGULAR, TASK_DAMPED, KINETIC_ENERGY, SENSED_CLEARANCE) = range(len(SCALARS))  # fmt: skip
 
 
 class TermTable(NamedTuple):
@@ -304,6 +319,84 @@ def controller_step(controller: tuple, table: tuple, state: tuple, reference: tu
     status = priority_torques(H, H_inv, J, dJ, C, nle, dq, dx, a, Kn, friction, phi_dot, phi_ddot, tau_o, out,
                               singular, p)  # fmt: skip
     return status, manipulability, largest, speed, sigma
+
+
+@njit(cache=True, error_model="numpy")
+def control_row(controller: tuple, table: tuple, state: tuple, reference: tuple, geometry: tuple, pair_work: tuple,
+                movers: tuple, j: int, resumed: bool, logs: tuple, work: tuple) -> int:  # fmt: skip
+    """Row ``j`` of the log, the state's terms and the geometries placed: the critical points
+    (:func:`pinavoid.distance._pairs.critical_points`), :func:`controller_step` and the row (q, q̇, x, the orientation
+    error, φ̇, the critical pairs and distances, the scalars (:data:`SCALARS`; its kinetic energy is in already), the
+    (6, n) terms and each table row's term). Returns :data:`OK`, :data:`COAL_PAIRS`, :data:`WIDEN` (the count of
+    points in the row's ``n_critical``), :data:`SINGULAR_TASK` or :data:`TORQUE` (a non-finite torque, the row
+    written).
+
+    ``state``: :func:`controller_step`'s; ``reference``: the whole rows' x_d, ẋ_d, ẍ_d, R_d (one row of R_d unless a
+    pose task); ``geometry``, ``pair_work``, ``movers``: :func:`~pinavoid.distance._pairs.critical_points`'; ``logs``:
+    (q, q̇, x, orientation error, φ̇, critical pairs, critical distances, scalars, terms (rows, 6, n), term logs (T,
+    rows, n)); ``work``: :func:`workspace`'s."""
+    log_q, log_dq, log_x, log_orientation, log_phi, log_pairs, log_critical, scalars, terms, term_logs = logs
+    xd, xd_dot, xd_ddot, Rd = reference
+    q, dq, S = state[7], state[8], state[4]
+    rows, p = controller[2], controller[3]
+    n, m = q.shape[0], rows.shape[0]
+    status, best_o, best_s, points, critical = critical_points(geometry, pair_work, movers, S, j, resumed,
+                                                               log_pairs.shape[1])  # fmt: skip
+    if status == COAL_PAIRS:
+        return COAL_PAIRS
+    k, n_obs, distances = points[0], points[1], points[2]
+    if status == WIDEN:
+        scalars[j, N_CRITICAL] = k  # how many columns the log needs
+        return WIDEN
+    out = terms[j]
+    reference_j = (xd[j], xd_dot[j], xd_ddot[j], Rd[min(j, Rd.shape[0] - 1)])
+    result, manipulability, largest, speed, sigma = controller_step(controller, table, state, reference_j, points,
+                                                                    out, term_logs[:, j], work)  # fmt: skip
+    if result == SINGULAR:
+        return SINGULAR_TASK
+    x, e, phi_dot = work[0], work[6], work[10]
+    for c in range(n):
+        log_q[j, c] = q[c]
+        log_dq[j, c] = dq[c]
+        log_phi[j, c] = phi_dot[c]
+    if p == m:
+        for i in range(p):
+            log_x[j, i] = x[rows[i]]
+    else:
+        for i in range(3):
+            log_x[j, i] = x[i]
+            log_orientation[j, i] = e[p + i]
+    for c in range(k):
+        log_pairs[j, c] = critical[c]
+        log_critical[j, c] = distances[c]
+    row = scalars[j]
+    row[CLEARANCE], row[SELF_CLEARANCE], row[N_CRITICAL], row[N_SELF_CRITICAL] = best_o, best_s, n_obs, k - n_obs
+    row[MANIPULABILITY_COLUMN], row[MAX_FORCE], row[MAX_AVOID_SPEED], row[MIN_SINGULAR] = (manipulability, largest,
+                                                                                         speed, sigma)  # fmt: skip
+    row[TASK_DAMPED], row[SENSED_CLEARANCE] = (1.0 if result == DAMPED else 0.0), best_o
+    total = 0.0
+    for c in range(n):
+        total += out[0, c]
+    return OK if math.isfinite(total) else TORQUE
+
+
+@njit(cache=True, error_model="numpy")
+def control_once(models: tuple, controller: tuple, table: tuple, reference: tuple, geometry: tuple, pair_work: tuple,
+                 movers: tuple, logs: tuple, dynamics_work: tuple, q: np.ndarray, dq: np.ndarray,
+                 resume: bool) -> int:  # fmt: skip
+    """One control step at (``q``, ``dq``) into row 0 of ``logs``, without a plant: the state's terms and
+    kinematics (``models``: the parents P and the joints' table T of the model, ``dynamics._kernels._state_terms``),
+    the geometries placed (the obstacles where last placed, and ``movers``' motion row 0), then :func:`control_row`
+    (its status). With ``resume`` (after :data:`COAL_PAIRS`, coal's pairs written) the step goes on from its
+    distances. ``dynamics_work``: (H, H⁻¹, C, h stacked, oR, op, S, v, Ṡ, Y: the state's terms and kinematics)."""
+    P, T = models
+    st, oR, op, S, v, Sd, Y = dynamics_work
+    if not resume:
+        logs[7][0, KINETIC_ENERGY] = _state_terms(P, T, q, dq, st, oR, op, S, v, Sd, Y)
+        place_all(geometry[0], oR, op, pair_work[0], pair_work[1], movers, 0)
+    work = workspace(q.shape[0], controller[2].shape[0])
+    return control_row(controller, table, (P, st, oR, op, S, v, Sd, q, dq), reference, geometry, pair_work, movers,
+                       0, resume, logs, work)  # fmt: skip
 
 
 @njit(cache=True)

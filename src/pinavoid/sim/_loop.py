@@ -21,14 +21,26 @@ import math
 import numpy as np
 from numba import njit
 
-from ..control import step as _step
-from ..control.step import controller_step, frame_jacobians, workspace  # noqa: F401 (frame_jacobians: tests)
+from ..control.step import (  # noqa: F401 (the statuses and the log's scalars, shared with the simulator)
+    COAL_PAIRS,
+    ENERGY,
+    KINETIC_ENERGY,
+    N_CRITICAL,
+    OK,
+    SCALARS,
+    STATE,
+    TORQUE,
+    WIDEN,
+    control_row,
+    frame_jacobians,
+    workspace,
+)
+from ..control.step import SINGULAR_TASK as SINGULAR  # noqa: F401 (the simulator's)
 from ..distance._pairs import (  # noqa: F401 (the geometry table's columns and kinds, the pieces: for the tests)
     AXIS,
     BOUND,
     CENTRE,
     COAL,
-    COAL_PAIRS,
     HALF,
     HALFSPACE,
     JOINT,
@@ -37,8 +49,6 @@ from ..distance._pairs import (  # noqa: F401 (the geometry table's columns and 
     ROTATION,
     SEGMENT,
     TRANSLATION,
-    WIDEN,
-    critical_points,
     pair_distance,
     place,
     place_all,
@@ -47,17 +57,6 @@ from ..distance._pairs import (  # noqa: F401 (the geometry table's columns and 
 from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
 from ._kernels import saturate
 
-#: kernel statuses: every step done; the kinetic energy above its bound; no joint moves the task frame (JH⁻¹Jᵀ
-#: singular); a non-finite torque; a non-finite state after the step; more critical points than the log's columns;
-#: pairs for coal (``need``): the step stopped after its kinematics, to be resumed once their results are in
-#: (:data:`WIDEN` and :data:`COAL_PAIRS` are critical_points')
-OK, ENERGY, SINGULAR, TORQUE, STATE = 0, 1, 2, 3, 4
-#: the per-step scalars of the log, one row of a (steps, 11) block each step (the simulator's arrays of these names
-#: are its columns), and their columns
-SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
-           "max_avoid_speed", "min_singular_value", "task_damped", "kinetic_energy", "sensed_clearance")  # fmt: skip
-(CLEARANCE, SELF_CLEARANCE, N_CRITICAL, N_SELF_CRITICAL, MANIPULABILITY, MAX_FORCE, MAX_AVOID_SPEED, MIN_SINGULAR,
- TASK_DAMPED, KINETIC_ENERGY, SENSED_CLEARANCE) = range(len(SCALARS))  # fmt: skip
 #: the integrators (``sim.integrator``)
 RK4, EULER = 0, 1
 
@@ -95,73 +94,27 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
     P, T, plant_P, plant_T = models
     G = geometry[0]
     integrate, integrator, substeps, h, max_energy, plant_friction, effort = plant
-    xd, xd_dot, xd_ddot, Rd = reference
-    log_q, log_dq, log_x, log_orientation, log_phi, log_pairs, log_critical, scalars, terms, term_logs = logs
     st, oR, op, S, v, Sd, Y, ends, poses, values, nearest, need = work
-    rows, p = controller[2], controller[3]
-    n, m = q.shape[0], rows.shape[0]
+    n, m = q.shape[0], controller[2].shape[0]
     applied = np.empty(n)
     state = np.empty((2, n))
     cwork = workspace(n, m)
-    x, e, phi_dot = cwork[0], cwork[6], cwork[10]
-    width = log_pairs.shape[1]
+    pair_work = (ends, poses, values, nearest, need)
     for j in range(start, stop):
         resumed = resume and j == start  # the step's kinematics and distances are in the workspace, coal's added
         if not resumed:
             energy = _state_terms(P, T, q, dq, st, oR, op, S, v, Sd, Y)  # and the kinematics (Y: scratch)
-            scalars[j, KINETIC_ENERGY] = energy
+            logs[7][j, KINETIC_ENERGY] = energy
             if integrate and not energy <= max_energy:  # (the controller alone: its torques, as compute's)
                 return ENERGY, j
             place_all(G, oR, op, ends, poses, movers, j)  # the moving obstacles where their motion puts them
-        energy = scalars[j, KINETIC_ENERGY]
-        status, best_o, best_s, points, critical = critical_points(geometry, (ends, poses, values, nearest, need),
-                                                                   movers, S, j, resumed, width)  # fmt: skip
-        if status == COAL_PAIRS:
-            return COAL_PAIRS, j
-        k, n_obs, distances = points[0], points[1], points[2]
-        if status == WIDEN:
-            scalars[j, N_CRITICAL] = k  # how many columns the log needs
-            return WIDEN, j
-        out = terms[j]
-        reference_j = (xd[j], xd_dot[j], xd_ddot[j], Rd[min(j, Rd.shape[0] - 1)])  # (R_d: one row unless a pose task)
-        status, manipulability, largest, speed, sigma = controller_step(
-            controller, table, (P, st, oR, op, S, v, Sd, q, dq), reference_j, points, out, term_logs[:, j], cwork
-        )
-        if status == _step.SINGULAR:
-            return SINGULAR, j
-        damped = 1.0 if status == _step.DAMPED else 0.0  # the task-space inertia was damped (the controller's DAMPED)
-        # the step's row of the log
-        for c in range(n):
-            log_q[j, c] = q[c]
-            log_dq[j, c] = dq[c]
-            log_phi[j, c] = phi_dot[c]
-        if p == m:
-            for i in range(p):
-                log_x[j, i] = x[rows[i]]
-        else:
-            for i in range(3):
-                log_x[j, i] = x[i]
-                log_orientation[j, i] = e[p + i]
-        for c in range(k):
-            log_pairs[j, c] = critical[c]
-            log_critical[j, c] = distances[c]
-        row = scalars[j]
-        row[CLEARANCE], row[SELF_CLEARANCE], row[N_CRITICAL], row[N_SELF_CRITICAL] = best_o, best_s, n_obs, k - n_obs
-        row[MANIPULABILITY], row[MAX_FORCE], row[MAX_AVOID_SPEED], row[MIN_SINGULAR] = (
-            manipulability,
-            largest,
-            speed,
-            sigma,
-        )
-        row[TASK_DAMPED], row[KINETIC_ENERGY], row[SENSED_CLEARANCE] = damped, energy, best_o
-        total = 0.0
-        for c in range(n):
-            total += out[0, c]
-        if not math.isfinite(total):
-            return TORQUE, j
+        status = control_row(controller, table, (P, st, oR, op, S, v, Sd, q, dq), reference, geometry, pair_work,
+                             movers, j, resumed, logs, cwork)  # fmt: skip
+        if status != OK:
+            return status, j
         if not integrate:
             continue
-        saturate(out[0], effort, applied)
+        saturate(logs[8][j, 0], effort, applied)
         if integrator == RK4:  # the plant's own model (a controller's model may be another's)
             rk4(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, state)
         else:

@@ -1,0 +1,160 @@
+"""The controller's step in one compiled call, for one's own loop (:class:`~pinavoid.control.AvoidanceController`)
+and for the simulator's compiled loop (:mod:`pinavoid.sim.fused`, which adds the plant): the state's terms, the
+compiled distances (:mod:`pinavoid.distance._pairs`, coal's pairs between two calls), the term table's terms and
+Eq. 15 (:func:`pinavoid.control.step.control_once`).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..distance import Distances
+from ..distance.compiled import CompiledPairs, unbounded
+from ..state import RobotState
+from ..tasks import PoseTask, PositionTask
+from ..tasks.manipulability import ancestry
+from ..terms import FORCES, VELOCITY
+from . import step as _step
+from .controller import PriorityController
+from .step import packable, term_table
+
+if TYPE_CHECKING:
+    from ..distance.motion import ObstacleState
+    from ..tasks import Target
+
+#: whether this process has loaded (or compiled) the step's kernel
+_WARM = [False]
+
+
+def unsupported(state: RobotState, controller: PriorityController, distances: Distances) -> str:
+    """Why the compiled kernel cannot compute this controller's steps ("" when it can): the parts of a step without
+    the plant."""
+    if state.dynamics is None:
+        return "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
+    task = controller.task
+    if type(controller) is not PriorityController or type(task) not in (PositionTask, PoseTask):
+        return "the task is neither a position nor a pose task"
+    parts = ((state, "update"), (controller, "compute"), (task, "update"), (task, "error"), (distances, "compute"),
+             *((term, "compute") for term in (*controller.null_terms, *controller.torque_terms)))  # fmt: skip
+    if type(state) is not RobotState or type(distances) is not Distances or any(name in vars(part)
+                                                                                 for part, name in parts):  # fmt: skip
+        return "a part of the step is a subclass or has a method replaced"
+    if term_table(controller) is None:
+        terms = (*controller.null_terms, *controller.torque_terms)
+        names = [term.name for term in terms if not packable(term) or term.pack() is None]
+        if names:
+            return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or the tactile "
+                    "skin, which remembers its contacts): the per-step loop computes them")  # fmt: skip
+        return "the manipulability criterion is on another frame or other rows than the task's"
+    return unbounded(distances)
+
+
+class CompiledStep:
+    """The tables of a controller's parts for the compiled step (a copy: build a new one after changing the parts;
+    the gains are read again before each step, :meth:`read_gains`). Build it where :func:`unsupported` says "".
+
+    Attributes:
+        table: the controller's term table (:func:`pinavoid.control.step.term_table`).
+        pairs: the distances' tables (:class:`pinavoid.distance.compiled.CompiledPairs`).
+        row: the last :meth:`control_step`'s row: its arrays (q … critical_pairs), scalars (the simulator's columns,
+            :data:`pinavoid.control.step.SCALARS`) and the controller's (6, nv) terms (None before the first).
+    """
+
+    def __init__(self, state: RobotState, controller: PriorityController, distances: Distances) -> None:
+        chain, task = state.dynamics, controller.task
+        table = term_table(controller)
+        assert chain is not None and table is not None
+        model, nv = state.model, state.nv
+        self.table, self.pairs = table, CompiledPairs(distances)
+        self.models = (chain.P, chain.T)
+        frame = model.frames[task.frame_id]
+        self.frame = np.ascontiguousarray(np.vstack([frame.placement.rotation, frame.placement.translation]))
+        self.rows = np.ascontiguousarray(task.rows, dtype=np.int64)
+        self.Kp, self.Kv, self.Kn, self.friction = np.zeros(task.m), np.zeros(task.m), np.zeros(nv), np.zeros(nv)
+        #: the controller's parameters, as the kernels take them (read_gains fills them)
+        self.controller: tuple = ()
+        self._parts = (controller, frame.parentJoint, task.p, ancestry(model))
+        self.read_gains()
+        N = model.njoints
+        #: the state's terms and kinematics (H, H⁻¹, C, h stacked; oR, op, S, v, Ṡ, Y)
+        self.dynamics_work = (np.empty((3 * nv + 1, nv)), np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6)),
+                              np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6)))  # fmt: skip
+        self.row: tuple | None = None
+        self._one: tuple | None = None  # the buffers of control_step, made at its first call
+        self._no_rotation = np.empty((1, 3, 3))
+        if not _WARM[0]:  # compiled (once a machine) or loaded now, not in a timed loop
+            eye = np.eye(3)[None]
+            self._once(np.zeros(nv), np.zeros(nv), (np.zeros((1, task.p)), np.zeros((1, task.m)),
+                                                    np.zeros((1, task.m)), eye), self.pairs.still)  # fmt: skip
+            _WARM[0] = True
+
+    def read_gains(self) -> None:
+        """Read the gains and limits of the controller and its terms again (into the tables, in place): what a step
+        uses is what they are now."""
+        controller, joint, p, before = self._parts
+        task = controller.task
+        self.table.read()
+        self.Kp[:], self.Kv[:], self.Kn[:], self.friction[:] = task.Kp, task.Kv, controller.Kn, controller.friction
+        self.controller = (np.int64(joint), self.frame, self.rows, np.int64(p), self.Kp, self.Kv, self.Kn,
+                           self.friction, float(controller.singular), before)  # fmt: skip
+
+    def uses_velocities(self) -> bool:
+        """Whether a term reads the obstacles' velocities v₂ (damped forces, K_d > 0; a velocity strategy that adds
+        a moving obstacle's approach speed)."""
+        codes, ints, reals, _ = self.table.arrays()
+        return bool(np.any(((codes == FORCES) & (reals[:, 2] > 0.0)) | ((codes == VELOCITY) & (ints[:, 3] != 0))))
+
+    def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
+        """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the
+        next calls (as ``Distances`` places a sensed or moving obstacle)."""
+        self.pairs.place_obstacle(index, rotation, position)
+
+    def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
+                     states: dict[int, ObstacleState] | None = None) -> np.ndarray:  # fmt: skip
+        """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles where last
+        placed (:meth:`place_obstacle`), those in ``states`` (by index, as :meth:`Distances.query_states` gives
+        them) moving with their states' twists (the damped forces' K_d, a velocity strategy's approach speed). The
+        step's row (its critical points, scalars, terms) stays in :attr:`row`.
+
+        Raises:
+            numpy.linalg.LinAlgError: JH⁻¹Jᵀ is zero (no joint moves the task frame), as the controller's compute.
+            ConfigError: ``target``'s sizes do not fit the task (:meth:`~pinavoid.tasks.base.Task.check_target`).
+        """
+        self._parts[0].task.check_target(target, finite=False)  # (the kernel checks no bounds)
+        reference = tuple(np.ascontiguousarray(np.asarray(a, dtype=float)[None]) for a in (target.x, target.dx,
+                                                                                          target.ddx))  # fmt: skip
+        Rd = self._no_rotation if target.R is None else np.ascontiguousarray(np.asarray(target.R, dtype=float)[None])
+        q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
+        movers = self.pairs.sensed_movers(states) if states and self.uses_velocities() else self.pairs.still
+        status = self._once(q, dq, (*reference, Rd), movers)
+        self.row = self._one[:3]  # type: ignore[index]
+        if status == _step.SINGULAR_TASK:
+            raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
+        return self._one[2][0, 0].copy()  # type: ignore[index]
+
+    def _once(self, q: np.ndarray, dq: np.ndarray, reference: tuple, movers: tuple) -> int:
+        """One step into the row's buffers (made at the first call), coal's pairs between two calls; its status."""
+        nv = q.shape[0]
+        if self._one is None:
+            width = max(len(self.pairs.pairs), 1)
+            arrays = {name: np.full((1, size), np.nan) for name, size in
+                      (("q", nv), ("dq", nv), ("x", 3), ("orientation_error", 3), ("phi_dot", nv),
+                       ("critical_distances", width))}  # fmt: skip
+            arrays["critical_pairs"] = np.full((1, width), -1, dtype=np.int64)
+            scalars, terms = np.full((1, len(_step.SCALARS)), np.nan), np.full((1, 6, nv), np.nan)
+            logs = (arrays["q"], arrays["dq"], arrays["x"], arrays["orientation_error"], arrays["phi_dot"],
+                    arrays["critical_pairs"], arrays["critical_distances"], scalars, terms,
+                    np.empty((len(self.table.names), 1, nv)))  # fmt: skip
+            self._one = (arrays, scalars, terms, logs)
+        logs = self._one[3]
+        resume = False
+        while True:
+            status = _step.control_once(self.models, self.controller, self.table.arrays(), reference,
+                                        self.pairs.geometry, self.pairs.work, movers, logs, self.dynamics_work, q, dq,
+                                        resume)  # fmt: skip
+            if status != _step.COAL_PAIRS:
+                return int(status)
+            self.pairs.coal()
+            resume = True

@@ -1,0 +1,252 @@
+"""The tables of a :class:`~pinavoid.distance.Distances`' pairs for the compiled distances (:mod:`._pairs`), and the
+Python side of them: placing a sensed obstacle, the moving obstacles' motion rows, and coal's distance of the pairs
+the kernel has no closed form for (between two of its calls).
+
+Used by the compiled controller step of one's own loop (:mod:`pinavoid.control.compiled`) and by the simulator's
+compiled loop (:mod:`pinavoid.sim.fused`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import weakref
+from typing import TYPE_CHECKING, Any
+
+import coal
+import numpy as np
+
+from ..model.geometry import bounding_capsule
+from . import _pairs
+from .proximity import Distances, _bounding_sphere
+
+if TYPE_CHECKING:
+    from .motion import ObstacleState
+
+#: the geometries the compiled distances compute in closed form (others go to coal between two calls of the kernel)
+SEGMENTS = (coal.Sphere, coal.Capsule)
+#: more pairs than this that only coal measures send a run to the per-step loop: each return of the compiled loop to
+#: Python for coal's pairs costs ~100 µs of dispatch (measured on the default Panda scenes, force strategy, side by
+#: side: panda-fold's 44 self pairs of convex hulls 2.0× slower on the compiled loop; panda-pose-ball's 16 pairs
+#: 1.3× faster, panda-pole's and xarm7-table-wall's 16 and 14 alike)
+COAL_PAIRS_LIMIT = 32
+
+
+def needs_coal(shape: Any) -> bool:
+    """Whether the kernel has no closed form for ``shape``: its pairs go to coal (a half-space's with a sphere or a
+    capsule do not)."""
+    return not isinstance(shape, (*SEGMENTS, coal.Halfspace))
+
+
+def coal_pair_count(distances: Distances) -> int:
+    """How many of the pairs only coal measures (a geometry of theirs has no closed form)."""
+    geometries = distances.geometry_model.geometryObjects
+    return sum(needs_coal(geometries[pair.first].geometry) or needs_coal(geometries[pair.second].geometry)
+               for pair in distances.geometry_model.collisionPairs)  # fmt: skip
+
+
+def unbounded(distances: Distances) -> str:
+    """Why the compiled distances cannot take these pairs ("" when they can)."""
+    if distances.pair_tables().clouds:
+        return "a point cloud"
+    for go in distances.geometry_model.geometryObjects:
+        shape = go.geometry
+        bounded = isinstance(shape, (*SEGMENTS, coal.Halfspace, coal.Box, coal.Cylinder, coal.Cone))
+        if not bounded and not (hasattr(shape, "points") or hasattr(shape, "vertices")):
+            return f"a geometry the compiled loop cannot bound ({type(shape).__name__})"
+    geoms = distances.geometry_model.geometryObjects
+    if any(isinstance(geoms[pair.first].geometry, coal.Halfspace) for pair in distances.geometry_model.collisionPairs):
+        return "a robot geometry that is a half-space"
+    return ""
+
+
+def motion_row(row: np.ndarray, state: ObstacleState) -> None:
+    """An obstacle's state into its row (18,) of the kernel's ``motion``: rotation row-major, position, velocity,
+    angular velocity."""
+    row[:9], row[9:12], row[12:15], row[15:] = (state.rotation.reshape(-1), state.position, state.velocity,
+                                                state.angular_velocity)  # fmt: skip
+
+
+#: each mesh's holding capsule, fitted once a shape (a run builds its loop's tables again, not the fits)
+_HOLDING: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def holding_capsule(shape: coal.CollisionGeometry) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """A capsule holding ``shape`` (half-length, radius [m], centre and unit axis in the shape's frame): the distance
+    between two such capsules bounds that of the shapes from below (a little larger than needed: ×(1 + 1e-9))."""
+    try:
+        fit = _HOLDING.get(shape)
+    except TypeError:  # a shape that takes no weak reference: fitted each time
+        fit = None
+    if fit is None:
+        fit = _fit_holding_capsule(shape)
+        with contextlib.suppress(TypeError):
+            _HOLDING[shape] = fit
+    half, radius, centre, axis = fit
+    return half, radius, centre.copy(), axis.copy()
+
+
+def _fit_holding_capsule(shape: coal.CollisionGeometry) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """:func:`holding_capsule`, computed."""
+    grow = 1.0 + 1e-9
+    z = np.array([0.0, 0.0, 1.0])
+    if isinstance(shape, (coal.Cylinder, coal.Cone)):
+        return float(shape.halfLength), float(shape.radius) * grow, np.zeros(3), z
+    if isinstance(shape, coal.Box):
+        half = np.asarray(shape.halfSide, dtype=float)
+        k = int(np.argmax(half))
+        return float(half[k]), float(np.hypot(*np.delete(half, k))) * grow, np.zeros(3), np.eye(3)[k]
+    try:
+        capsule, placement = bounding_capsule(shape)
+        return (float(capsule.halfLength), float(capsule.radius) * grow, np.array(placement.translation),
+                np.array(placement.rotation[:, 2]))  # fmt: skip
+    except Exception:  # a shape without vertices: its bounding sphere
+        centre, radius = _bounding_sphere(shape)
+        return 0.0, float(radius) * grow, np.asarray(centre, dtype=float), z
+
+
+class CompiledPairs:
+    """The tables of ``distances``' pairs for :func:`pinavoid.distance._pairs.critical_points` (a copy: build new
+    ones after changing the distances), the obstacles where ``distances`` puts them at first.
+
+    Attributes:
+        geometry: (G, pairs, K_prox, masks, other masks, relative, robot–obstacle pairs), the kernel's.
+        work: (ends, poses, values, nearest, need), the kernel's workspace.
+        moving, planes, pair_moving: the moving obstacles' geometries, planes and each pair's index among them.
+    """
+
+    def __init__(self, distances: Distances) -> None:
+        gm = distances.geometry_model
+        self.G = G = np.zeros((len(gm.geometryObjects), 23))
+        poses = np.zeros((len(G), 4, 3))  # each geometry's world pose (the kernel's; a half-space's, for coal)
+        for g, go in enumerate(gm.geometryObjects):
+            shape, placement, row = go.geometry, go.placement, G[g]
+            row[_pairs.JOINT] = go.parentJoint
+            if isinstance(shape, coal.Halfspace):  # fixed to the world: its normal and plane there
+                row[_pairs.KIND] = _pairs.HALFSPACE
+                row[_pairs.ROTATION : _pairs.ROTATION + 3] = placement.rotation @ shape.n
+                row[_pairs.TRANSLATION : _pairs.TRANSLATION + 3] = placement.translation
+                row[_pairs.HALF] = shape.d
+                poses[g, :3], poses[g, 3] = placement.rotation, placement.translation  # (the kernel skips it)
+                continue
+            row[_pairs.KIND] = _pairs.COAL if needs_coal(shape) else _pairs.SEGMENT
+            row[_pairs.ROTATION : _pairs.ROTATION + 9] = placement.rotation.reshape(-1)
+            row[_pairs.TRANSLATION : _pairs.TRANSLATION + 3] = placement.translation
+            if isinstance(shape, SEGMENTS):
+                row[_pairs.HALF] = shape.halfLength if isinstance(shape, coal.Capsule) else 0.0
+                row[_pairs.RADIUS] = shape.radius
+                row[_pairs.BOUND] = row[_pairs.HALF] + row[_pairs.RADIUS]
+            else:
+                half, radius, centre, axis = holding_capsule(shape)
+                row[_pairs.HALF], row[_pairs.RADIUS] = half, radius
+                row[_pairs.CENTRE : _pairs.CENTRE + 3], row[_pairs.AXIS : _pairs.AXIS + 3] = centre, axis
+        kinds = G[:, _pairs.KIND]
+        # each pair's geometries and how it is computed (in closed form, or coal's: a COAL geometry in it)
+        how = [_pairs.COAL if _pairs.COAL in (kinds[cp.first], kinds[cp.second]) else _pairs.SEGMENT
+               for cp in gm.collisionPairs]  # fmt: skip
+        self.pairs = np.array([(cp.first, cp.second, k) for cp, k in zip(gm.collisionPairs, how, strict=True)],
+                              dtype=np.int64).reshape(-1, 3)  # fmt: skip
+        #: the coal pairs' shapes, requests (the distances' own: the same GJK start) and results
+        self._shapes = [g.geometry for g in gm.geometryObjects]
+        self._requests = list(distances.geometry_data.distanceRequests)
+        self._results = [coal.DistanceResult() for _ in self._requests]
+        tables = distances.pair_tables()
+        #: each obstacle's geometry (None: a point cloud) and a half-space's normal and offset in its own frame
+        self.obstacle_geometry = list(tables.obstacle_geometries)
+        planes = [g for g in self.obstacle_geometry if g is not None and isinstance(self._shapes[g], coal.Halfspace)]
+        self._planes = {g: (np.array(self._shapes[g].n, dtype=float), float(self._shapes[g].d)) for g in planes}
+        #: the obstacles that move (their index, their geometry), placed by the kernel from `motion` at each step
+        self.movers_of_run = list(tables.moving)
+        self._obstacles = distances.obstacles
+        self._pair_obstacle = tables.pair_obstacle
+        #: their geometries, planes, motion rows (grown to the buffer's rows) and each pair's index among them (−1: a
+        #: static obstacle or a robot–robot pair)
+        self.moving, self.planes, self.motion, self.pair_moving = self.mover_tables(
+            tuple(j for j, _ in self.movers_of_run)
+        )
+        self._no_pair_moving = np.full(len(self.pair_moving), -1, dtype=np.int64)
+        #: no motion: the obstacles stay where last placed (a control step's are placed by the caller)
+        self.still = (np.zeros(0, dtype=np.int64), self.planes, self.motion, self._no_pair_moving)
+        #: a control step's obstacles with a twist (their indices) → their tables (:meth:`movers`)
+        self.step_movers: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.geometry = (G, self.pairs, np.ascontiguousarray(tables.kprox, dtype=float),
+                         np.ascontiguousarray(tables.masks, dtype=float),
+                         np.ascontiguousarray(tables.other_masks, dtype=float),
+                         np.ascontiguousarray(tables.relative, dtype=np.bool_), distances.n_obstacle_pairs)  # fmt: skip
+        count = len(self.pairs)
+        self.work = (np.zeros((len(G), 2, 3)), poses, np.full(count, np.nan), np.zeros((count, 3, 3)),
+                     np.zeros(count + 1, dtype=np.int64))  # fmt: skip
+
+    @property
+    def poses(self) -> np.ndarray:
+        """Each geometry's world pose (g, 4, 3: rotation, then translation), as the kernel placed it."""
+        return self.work[1]
+
+    def run_movers(self, times: np.ndarray, start: int, stop: int, rows: int) -> tuple[np.ndarray, ...]:
+        """The moving obstacles' tables for rows ``start`` .. ``stop − 1`` of a buffer of ``rows`` rows at ``times``
+        [s] (their motion evaluated in Python, as :class:`Distances` places them)."""
+        if self.moving.size:
+            if self.motion.shape[0] < rows:
+                self.motion = np.zeros((rows, len(self.movers_of_run), 18))
+            for j in range(start, stop):
+                for i, (index, _) in enumerate(self.movers_of_run):
+                    motion_row(self.motion[j, i], self._obstacles[index].state(float(times[j])))
+        return self.moving, self.planes, self.motion, self.pair_moving
+
+    def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
+        """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the
+        next calls (as ``Distances`` places a sensed or moving obstacle)."""
+        g = self.obstacle_geometry[index]
+        if g is None:
+            return
+        row = self.G[g]
+        plane = self._planes.get(g)
+        if plane is not None:
+            row[_pairs.ROTATION : _pairs.ROTATION + 3] = rotation @ plane[0]
+            self.poses[g, :3], self.poses[g, 3] = rotation, position  # its pose, for coal's pairs with it
+        else:
+            row[_pairs.ROTATION : _pairs.ROTATION + 9] = np.asarray(rotation, dtype=float).reshape(-1)
+        row[_pairs.TRANSLATION : _pairs.TRANSLATION + 3] = position
+
+    def sensed_movers(self, states: dict[int, ObstacleState]) -> tuple[np.ndarray, ...]:
+        """The tables of a control step whose obstacles in ``states`` (by index) have the states' twists (those at
+        rest: none), one motion row filled from them."""
+        turning = tuple(j for j, state in states.items() if self.obstacle_geometry[j] is not None
+                        and (state.velocity.any() or state.angular_velocity.any()))  # fmt: skip
+        if not turning:
+            return self.still
+        movers = self.step_movers.get(turning)
+        if movers is None:
+            if len(self.step_movers) >= 64:  # (a sensor whose moving set keeps changing: no unbounded growth)
+                self.step_movers.clear()
+            movers = self.step_movers[turning] = self.mover_tables(turning, rows=1)
+        for i, j in enumerate(turning):
+            motion_row(movers[2][0, i], states[j])
+        return movers
+
+    def mover_tables(self, obstacles: tuple[int, ...],
+                     rows: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """The kernel's tables of the moving ``obstacles`` (indices; each with a geometry): their geometries, their
+        planes (a half-space's normal in its own frame and 1; 0 for other shapes), ``rows`` rows of motion (zeros)
+        and each pair's index among them (−1: none)."""
+        geometries = [self.obstacle_geometry[j] for j in obstacles]
+        planes = np.zeros((len(obstacles), 4))
+        for i, g in enumerate(geometries):
+            if g in self._planes:
+                planes[i, :3], planes[i, 3] = self._planes[g][0], 1.0
+        index = {j: i for i, j in enumerate(obstacles)}
+        pair_moving = np.array([index.get(int(j), -1) for j in self._pair_obstacle], dtype=np.int64)
+        return np.array(geometries, dtype=np.int64), planes, np.zeros((rows, len(obstacles), 18)), pair_moving
+
+    def coal(self) -> None:
+        """coal's distance, nearest points and normal of the pairs the kernel listed (``need``), at its poses."""
+        _, poses, values, nearest, need = self.work
+        shapes, pairs = self._shapes, self.pairs
+        for i in need[: need[-1]].tolist():
+            f, s = pairs[i, 0], pairs[i, 1]
+            result = self._results[i]
+            result.clear()
+            coal.distance(shapes[f], coal.Transform3s(poses[f, :3], poses[f, 3]), shapes[s],
+                          coal.Transform3s(poses[s, :3], poses[s, 3]), self._requests[i], result)  # fmt: skip
+            values[i] = result.min_distance
+            nearest[i, 0], nearest[i, 1], nearest[i, 2] = (result.getNearestPoint1(), result.getNearestPoint2(),
+                                                           result.normal)  # fmt: skip
