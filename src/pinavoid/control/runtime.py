@@ -59,8 +59,8 @@ class AvoidanceController:
         controller: the Eq. 15 controller (its task and terms).
         distances: the collision pairs it watches.
         state: the robot state it updates (default: its own).
-        compiled: step in one compiled call (:mod:`pinavoid.control.compiled`, the simulator's compiled kernel without the
-            plant) when the state has the compiled dynamics (``sim.dynamics = "compiled"``) and the controller's
+        compiled: step in one compiled call (:mod:`pinavoid.control.compiled`, the simulator's compiled kernel
+            without the plant) when the state has the compiled dynamics (``sim.dynamics = "compiled"``) and the controller's
             terms and shapes have kernels (:func:`pinavoid.control.compiled.unsupported`); the torques are the per-step
             path's to round-off, and :attr:`last` and :attr:`proximity` are then computed on demand by that path from
             the same inputs (a call given ``out`` takes the per-step path). :meth:`from_scenario` turns it on.
