@@ -197,6 +197,7 @@ class SafetyFilter:
         self._params = np.array([self.range, self.distance, self.gain, self.dt])
         self._weights = np.array([BARRIER_WEIGHT, BARRIER_PENALTY, JOINT_WEIGHT, JOINT_PENALTY])
         self._tables: tuple[object, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._jacobians: tuple[object, np.ndarray, np.ndarray] | None = None
         pairs = 0 if distances is None else distances.n_pairs  # room for a point of each (a point cloud's grow it)
         self._workspace = _Workspace(self.nv, self.effort_rows.size, max(1, pairs))
         self._empty = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, self.nv)), np.zeros(0, dtype=np.int64))
@@ -208,7 +209,7 @@ class SafetyFilter:
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
         new._workspace = _Workspace(self.nv, self.effort_rows.size, self._workspace.capacity)
-        new._tables = None
+        new._tables = new._jacobians = None
         return new
 
     @property
@@ -249,15 +250,19 @@ class SafetyFilter:
                 ws = self._workspace = _Workspace(self.nv, self.effort_rows.size, max(n, 2 * ws.capacity))
             d, p_robot, p_other, normals = wide.point_distances, wide.p_robot, wide.p_other, wide.normals
             jacobians, index = wide.jacobians, wide.pair_index
-            v_other, a_other = wide.other_velocities, wide.other_accelerations
-            if v_other is None:
-                v_other = ws.still[:n]
-            if a_other is None:
-                a_other = ws.still[:n]
+            still = ws.still[:n]  # (where a proximity has no velocities or accelerations of the other bodies)
+            v_other = still if wide.other_velocities is None else wide.other_velocities
+            a_other = still if wide.other_accelerations is None else wide.other_accelerations
         data = state.data
-        J, dJ = data.J, data.dJ
-        if J.ndim != 2:  # eigenpy gives a 1-joint robot's as (6,)
-            J, dJ = J.reshape(6, -1), dJ.reshape(6, -1)
+        jacobians6 = self._jacobians
+        if jacobians6 is None or jacobians6[0] is not data:
+            # eigenpy's data.J and data.dJ share the memory of data's own (fixed) arrays, and each read of them makes
+            # an array (~2 µs): read once for each data, they follow its updates
+            J, dJ = data.J, data.dJ
+            if J.ndim != 2:  # eigenpy gives a 1-joint robot's as (6,)
+                J, dJ = J.reshape(6, -1), dJ.reshape(6, -1)
+            jacobians6 = self._jacobians = (data, J, dJ)
+        _, J, dJ = jacobians6
         return kernels.prepare(J, dJ, state.q, state.dq, state.H, state.H_inv, tau, tau_bias, d, p_robot, p_other,
                                normals, jacobians, v_other, a_other, index, masks, others, relative, self._limits,
                                self.effort_rows, self.joint_rows, self._params, ws.vectors, ws.P, ws.A, ws.bounds,
@@ -305,7 +310,7 @@ class SafetyFilter:
         result = self.filter(state, out.tau, out.tau_bias, proximity)
         if result.active_rows:
             out.tau[:] = result.tau
-            result = result._replace(tau=out.tau)
+            result = SafetyOutput(out.tau, *result[1:])
         return result
 
     def _solve_workspace(self, H: np.ndarray, tau_bias: np.ndarray, k: int, rows: BarrierRows,
