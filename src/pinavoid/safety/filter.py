@@ -78,8 +78,9 @@ class SafetyOutput(NamedTuple):
         ddq: the joint accelerations the torque gives in the model [rad/s²], shape (nv,).
         barriers: the step's barrier rows (their distances and rates).
 
-    Where no row is active, ``ddq`` (q̈_nom) and the arrays of ``barriers`` are views of the filter's workspace:
-    its next step overwrites them (copy them to keep them); the rest is the step's own.
+    The arrays of ``barriers``, and ``ddq`` where no row is active (q̈_nom), are views of the filter's workspace:
+    its next step (or :meth:`SafetyFilter.barriers`) overwrites them (copy them to keep them); the rest is the
+    step's own.
     """
 
     tau: np.ndarray
