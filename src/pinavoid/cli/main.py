@@ -394,7 +394,8 @@ def _snapshot(args: argparse.Namespace) -> int:
     except SimulationDiverged as exc:
         result = exc.result
     k = min(round(t / sim.dt), result.steps - 1)
-    snapshot(sim, result.q[k], k * sim.dt, args.output)
+    barriers = result.arrays.get("safety_barriers")  # with the filter: the links whose barrier binds glow
+    snapshot(sim, result.q[k], k * sim.dt, args.output, barriers=None if barriers is None else barriers[k])
     print(args.output)
     return 0
 

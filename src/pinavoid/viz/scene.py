@@ -1,7 +1,9 @@
 """The scene in meshcat: the robot's own visual meshes (through Pinocchio's MeshcatVisualizer), the obstacles, the
 desired path, the task target (with a triad of the desired orientation for pose tasks), the critical points of the
 robot–obstacle and robot–robot pairs with their normals, and the artificial forces as arrows. The robot's collision
-geometry, on which the distances are computed, is there too, hidden (tick ``robot/collisions`` in the controls).
+geometry, on which the distances are computed, is there too, hidden (tick ``robot/collisions`` in the controls). With
+the safety filter, a link whose distance barrier binds glows (:data:`BARRIER_COLOR`, from the run's
+``safety_barriers``: in a replay and a snapshot).
 
 :class:`SceneViewer` shows one instant (:meth:`~SceneViewer.show`) — live during a run — and records a whole
 :class:`~pinavoid.sim.Result` as a meshcat animation (:meth:`~SceneViewer.record`), which :func:`write_replay` saves
@@ -50,6 +52,8 @@ SELF_POINT_COLOR = 0x17A589
 SELF_NORMAL_COLOR = 0x0B5345
 FORCE_COLOR = 0x8E44AD
 CONTACT_COLOR = 0xE67E22
+#: a link with a binding barrier row of the safety filter (its collision shape's hull, grown)
+BARRIER_COLOR = 0x00BCD4
 #: the desired orientation's x, y, z axes
 TRIAD_COLORS = (0xE74C3C, 0x2ECC71, 0x3498DB)
 
@@ -394,6 +398,18 @@ class SceneViewer:
                     self._touched_nodes[gid] = f"touched/{gid:03d}_{objects[gid].name.replace('/', '_')}"
                     vis[self._touched_nodes[gid]].set_object(mesh, glow)
                     vis[self._touched_nodes[gid]].set_transform(_HIDDEN)
+        vis["barriers"].delete()
+        #: robot collision geometry id -> the node that glows while one of its barrier rows binds
+        self._barrier_nodes: dict[int, str] = {}
+        if getattr(self.sim, "safety", None) is not None:  # the safety filter's barriers: a link glows while one binds
+            glow = g.MeshLambertMaterial(color=BARRIER_COLOR, opacity=0.4, transparent=True)
+            objects = self.robot.collision_model.geometryObjects
+            for gid in sorted(self._pair_geometries(range(len(self.pairs)))):
+                mesh = _hull_mesh(objects[gid].geometry, 0.6 * u)
+                if mesh is not None:
+                    self._barrier_nodes[gid] = f"barriers/{gid:03d}_{objects[gid].name.replace('/', '_')}"
+                    vis[self._barrier_nodes[gid]].set_object(mesh, glow)
+                    vis[self._barrier_nodes[gid]].set_transform(_HIDDEN)
         if self._world is not None:  # the plant's contact force on each pair, an arrow at the contact point
             touch = g.MeshLambertMaterial(color=CONTACT_COLOR)
             for index in range(len(self.pairs)):
@@ -441,8 +457,10 @@ class SceneViewer:
                     self._contact_arrows.append((pair, touching.p_robot[k], -f_n * touching.normals[k]))
         return target, proximity, forces
 
-    def _frame(self, target: Target, proximity: Proximity, forces: np.ndarray) -> dict[str, np.ndarray]:
-        """Node path -> 4x4 transform at the instant :meth:`_instant` was last called for."""
+    def _frame(self, target: Target, proximity: Proximity, forces: np.ndarray,
+               barriers: np.ndarray | None = None) -> dict[str, np.ndarray]:  # fmt: skip
+        """Node path -> 4x4 transform at the instant :meth:`_instant` was last called for; ``barriers`` a row of the
+        run's ``safety_barriers`` (> 0: the geometry's barrier binds; None: none shown)."""
         model, data = self.robot.model, self._state.data
         robot = self.robot
         pin.updateGeometryPlacements(model, data, robot.visual_model, self._visual_data)
@@ -472,6 +490,10 @@ class SceneViewer:
                 other = proximity.p_other[k]
                 transforms[self._node(index, "other")] = tf.translation_matrix(other)
                 transforms[self._node(index, "reaction")] = _arrow(other, -self.force_scale * f)
+        if self._barrier_nodes:
+            binding = set() if barriers is None else set(np.flatnonzero(np.asarray(barriers) > 0.0).tolist())
+            for gid, node in self._barrier_nodes.items():
+                transforms[node] = self._collision_data.oMg[gid].homogeneous if gid in binding else _HIDDEN
         if self._world is not None:
             for index in range(len(self.pairs)):
                 transforms[self._node(index, "contact")] = _HIDDEN
@@ -496,11 +518,13 @@ class SceneViewer:
                 out.add(model.getGeometryId(second))
         return out
 
-    def show(self, q: np.ndarray, t: float = 0.0, dq: np.ndarray | None = None) -> None:
+    def show(self, q: np.ndarray, t: float = 0.0, dq: np.ndarray | None = None,
+             barriers: np.ndarray | None = None) -> None:  # fmt: skip
         """Draw the scene at configuration ``q`` [rad] and time ``t`` [s] (critical points and forces recomputed, at
-        joint velocities ``dq`` [rad/s] or at rest); only the transforms that changed since the last call are
+        joint velocities ``dq`` [rad/s] or at rest), the links whose barrier binds glowing (``barriers``: the step's
+        row of a run's ``safety_barriers``; None: none); only the transforms that changed since the last call are
         sent."""
-        for path, transform in self._frame(*self._instant(q, t, dq)).items():
+        for path, transform in self._frame(*self._instant(q, t, dq), barriers).items():
             last = self._shown.get(path)
             if last is None or not np.array_equal(last, transform):
                 self.viewer[path].set_transform(transform)
@@ -513,7 +537,9 @@ class SceneViewer:
         at the default 20 fps. Forces are recomputed at the recorded (q, q̇). A node gets a keyframe only where its
         transform changes (and the frame before, so nothing is interpolated across a switch), which keeps hidden
         critical points and forces from costing a keyframe per frame. Nodes whose scale changes (critical points
-        appearing, arrows) get a scale track: meshcat's own animation frames record only position and rotation.
+        appearing, arrows) get a scale track: meshcat's own animation frames record only position and rotation. A
+        link glows in a frame where the run's ``safety_barriers`` say its barrier bound at some step since the frame
+        before (a run with the safety filter).
         """
         from meshcat.animation import Animation
 
@@ -526,7 +552,13 @@ class SceneViewer:
         if steps[-1] != t.size - 1:
             steps.append(t.size - 1)
         dq = result.arrays.get("dq")
-        frames = [self._frame(*self._instant(result.q[k], float(t[k]), None if dq is None else dq[k])) for k in steps]
+        barriers = result.arrays.get("safety_barriers")  # the links whose barrier binds glow (the safety filter's)
+        binding = None  # per frame: a geometry's barrier bound at some step since the frame before
+        if barriers is not None:
+            binding = [np.any(np.asarray(barriers[a + 1 : k + 1]) > 0.0, axis=0)
+                       for a, k in zip([-1, *steps[:-1]], steps, strict=True)]  # fmt: skip
+        frames = [self._frame(*self._instant(result.q[k], float(t[k]), None if dq is None else dq[k]),
+                              None if binding is None else binding[i]) for i, k in enumerate(steps)]  # fmt: skip
         last = len(frames) - 1
         for path in frames[0]:
             track = [f[path] for f in frames]

@@ -36,9 +36,11 @@ CHROMIUM_FLAGS = (
 )  # fmt: skip
 
 
-def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: tuple[int, int] = (900, 650)) -> Path:
+def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: tuple[int, int] = (900, 650),
+             barriers: np.ndarray | None = None) -> Path:  # fmt: skip
     """Draw the scene at (``q``, ``t``) in a loopback meshcat server (the camera framed on the robot at q0 and at
-    ``q``), photograph it in headless Chromium once the meshes are in (:data:`SCENE_READY`), stop both."""
+    ``q``; the links whose barrier binds glowing: ``barriers``, the step's row of the run's ``safety_barriers``),
+    photograph it in headless Chromium once the meshes are in (:data:`SCENE_READY`), stop both."""
     executable = shutil.which("chromium")
     if executable is None:
         raise ViewerError("snapshot needs Debian's chromium (apt-get install chromium)")
@@ -54,7 +56,7 @@ def snapshot(sim: Simulation, q: np.ndarray, t: float, path: str | Path, size: t
     ):
         viewer = SceneViewer(sim, server.visualizer())
         viewer.frame_camera(np.vstack([sim.q0, q]))  # the robot where it is shown, too
-        viewer.show(q, t)
+        viewer.show(q, t, barriers=barriers)
         context = p.chromium.launch_persistent_context(
             profile, executable_path=executable, headless=True, args=list(CHROMIUM_FLAGS),
             viewport={"width": size[0], "height": size[1]},
