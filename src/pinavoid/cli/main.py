@@ -69,7 +69,7 @@ def _parser() -> argparse.ArgumentParser:
                          help="output folder (default runs/compare-<scenario>-<time>)")  # fmt: skip
     compare.add_argument("--quiet", action="store_true", help="no progress bar and no table on stdout")
     compare.add_argument("--dynamics", metavar="NAME", help=_DYNAMICS_HELP)
-    compare.add_argument("--safety", action=argparse.BooleanOptionalAction, default=None, help=_SAFETY_HELP)
+    compare.add_argument("--safety", action=argparse.BooleanOptionalAction, default=None, help=_COMPARE_SAFETY_HELP)
 
     sweep = sub.add_parser("sweep", help="run a grid of scenario fields x strategies on Dask; a table, heat maps",
                            description="Run a grid of scenario fields x strategies on Dask (a LocalCluster, or "
@@ -169,6 +169,12 @@ _DYNAMICS_HELP = ("override sim.dynamics: compiled (the default: pinavoid's kern
 #: the --safety option of run, compare and snapshot
 _SAFETY_HELP = ("override safety.enabled: the safety filter after Eq. 15 (effort limits, viable joint bounds, "
                 "distance barriers; docs/safety.md), or --no-safety without it")  # fmt: skip
+
+
+#: the --safety option of compare
+_COMPARE_SAFETY_HELP = ("run each strategy without and with the safety filter (rows and folders <strategy> and "
+                        "<strategy>+safety: what the task gave up for safety); --no-safety: every run without it "
+                        "(default: the scenario's safety.enabled)")  # fmt: skip
 
 
 def _scenario(args: argparse.Namespace) -> Scenario:
@@ -327,8 +333,8 @@ def _compare(args: argparse.Namespace) -> int:
                 bar.reset(total=total)
             bar.update(done - bar.n)
 
-    try:
-        runs = run_strategies(scenario, strategies, progress)
+    try:  # --safety: each strategy without and with the filter; --no-safety: every run without it (_scenario)
+        runs = run_strategies(scenario, strategies, progress, safety=bool(args.safety))
     finally:
         if bar is not None:
             bar.close()

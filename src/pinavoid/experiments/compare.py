@@ -1,4 +1,5 @@
-"""Side-by-side comparison of strategies on one scene: a Markdown and a CSV table, and overlay plots."""
+"""Side-by-side comparison of strategies on one scene: a Markdown and a CSV table, and overlay plots; with
+``safety=True`` each strategy without and with the safety filter (runs ``<strategy>`` and ``<strategy>+safety``)."""
 
 from __future__ import annotations
 
@@ -20,10 +21,14 @@ from ..results.io import flat_row, json_safe
 from ..results.plots import configuration_planes, draw_configurations, draw_projections, plot_series
 from ..scenarios import Scenario, build_simulation
 from ..sim import Result, Simulation
+from ..sim.result import limit_excursions
+
+#: the suffix of a run with the safety filter in a comparison with and without it (its row and its folder)
+SAFETY_SUFFIX = "+safety"
 
 #: columns of the comparison table: (metrics key, header, format)
 COLUMNS: tuple[tuple[str, str, str], ...] = (
-    ("strategy", "strategy", "{}"),
+    ("run", "strategy", "{}"),
     ("status", "status", "{}"),
     ("Kn", "K_n [1/s]", "{:g}"),
     ("min_clearance_m", "min clearance [m]", "{:+.4f}"),
@@ -33,8 +38,13 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("rms_tracking_error_m", "rms track. err. [mm]", "mm"),
     ("max_orientation_error_deg", "max orient. err. [°]", "{:.3f}"),
     ("min_joint_limit_margin_rad", "min joint margin [rad]", "{:+.3f}"),
+    ("max_velocity_ratio", "max \\|q̇\\|/q̇_max", "{:.2f}"),
     ("max_effort_ratio", "max \\|τ\\|/τ_max", "{:.2f}"),
     ("saturated_steps", "saturated steps", "{:d}"),
+    ("limits_left", "limits left", "{}"),
+    ("safety_active_steps", "safety: active steps", "{:d}"),
+    ("safety_infeasible_steps", "safety: relaxed steps", "{:d}"),
+    ("max_abs_safety_correction_Nm", "safety: max \\|τ − τ_nom\\| [N m]", "{:.1f}"),
     ("mean_manipulability", "mean manip.", "{:.2f}"),
     ("max_joint_speed_rad_s", "max ‖q̇‖∞ [rad/s]", "{:.2f}"),
     ("max_abs_torque_Nm", "max \\|τ\\| [N m]", "{:.0f}"),
@@ -55,26 +65,56 @@ def _cell(value: Any, fmt: str) -> str:
     return fmt.format(value)
 
 
-#: columns shown only when they apply (a pose task, self-collision pairs, joint limits avoided or torques saturated)
-OPTIONAL = ("min_self_clearance_m", "max_orientation_error_deg", "min_joint_limit_margin_rad", "max_effort_ratio",
-            "saturated_steps")  # fmt: skip
+#: columns shown only when they apply (a pose task, self-collision pairs, real joint and effort limits, the safety
+#: filter in some run)
+OPTIONAL = ("min_self_clearance_m", "max_orientation_error_deg", "min_joint_limit_margin_rad", "max_velocity_ratio",
+            "max_effort_ratio", "saturated_steps", "limits_left", "safety_active_steps", "safety_infeasible_steps",
+            "max_abs_safety_correction_Nm")  # fmt: skip
+#: the columns of a robot's real limits (not the planar arms' placeholders: ``meta["real_limits"]``)
+LIMIT_COLUMNS = ("min_joint_limit_margin_rad", "max_velocity_ratio", "max_effort_ratio", "saturated_steps",
+                 "limits_left")  # fmt: skip
 
 
 def _applies(key: str, rows: Sequence[dict[str, Any]]) -> bool:
     if key not in OPTIONAL:
         return True
-    if key in ("min_joint_limit_margin_rad", "max_effort_ratio", "saturated_steps"):
-        return any(row.get("robot_model") for row in rows)  # example-robot-data arms: real limits
+    if key in LIMIT_COLUMNS:
+        return any(row.get("real_limits") for row in rows)
     return any(row.get(key) is not None for row in rows)
 
 
+def limits_left(metrics: dict[str, Any]) -> list[str]:
+    """Which of the robot's limits a run left, from its metrics: ``position`` (a joint outside its range),
+    ``speed`` (|q̇| above its limit), ``effort`` (a commanded |τ| above its limit); empty when it kept them."""
+    left = []
+    if metrics.get("max_joint_limit_violation_rad"):
+        left.append("position")
+    for key, kind in (("max_velocity_ratio", "speed"), ("max_effort_ratio", "effort")):
+        if (metrics.get(key) or 0.0) > 1.0:
+            left.append(kind)
+    return left
+
+
 def markdown_table(rows: Sequence[dict[str, Any]], title: str) -> str:
-    """The comparison as a Markdown table (one row per strategy; columns that apply to the scene)."""
+    """The comparison as a Markdown table (one row per run; columns that apply to the scene); the runs that left the
+    robot's real limits are marked in its ``limits left`` column and listed below it (which joint, by how much and
+    when: each row's ``limit_excursions``)."""
     columns = [c for c in COLUMNS if _applies(c[0], rows)]
     lines = [f"# {title}", "", "| " + " | ".join(h for _, h, _ in columns) + " |",
              "|" + "---|" * len(columns)]  # fmt: skip
     for row in rows:
-        lines.append("| " + " | ".join(_cell(row.get(k), f) for k, _, f in columns) + " |")
+        cells = []
+        for key, _, fmt in columns:
+            value = row.get(key)
+            if key == "limits_left" and value is not None:
+                value = f"**{value.replace(';', ', ')}**" if value else "none"
+            cells.append(_cell(value, fmt))
+        lines.append("| " + " | ".join(cells) + " |")
+    left = [row for row in rows if row.get("limit_excursions")]
+    if left:
+        lines += ["", "Runs that left the robot's limits (the worst joint of each kind; the safety filter holds them):",
+                  ""]  # fmt: skip
+        lines += [f"- `{row['run']}`: {row['limit_excursions']}" for row in left]
     return "\n".join(lines) + "\n"
 
 
@@ -96,9 +136,18 @@ def run_strategies(
     scenario: Scenario,
     strategies: Sequence[str],
     progress: Callable[[str, int, int], None] | None = None,
+    safety: bool = False,
 ) -> list[tuple[str, Simulation, Result]]:
-    """Run ``scenario`` once per strategy (each with its ``[tuning]``); a diverged run keeps its partial result."""
-    sims = [(name, build_simulation(scenario, name)) for name in strategies]  # validate all before running any
+    """Run ``scenario`` once per strategy (each with its ``[tuning]``); a diverged run keeps its partial result.
+
+    With ``safety`` each strategy runs twice, without the safety filter (run ``<strategy>``) and with it (run
+    ``<strategy>+safety``, :data:`SAFETY_SUFFIX`), whatever the scenario's ``safety.enabled``; without, as the
+    scenario says. Returns (run name, simulation, result) in that order."""
+    variants: list[tuple[str, Scenario, str]] = [(name, scenario, name) for name in strategies]
+    if safety:
+        off, on = scenario.with_overrides(safety={"enabled": False}), scenario.with_overrides(safety={"enabled": True})
+        variants = [v for name in strategies for v in ((name, off, name), (name + SAFETY_SUFFIX, on, name))]
+    sims = [(run, build_simulation(scene, name)) for run, scene, name in variants]  # validate all before running any
     runs = []
     for name, sim in sims:
         callback = None if progress is None else (lambda done, total, name=name: progress(name, done, total))
@@ -153,21 +202,32 @@ def save_comparison_plots(runs: Sequence[tuple[str, Simulation, Result]], folder
 
 
 def write_comparison(runs: Sequence[tuple[str, Simulation, Result]], out_dir: str | Path, scenario: Scenario) -> Path:
-    """Write ``comparison.md``, ``comparison.csv``, the overlay plots and ``<strategy>/metrics.json`` + trajectory."""
+    """Write ``comparison.md``, ``comparison.csv``, the overlay plots and ``<run>/metrics.json`` + trajectory (a run:
+    a strategy, or ``<strategy>+safety``). Each row adds to the run's metrics its name (``run``), whether the safety
+    filter ran (``safety``), ``Kn``, whether the robot's limits are real (``real_limits``) and, if so, which it left
+    (``limits_left``: ``position``, ``speed``, ``effort``, joined by ``;``; empty: none) and where
+    (``limit_excursions``)."""
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
         rows = []
+        with_safety = any(name.endswith(SAFETY_SUFFIX) for name, _, _ in runs)
         for name, _, result in runs:
-            row = {**result.metrics(), "Kn": float(np.atleast_1d(scenario.control(name)["Kn"])[0]),
-                   "robot_model": scenario.config["robot"]["model"]}  # fmt: skip
+            metrics = result.metrics()
+            real = bool(result.meta.get("real_limits"))
+            left = limits_left(metrics) if real else []
+            row = {"run": name, **metrics, "safety": result.meta.get("safety") is not None,
+                   "Kn": float(np.atleast_1d(scenario.control(metrics["strategy"])["Kn"])[0]),
+                   "robot_model": scenario.config["robot"]["model"], "real_limits": real,
+                   "limits_left": ";".join(left) if real else None,
+                   "limit_excursions": "; ".join(limit_excursions(result)) if left else None}  # fmt: skip
             rows.append(row)
             sub = staging / name
             sub.mkdir()
             (sub / "metrics.json").write_text(json.dumps(json_safe(row), indent=2) + "\n")
             result.save_npz(sub / "trajectory.npz")
-        title = f"{scenario.name}: strategies compared"
+        title = f"{scenario.name}: strategies compared{', without and with the safety filter' if with_safety else ''}"
         (staging / "comparison.md").write_text(markdown_table(rows, title))
         (staging / "comparison.csv").write_text(csv_table(rows))
         save_comparison_plots(runs, staging, scenario.name)
