@@ -262,7 +262,23 @@ def test_divergence_and_interrupt_keep_the_same_steps():
         ({"sim": {"dynamics": "pinocchio"}}, None, "Pinocchio"),
         ({"sim": {"dynamics": "compiled"}}, "tactile", "tactile have no kernel"),
         ({"sim": {"dynamics": "compiled"}, "sensor": {"noise": 0.001, "seed": 1}}, None, "sensed"),
-        ({"scene": "panda-fold"}, None, "44 pairs only coal measures"),
+        (
+            {
+                "scene": "panda-pole",
+                "obstacles": [  # three cylinders: 48 pairs of a hull and a cylinder, coal's
+                    {
+                        "name": f"pole{i}",
+                        "shape": "cylinder",
+                        "position": [-0.05 + 0.3 * i, 0.15, 0.9],
+                        "radius": 0.03,
+                        "length": 0.7,
+                    }
+                    for i in range(3)
+                ],
+            },
+            None,
+            "48 pairs only coal measures",
+        ),
     ],
 )
 def test_what_the_compiled_loop_does_not_cover_runs_per_step(overrides, strategy, reason):
@@ -421,9 +437,10 @@ def test_the_compiled_controller_step_refuses_a_task_frame_no_joint_moves():
 
 
 def test_convex_links_and_a_half_space_go_to_coal_at_the_right_poses(monkeypatch):
-    """The Panda's convex hulls (coal for every pair) with a table top and a ball: coal's pairs of a hull and the
-    half-space at the half-space's own pose; the run as the per-step loop's (critical pairs step for step). (So many
-    coal pairs run per step by default: the compiled loop taken all the same, to test it.)"""
+    """The Panda's convex hulls with a table top, a ball and the pole: coal's pairs of a hull and the half-space at
+    the half-space's own pose (the ball's and the pole's by coal too; two hulls' would be the compiled GJK's);
+    the run as the per-step loop's (critical pairs step for step). (The limit lifted: the compiled loop taken
+    whatever the count of coal's pairs, to test it.)"""
     from pinavoid.sim import fused
 
     monkeypatch.setattr(fused, "COAL_PAIRS_LIMIT", 10_000)

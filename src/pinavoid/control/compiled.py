@@ -54,6 +54,8 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
 class CompiledStep:
     """The tables of a controller's parts for the compiled step (a copy: build a new one after changing the parts;
     the gains are read again before each step, :meth:`read_gains`). Build it where :func:`unsupported` says "".
+    ``load``: load (or compile) its kernel now, not at the first step (the simulator's loop, which steps another
+    kernel with these tables, does not).
 
     Attributes:
         table: the controller's term table (:func:`pinavoid.control.step.term_table`).
@@ -62,7 +64,8 @@ class CompiledStep:
             :data:`pinavoid.control.step.SCALARS`) and the controller's (6, nv) terms (None before the first).
     """
 
-    def __init__(self, state: RobotState, controller: PriorityController, distances: Distances) -> None:
+    def __init__(self, state: RobotState, controller: PriorityController, distances: Distances, *,
+                 load: bool = True) -> None:  # fmt: skip
         chain, task = state.dynamics, controller.task
         table = term_table(controller)
         assert chain is not None and table is not None
@@ -84,7 +87,7 @@ class CompiledStep:
         self.row: tuple | None = None
         self._one: tuple | None = None  # the buffers of control_step, made at its first call
         self._no_rotation = np.empty((1, 3, 3))
-        if not _WARM[0]:  # compiled (once a machine) or loaded now, not in a timed loop
+        if load and not _WARM[0]:  # compiled (once a machine) or loaded now, not in a timed loop
             eye = np.eye(3)[None]
             self._once(np.zeros(nv), np.zeros(nv), (np.zeros((1, task.p)), np.zeros((1, task.m)),
                                                     np.zeros((1, task.m)), eye), self.pairs.still)  # fmt: skip

@@ -24,6 +24,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ._gjk import BOX, gjk_distance_into
+from ._gjk import workspace as gjk_workspace
 from ._kernels import point_jacobians, rigid_point_velocities
 
 #: critical_points' statuses: the points are in; pairs for coal (``need``): to be resumed once their results are in;
@@ -210,6 +212,33 @@ def _nearest(values: np.ndarray, split: int) -> tuple[float, float]:
 
 
 @njit(cache=True, error_model="numpy")
+def support_distance(shapes: tuple, G: np.ndarray, poses: np.ndarray, first: int, second: int, out: np.ndarray,
+                     simplex: np.ndarray) -> float:  # fmt: skip
+    """The distance [m] of a pair by the compiled GJK (:mod:`._gjk`) at the geometries' ``poses``, and its nearest
+    points and normal into ``out`` (as :func:`pair_distance`), or NaN, for coal: a pair that is not of two
+    polytopes (hulls, boxes: coal's own distance of a sphere, capsule, cylinder or cone against them carries its GJK
+    tolerance, ~1e-6 m, and of a hull to a half-space ~1e-9 m, and the two loops are to agree to round-off), or the
+    pair touching or overlapping.
+
+    ``shapes``: (each geometry's GJK kind (−1: none), first vertex and vertex count, (g, 3); its parameters (g, 4);
+    every hull's vertices, in its frame (V, 3))."""
+    kinds, params, vertices = shapes
+    k1 = kinds[first, 0]
+    if k1 < BOX:  # (none, or a sphere or capsule: coal's GJK of them carries its tolerance, ~1e-6 m, against a hull)
+        return np.nan
+    if G[second, KIND] == HALFSPACE:  # (coal's distance of a hull to a half-space is off its support point by ~1e-9 m)
+        return np.nan
+    v1 = vertices[kinds[first, 1] : kinds[first, 1] + kinds[first, 2]]
+    R1, t1 = poses[first, :3], poses[first, 3]
+    k2 = kinds[second, 0]
+    if k2 < BOX:
+        return np.nan
+    v2 = vertices[kinds[second, 1] : kinds[second, 1] + kinds[second, 2]]
+    return gjk_distance_into(k1, params[first], v1, R1, t1, k2, params[second], v2, poses[second, :3],
+                             poses[second, 3], out, simplex)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
 def place_all(G: np.ndarray, oR: np.ndarray, op: np.ndarray, ends: np.ndarray, poses: np.ndarray,
               movers: tuple, j: int) -> None:  # fmt: skip
     """Every geometry at step ``j``: the moving obstacles where ``movers``' motion row ``j`` puts them, then
@@ -231,11 +260,12 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
     ``resumed``; :data:`WIDEN`: more than ``width`` points (k is their count).
 
     ``geometry``: (G, ``pairs``, each pair's K_prox, the joints moving each pair's robot point and its other point
-    (masks), whether a pair is robot–robot, the number of robot–obstacle pairs). ``work``: (ends, poses, every
+    (masks), whether a pair is robot–robot, the number of robot–obstacle pairs, the geometries' shapes for the
+    compiled GJK (:func:`support_distance`)). ``work``: (ends, poses, every
     pair's distance (NaN: not computed), its nearest points and normal, ``need``). ``movers``: (the moving
     obstacles' geometries, their planes, their motion rows, each pair's index among them, −1: none). ``S``: the
     joints' world motion subspaces (rows 1…n: the world Jacobian's columns)."""
-    G, pairs, kprox, masks, other_masks, relative, n_obstacle_pairs = geometry
+    G, pairs, kprox, masks, other_masks, relative, n_obstacle_pairs, shapes = geometry
     ends, poses, values, nearest, need = work
     moving, motion, pair_moving = movers[0], movers[2], movers[3]
     n = S.shape[0] - 1
@@ -268,29 +298,39 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
                     best_o = min(best_o, d)
                 else:
                     best_s = min(best_s, d)
-    # the coal pairs within K_prox or below their kind's nearest so far (a kind with none so far: the pair of
-    # the smallest bound first); coal's results come back with `resume`, and this is asked again until none is left
+    # the pairs only coal measures in closed form, in the order of their bounds (the capsules holding them): each
+    # computed while its bound is below its K_prox (the first call of the step) or its kind's nearest so far; by the
+    # compiled GJK where both shapes have one (hulls, boxes, spheres, capsules; a hull or box against a half-space by
+    # its support point), else listed for coal, whose results come back with `resumed`
     best_o, best_s = _nearest(values, n_obstacle_pairs)
-    listed = np.zeros(2, dtype=np.bool_)  # a pair of each kind listed
-    least, lowest = np.empty(2, dtype=np.int64), np.empty(2)  # each kind's unlisted pair of least bound
-    least[0], least[1], lowest[0], lowest[1] = -1, -1, np.inf, np.inf
-    scratch = np.empty((3, 3))
+    candidates = 0
     for i in range(count):
-        if pairs[i, 2] != COAL or values[i] == values[i]:
-            continue
-        kind = 0 if i < n_obstacle_pairs else 1
-        bound = pair_distance(ends, G, pairs[i, 0], pairs[i, 1], scratch)  # of the capsules holding them
-        bound -= 1e-9 * (1.0 + abs(bound))
-        if (not resumed and bound < kprox[i]) or bound < (best_o if kind == 0 else best_s):
-            need[wanted] = i
-            wanted += 1
-            listed[kind] = True
-        elif bound < lowest[kind]:
-            least[kind], lowest[kind] = i, bound
-    for kind in range(2):
-        if not listed[kind] and least[kind] >= 0 and (best_o if kind == 0 else best_s) == np.inf:
-            need[wanted] = least[kind]
-            wanted += 1
+        if pairs[i, 2] == COAL and values[i] != values[i]:
+            near[candidates] = i
+            candidates += 1
+    if candidates:
+        bounds, scratch, simplex = np.empty(candidates), np.empty((3, 3)), gjk_workspace()
+        for c in range(candidates):
+            i = near[c]
+            bound = pair_distance(ends, G, pairs[i, 0], pairs[i, 1], scratch)  # of the capsules holding them
+            bounds[c] = bound - 1e-9 * (1.0 + abs(bound))
+        order = np.argsort(bounds)
+        listed = near[:candidates].copy()
+        for o in range(candidates):
+            i, bound = listed[order[o]], bounds[order[o]]
+            obstacle = i < n_obstacle_pairs
+            if not ((not resumed and bound < kprox[i]) or bound < (best_o if obstacle else best_s)):
+                continue
+            d = support_distance(shapes, G, poses, pairs[i, 0], pairs[i, 1], nearest[i], simplex)
+            if d != d:  # none, touching or overlapping: coal's
+                need[wanted] = i
+                wanted += 1
+                continue
+            values[i] = d
+            if obstacle:
+                best_o = min(best_o, d)
+            else:
+                best_s = min(best_s, d)
     if wanted:
         need[need.shape[0] - 1] = wanted
         return COAL_PAIRS, best_o, best_s, none, near[:0]
@@ -348,7 +388,8 @@ def warm() -> None:
     _nearest(np.zeros(2), one)
     # the step's two calls, with the tables' types (CompiledPairs'): a sphere on joint 1 and a static sphere
     pairs = np.array([[1, 0, SEGMENT]], dtype=np.int64)
-    geometry = (G, pairs, np.full(1, 0.2), np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1, dtype=np.bool_), 1)
+    shapes = (np.full((2, 3), -1, dtype=np.int64), np.zeros((2, 4)), np.zeros((0, 3)))
+    geometry = (G, pairs, np.full(1, 0.2), np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1, dtype=np.bool_), 1, shapes)
     movers = (np.zeros(0, dtype=np.int64), np.zeros((0, 4)), np.zeros((1, 0, 18)), np.full(1, -1, dtype=np.int64))
     work = (ends, poses, np.full(1, np.nan), np.zeros((1, 3, 3)), np.zeros(2, dtype=np.int64))
     S = np.zeros((2, 6))

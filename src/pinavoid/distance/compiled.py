@@ -16,7 +16,7 @@ import coal
 import numpy as np
 
 from ..model.geometry import bounding_capsule
-from . import _pairs
+from . import _gjk, _pairs
 from .proximity import Distances, _bounding_sphere
 
 if TYPE_CHECKING:
@@ -38,10 +38,16 @@ def needs_coal(shape: Any) -> bool:
 
 
 def coal_pair_count(distances: Distances) -> int:
-    """How many of the pairs only coal measures (a geometry of theirs has no closed form)."""
-    geometries = distances.geometry_model.geometryObjects
-    return sum(needs_coal(geometries[pair.first].geometry) or needs_coal(geometries[pair.second].geometry)
-               for pair in distances.geometry_model.collisionPairs)  # fmt: skip
+    """How many of the pairs only coal measures: neither a closed form (spheres, capsules, half-spaces) nor the
+    compiled GJK (two polytopes: hulls, boxes) takes them."""
+    shapes = [go.geometry for go in distances.geometry_model.geometryObjects]
+    kinds = support_shapes(shapes)[0][:, 0]
+
+    def coal_only(g: int, other: int) -> bool:  # (the compiled GJK takes two polytopes)
+        return needs_coal(shapes[g]) and (kinds[g] < _gjk.BOX or kinds[other] < _gjk.BOX)
+
+    return sum(coal_only(p.first, p.second) or coal_only(p.second, p.first)
+               for p in distances.geometry_model.collisionPairs)  # fmt: skip
 
 
 def unbounded(distances: Distances) -> str:
@@ -102,6 +108,32 @@ def _fit_holding_capsule(shape: coal.CollisionGeometry) -> tuple[float, float, n
     except Exception:  # a shape without vertices: its bounding sphere
         centre, radius = _bounding_sphere(shape)
         return 0.0, float(radius) * grow, np.asarray(centre, dtype=float), z
+
+
+def support_shapes(shapes: list[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The geometries' shapes for the compiled GJK (:func:`pinavoid.distance._pairs.support_distance`): each one's
+    kind (−1: none, coal's; a half-space is the geometry table's), first vertex and vertex count (g, 3), its
+    parameters (g, 4: :mod:`._gjk`'s, the swept radius last) and every hull's vertices in its frame (V, 3). Cylinders
+    and cones have none: the compiled GJK's distance of them differs from coal's by coal's tolerance (~1e-6 m), so
+    they stay coal's, as in the per-step loop."""
+    kinds = np.full((len(shapes), 3), -1, dtype=np.int64)
+    params = np.zeros((len(shapes), 4))
+    vertices: list[np.ndarray] = []
+    start = 0
+    for g, shape in enumerate(shapes):
+        if isinstance(shape, coal.Sphere):
+            kinds[g, 0], params[g, _gjk.SWEPT] = _gjk.POINT, shape.radius
+        elif isinstance(shape, coal.Capsule):
+            kinds[g, 0], params[g, 0], params[g, _gjk.SWEPT] = _gjk.SEGMENT, shape.halfLength, shape.radius
+        elif isinstance(shape, coal.Box):
+            kinds[g, 0], params[g, :3] = _gjk.BOX, np.asarray(shape.halfSide, dtype=float)
+        elif isinstance(shape, coal.ConvexBase) and hasattr(shape, "points"):
+            points = np.ascontiguousarray(np.asarray(shape.points(), dtype=float).reshape(-1, 3))
+            if len(points):
+                kinds[g] = _gjk.CONVEX, start, len(points)
+                vertices.append(points)
+                start += len(points)
+    return kinds, params, np.ascontiguousarray(np.vstack(vertices)) if vertices else np.zeros((0, 3))
 
 
 class CompiledPairs:
@@ -171,7 +203,8 @@ class CompiledPairs:
         self.geometry = (G, self.pairs, np.ascontiguousarray(tables.kprox, dtype=float),
                          np.ascontiguousarray(tables.masks, dtype=float),
                          np.ascontiguousarray(tables.other_masks, dtype=float),
-                         np.ascontiguousarray(tables.relative, dtype=np.bool_), distances.n_obstacle_pairs)  # fmt: skip
+                         np.ascontiguousarray(tables.relative, dtype=np.bool_), distances.n_obstacle_pairs,
+                         support_shapes(self._shapes))  # fmt: skip
         count = len(self.pairs)
         self.work = (np.zeros((len(G), 2, 3)), poses, np.full(count, np.nan), np.zeros((count, 3, 3)),
                      np.zeros(count + 1, dtype=np.int64))  # fmt: skip

@@ -84,7 +84,7 @@ class FusedLoop:
                  dt: float, max_kinetic_energy: float = np.inf) -> None:  # fmt: skip
         nv = state.nv
         #: the controller's compiled step: its term table, gains and the distances' tables
-        self.step = CompiledStep(state, controller, distances)
+        self.step = CompiledStep(state, controller, distances, load=False)
         self.table, self.pairs_ = self.step.table, self.step.pairs
         plant_chain = state.dynamics if plant is None else plant.dynamics
         assert plant_chain is not None
