@@ -9,6 +9,7 @@ import pinocchio as pin
 import pytest
 
 from pinavoid import SimulationDiverged, build_simulation, load_scenario, scenario_from_dict
+from pinavoid.distance import compiled as compiled_tables
 from pinavoid.dynamics import compile_chain
 from pinavoid.dynamics._kernels import _motion
 from pinavoid.model import load_example_robot
@@ -17,6 +18,14 @@ from pinavoid.sim import _loop
 from pinavoid.sim.fused import fused_loop
 from pinavoid.tasks._kernels import log3
 from tolerance import differences
+
+
+@pytest.fixture(autouse=True)
+def _every_coal_pair_compiled(request, monkeypatch):
+    """The compiled loop whatever the count of the pairs only coal measures (their path between two kernel calls is
+    what many tests here check); the test of what the loop does not cover keeps the shipped limit."""
+    if "does_not_cover" not in request.node.name:
+        monkeypatch.setattr(compiled_tables, "COAL_PAIRS_LIMIT", 10_000)
 
 
 def _noop(step: int, t: float, q: np.ndarray) -> None:
@@ -436,14 +445,11 @@ def test_the_compiled_controller_step_refuses_a_task_frame_no_joint_moves():
             controller.step(0.0, sim.q0, np.zeros(sim.state.nv))
 
 
-def test_convex_links_and_a_half_space_go_to_coal_at_the_right_poses(monkeypatch):
+def test_convex_links_and_a_half_space_go_to_coal_at_the_right_poses():
     """The Panda's convex hulls with a table top, a ball and the pole: coal's pairs of a hull and the half-space at
     the half-space's own pose (the ball's and the pole's by coal too; two hulls' would be the compiled GJK's);
     the run as the per-step loop's (critical pairs step for step). (The limit lifted: the compiled loop taken
     whatever the count of coal's pairs, to test it.)"""
-    from pinavoid.sim import fused
-
-    monkeypatch.setattr(fused, "COAL_PAIRS_LIMIT", 10_000)
     base = load_scenario("panda-pole")
     extra = [{"name": "ball", "shape": "sphere", "position": [0.45, -0.30, 0.55], "radius": 0.06},
              {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.05}]  # fmt: skip

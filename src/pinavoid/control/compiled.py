@@ -11,7 +11,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..distance import Distances
-from ..distance.compiled import CompiledPairs, unbounded
+from ..distance import compiled as tables
+from ..distance.compiled import CompiledPairs, coal_pair_count, unbounded
 from ..state import RobotState
 from ..tasks import PoseTask, PositionTask
 from ..tasks.manipulability import ancestry
@@ -48,7 +49,14 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
             return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or the tactile "
                     "skin, which remembers its contacts): the per-step loop computes them")  # fmt: skip
         return "the manipulability criterion is on another frame or other rows than the task's"
-    return unbounded(distances)
+    why = unbounded(distances)
+    if not why:
+        coal_pairs = coal_pair_count(distances)
+        if coal_pairs > tables.COAL_PAIRS_LIMIT:
+            why = (f"{coal_pairs} pairs only coal measures (a sphere, capsule, cylinder, cone or half-space against a "
+                   f"convex hull or box): the compiled step returns to Python for them, slower than the per-step "
+                   f"loop above {tables.COAL_PAIRS_LIMIT}")  # fmt: skip
+    return why
 
 
 class CompiledStep:

@@ -24,11 +24,13 @@ if TYPE_CHECKING:
 
 #: the geometries the compiled distances compute in closed form (others go to coal between two calls of the kernel)
 SEGMENTS = (coal.Sphere, coal.Capsule)
-#: more pairs than this that only coal measures send a run to the per-step loop: each return of the compiled loop to
-#: Python for coal's pairs costs ~100 µs of dispatch (measured on the default Panda scenes, force strategy, side by
-#: side: panda-fold's 44 self pairs of convex hulls 2.0× slower on the compiled loop; panda-pose-ball's 16 pairs
-#: 1.3× faster, panda-pole's and xarm7-table-wall's 16 and 14 alike)
-COAL_PAIRS_LIMIT = 32
+#: more pairs than this that only coal measures send a run (and one's own loop's step) to the per-step loop: each
+#: return of the compiled step to Python for coal's pairs costs dispatch and a Python call of coal per pair, where the
+#: per-step loop makes one batched call. Measured side by side on the loaded 2-core machine (1 s of each scene, the
+#: force strategy, after the compiled GJK took the polytope pairs): panda-pole (16 pairs of a hull and the pole's
+#: cylinder) 0.6-0.85x the per-step loop's speed, panda-pose-ball (16, a ball) 0.9-0.97x, xarm7-table-wall (14,
+#: half-spaces) 0.8x; panda-fold's 44 pairs of two hulls, none of them coal's now, 4.4x
+COAL_PAIRS_LIMIT = 8
 
 
 def needs_coal(shape: Any) -> bool:

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..control.compiled import CompiledStep, unsupported
-from ..distance.compiled import COAL_PAIRS_LIMIT, coal_pair_count
+from ..distance.compiled import COAL_PAIRS_LIMIT
 from ..distance.compiled import needs_coal as _needs_coal  # noqa: F401 (the benchmarks')
 from . import _loop
 from .plant import Plant
@@ -65,11 +65,6 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = "the safety filter runs per step"
     else:
         why = unsupported(sim.state, sim.controller, sim.distances)
-    if not why:  # counted before the loop is built (its tables, and its kernel loaded on first use)
-        coal_pairs = coal_pair_count(sim.distances)
-        if coal_pairs > COAL_PAIRS_LIMIT:
-            why = (f"{coal_pairs} pairs only coal measures (convex hulls, boxes, cylinders): the compiled loop returns "
-                   f"to Python for them, slower than the per-step loop above {COAL_PAIRS_LIMIT}")  # fmt: skip
     if why:
         return None, why
     return FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy), ""
