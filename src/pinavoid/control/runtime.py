@@ -59,11 +59,12 @@ class AvoidanceController:
         controller: the Eq. 15 controller (its task and terms).
         distances: the collision pairs it watches.
         state: the robot state it updates (default: its own).
-        compiled: step in one compiled call (:mod:`pinavoid.control.compiled`, the simulator's compiled kernel
-            without the plant) when the state has the compiled dynamics (``sim.dynamics = "compiled"``) and the controller's
-            terms and shapes have kernels (:func:`pinavoid.control.compiled.unsupported`); the torques are the per-step
-            path's to round-off, and :attr:`last` and :attr:`proximity` are then computed on demand by that path from
-            the same inputs (a call given ``out`` takes the per-step path). :meth:`from_scenario` turns it on.
+        compiled: step in one compiled call (:mod:`pinavoid.control.compiled`: the state's terms, the compiled
+            distances, the term table and Eq. 15) when the state has the compiled dynamics (``sim.dynamics =
+            "compiled"``) and the controller's terms and shapes have kernels
+            (:func:`pinavoid.control.compiled.unsupported`); the torques are the per-step path's to round-off, and
+            :attr:`last` and :attr:`proximity` are then computed on demand by that path from the same inputs (a call
+            given ``out`` takes the per-step path). :meth:`from_scenario` turns it on.
         safety: the safety filter (:mod:`pinavoid.safety`) applied after Eq. 15 at every step (then always the
             per-step path: :attr:`compiled_reason`); :attr:`last_safety` keeps what it did.
     """
