@@ -227,3 +227,24 @@ def test_the_mujoco_engines_run_is_a_loop_of_avoidance_controller_steps():
         tau = controller.step(t, q, dq)
         np.testing.assert_allclose(tau, reference.tau[k], rtol=1e-9, atol=1e-6)
         q, dq = sim.plant.step(q, dq, tau, sim.dt, t)
+
+
+def test_the_scenarios_build_the_mujoco_plant_without_a_simulation(monkeypatch):
+    """MujocoPlant.from_scenario asks the scenario (sim/ imports none), which builds the plant alone, whatever the
+    scene's engine: the one a built simulation gives (robot, friction, integrator, limits, contact, pushes and the
+    obstacles placed)."""
+    from pinavoid.scenarios import build_mujoco_plant, loader
+
+    scenario = load_scenario("pushed-away").with_overrides(sim={"contact": "compliant", "substeps": 2})
+    sim = build_simulation(scenario)
+    expected = MujocoPlant.from_simulation(sim)
+    monkeypatch.setattr(loader, "Simulation", None)
+    monkeypatch.setattr(loader, "_controlled", None)
+    for plant in (MujocoPlant.from_scenario(scenario), scenario.mujoco_plant(), build_mujoco_plant(scenario)):
+        assert isinstance(plant, MujocoPlant) and plant.xml == expected.xml and plant.pairs == expected.pairs
+        assert plant.substeps == 2 and plant.mj_model.opt.timestep == expected.mj_model.opt.timestep
+        np.testing.assert_array_equal(plant.friction, expected.friction)
+        np.testing.assert_array_equal(plant.effort_limit, expected.effort_limit)
+        q, dq, tau = sim.q0, np.full(sim.state.nv, 0.2), np.ones(sim.state.nv)
+        for a, b in zip(plant.step(q, dq, tau, 1e-3, 0.25), expected.step(q, dq, tau, 1e-3, 0.25), strict=True):
+            np.testing.assert_array_equal(a, b)

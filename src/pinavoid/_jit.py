@@ -1,4 +1,6 @@
-"""Shared pieces of the compiled (numba) kernels: small dense linear algebra and the warm-up registry.
+"""Shared pieces of the compiled (numba) kernels: small dense linear algebra, the warm-up registry and the compile
+notice. It imports none of the kernels' modules (they import it): :mod:`pinavoid.warmup` is the one module that
+imports them all.
 
 At the sizes of a control step (n ≈ 7–10 joints, m ≈ 2–6 task rows) NumPy spends ~0.5–1 µs of call overhead per
 operation, which dominates the step. The kernels fuse those operations into explicit loops. Each kernel lives beside
@@ -7,7 +9,8 @@ its consumer (``tasks/_kernels.py``, ``control/_kernels.py``, ``distance/_kernel
 
 Compiled once per machine (``cache=True``), so only the first run pays the compilation. A kernel module registers a
 function calling its kernels with the array layouts of the control loop (:func:`warms_up`); :func:`warm_up` runs all
-of them, so a timed loop does not pay numba's one-off start-up or a per-signature load.
+of them (through :mod:`pinavoid.warmup`, which imports every kernel module), so a timed loop does not pay numba's
+one-off start-up or a per-signature load.
 
 While pinavoid's kernels compile, one line on stderr says so (:class:`CompileNotice`: what, how long it usually
 takes, the time elapsed; ``PINAVOID_COMPILE_NOTICE=0`` or :func:`set_compile_notice` (None) silence it, as
@@ -19,18 +22,21 @@ from __future__ import annotations
 
 import atexit
 import os
-import subprocess
 import sys
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, TextIO
+from typing import Any, TextIO, TypeVar
 
 import numpy as np
 from numba import njit
 from numba.core import event as numba_event
 
+#: the registered warm-ups of the kernel modules (:func:`warms_up`), in the order they were imported
 _WARM_UPS: list[Callable[[], None]] = []
+#: the warm-up of every kernel that :func:`warm_up` calls (:func:`installs_warm_up`: :func:`pinavoid.warmup.warm_up`)
+_WARM_ALL: list[Callable[[bool], None]] = []
+_WarmAll = TypeVar("_WarmAll", bound=Callable[[bool], None])
 
 #: the usual wall time of a first run's compilation on the CI kind of machine (2 cores) [s], as measured by
 #: ``benchmarks/cold_start.py`` (the compiled default: the dynamics, the tasks, the controller and the loop's step):
@@ -140,113 +146,22 @@ def warms_up(function: Callable[[], None]) -> Callable[[], None]:
     return function
 
 
-#: the kernel modules whose warm-ups :func:`warm_up` runs (``pinavoid.<name>._kernels``)
-_MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
-#: the kernel modules a second process compiles on a cold cache (the rest: this one); with the compiled dynamics
-#: (``dynamics``: :func:`pinavoid.dynamics._kernels.warm`) it takes those too, and this one the compiled loop's own
-_HELPER_MODULES = {False: ("tasks", "control"), True: ("tasks", "dynamics")}
-#: whether this process already had kernels compiled by a second process (once a process at most)
-_COMPILE_PROCESS_TRIED = False
-
-
-def _import_kernels(names: tuple[str, ...] = _MODULES) -> None:
-    """Import kernel modules (they register their warm-ups on import)."""
-    import importlib
-
-    for name in names:
-        importlib.import_module(f"pinavoid.{name}._kernels")
-
-
 def warm_up(dynamics: bool = False) -> None:
-    """Load (or compile) every registered kernel now; with ``dynamics``, also the compiled dynamics' kernels
-    (``sim.dynamics = "compiled"``) and the compiled loop's (:mod:`pinavoid.sim._loop`, but for its step itself).
-
-    On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` and ``control``
-    kernels, or with ``dynamics`` the ``tasks`` and the dynamics' kernels, are compiled by a second Python process
-    meanwhile (it imports the kernel modules alone and writes the same cache; on two cores a cold start is then ~3 s
-    shorter, ~7 s with ``dynamics``); this process then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
-    """
-    global _COMPILE_PROCESS_TRIED
-    _import_kernels()
-    from .dynamics import _kernels as dynamics_kernels
-    from .sim import _loop
-    from .sim._kernels import _warm as warm_sim
-    from .sim._kernels import rk4_start
-    from .tasks._kernels import manipulability_terms
-
-    helper = None
-    if os.environ.get("PINAVOID_COMPILE_PROCESS", "1") != "0" and not _COMPILE_PROCESS_TRIED:
-        misses = getattr(rk4_start, "stats", None)  # no stats with NUMBA_DISABLE_JIT=1
-        warm_sim()
-        cold = misses is not None and bool(rk4_start.stats.cache_misses) and not manipulability_terms.overloads
-        cold = cold or (dynamics and misses is not None and not _cached(dynamics_kernels.rk4))
-    else:
-        cold = False
-    names = _HELPER_MODULES[dynamics]
-    if cold:
-        _COMPILE_PROCESS_TRIED = True  # once a process: its own compilations fill the cache for the next runs
-        # the kernel modules alone: empty packages stand for pinavoid's (whose imports are Pinocchio, coal, SciPy)
-        code = (f"import sys, types; pkg = {os.path.dirname(os.path.abspath(__file__))!r}\n"
-                f"for name in {('', *_MODULES, 'dynamics')!r}:\n"
-                f"    module = types.ModuleType('pinavoid' + ('.' + name if name else ''))\n"
-                f"    module.__path__ = [pkg + ('/' + name if name else '')]\n"
-                f"    sys.modules[module.__name__] = module\n"
-                f"from pinavoid._jit import warm_modules; warm_modules({names!r})")  # fmt: skip
-        # the same pinavoid as this process's, whatever the working folder
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
-        try:
-            helper = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL, env=env)  # fmt: skip
-        except OSError:
-            helper = None
-    helped = [f for f in _WARM_UPS if cold and _module_of(f) in names]
-    try:
-        for function in _WARM_UPS:
-            if function not in helped:
-                function()
-        if dynamics:
-            _loop.warm()  # its pieces here meanwhile (they call no dynamics kernel)
-        if helper is not None:
-            helper.wait(timeout=120)
-    except BaseException:  # a hung helper, or an interrupt meanwhile: no orphan
-        if helper is not None:
-            helper.kill()
-            helper.wait()
-        if not isinstance(sys.exc_info()[1], subprocess.TimeoutExpired):
-            raise
-    for function in helped:  # loaded from the cache the other process wrote (or compiled here if it failed)
+    """Load (or compile) every kernel now; with ``dynamics``, also the compiled dynamics' kernels and the compiled
+    loop's: :func:`pinavoid.warmup.warm_up`, the one module that imports every kernel (``import pinavoid`` imports
+    it, and it installs itself here with :func:`installs_warm_up`; this module imports none of the kernels'
+    modules). Without it (the kernel modules imported alone), the warm-ups registered so far."""
+    if _WARM_ALL:
+        _WARM_ALL[0](dynamics)
+        return
+    for function in list(_WARM_UPS):
         function()
-    if dynamics:
-        dynamics_kernels.warm()
 
 
-def warm_modules(names: tuple[str, ...]) -> None:
-    """Load (or compile) the warm-ups of the kernel modules ``names`` (e.g. ``("tasks",)``; the shared helpers
-    they call are compiled with them); ``dynamics``: the compiled dynamics' kernels
-    (:func:`pinavoid.dynamics._kernels.warm`)."""
-    _import_kernels(tuple(name for name in names if name != "dynamics"))
-    for function in _WARM_UPS:
-        if _module_of(function) in names:
-            function()
-    if "dynamics" in names:
-        from .dynamics._kernels import warm
-
-        warm()
-
-
-def _cached(kernel: object) -> bool:
-    """Whether numba's cache has an index for ``kernel`` (a dispatcher): loaded or compiled by a run before (True
-    when numba does not say where its index is: no second process then)."""
-    if getattr(kernel, "overloads", None):
-        return True
-    path = getattr(getattr(getattr(kernel, "_cache", None), "_cache_file", None), "_index_path", None)
-    return not isinstance(path, str) or os.path.exists(path)
-
-
-def _module_of(warm: Callable[[], None]) -> str:
-    """The kernel module of a warm-up: ``tasks`` for ``pinavoid.tasks._kernels``."""
-    return warm.__module__.rsplit(".", 2)[-2]
+def installs_warm_up(function: _WarmAll) -> _WarmAll:
+    """Make ``function`` (its argument: ``dynamics``) the one :func:`warm_up` calls; returns it unchanged."""
+    _WARM_ALL[:] = [function]
+    return function
 
 
 @njit(cache=True)

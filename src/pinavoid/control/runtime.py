@@ -16,7 +16,6 @@ step's :class:`~pinavoid.control.ControlOutput`.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -131,17 +130,10 @@ class AvoidanceController:
 
     @classmethod
     def from_scenario(cls, scenario: Any, strategy: str | None = None) -> AvoidanceController:
-        """The controller a run of ``scenario`` (a :class:`~pinavoid.scenarios.Scenario`) would use."""
-        from ..scenarios import build_simulation
-
-        sim = build_simulation(scenario, strategy)
-        d = sim.distances
-        own = Distances(d.robot, d.obstacles, d.Kprox, d.self_pairs, d.Kprox_self, safety_range=d.safety_range)
-        safety = sim.safety
-        if safety is not None and safety.distances is not None:
-            safety = copy.copy(safety)
-            safety.distances = own
-        return cls(sim.controller, own, sim.state, compiled=True, safety=safety)  # its state: the scenario's dynamics
+        """The controller a run of ``scenario`` (a :class:`~pinavoid.scenarios.Scenario`) would use:
+        ``scenario.controller(strategy)`` (:func:`pinavoid.scenarios.build_controller`, which builds it from the
+        scenario's parts; the scenarios import this layer, not the other way round)."""
+        return scenario.controller(strategy)
 
     def reset(self) -> None:
         """Start again: forget what the terms remember over time (the tactile skin's touches) and the distance

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _jit
+from .. import _jit, warmup
 from ..control import AvoidanceController
 from ..scenarios import build_simulation, load_scenario
 
@@ -50,7 +50,8 @@ def cache_folder() -> str:
 def warm_up_all() -> WarmUp:
     """Load or compile every kernel pinavoid's runs use (see the module); closes the compile notice's line."""
     start, before = time.perf_counter(), _jit.NOTICE.compilations
-    _jit.warm_up(dynamics=True)
+    warmup.warm_up(dynamics=True)
+    warmup.warm_safety()  # (one notice line: before a run closes it)
     for name, strategy in SCENES:
         scenario = load_scenario(name).with_overrides(sim={"dynamics": "compiled", "duration": 0.003})
         sim = build_simulation(scenario, strategy)

@@ -1,4 +1,7 @@
-"""Scenario files: loading, the built-in registry, and building a ready-to-run :class:`~pinavoid.sim.Simulation`."""
+"""Scenario files: loading, the built-in registry, and the factories that build from a scenario: a ready-to-run
+:class:`~pinavoid.sim.Simulation` (:func:`build_simulation`), the controller for one's own loop
+(:func:`build_controller`) and a MuJoCo plant (:func:`build_mujoco_plant`). They live here, above the layers they
+build (``control/`` and ``sim/`` import no scenario)."""
 
 from __future__ import annotations
 
@@ -6,12 +9,12 @@ import copy
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
-from ..control import PriorityController
+from ..control import AvoidanceController, PriorityController
 from ..distance import OBSTACLE, SELF, Distances, Obstacle, Sensor, make_obstacle
 from ..errors import ConfigError, FrameNotFound
 from ..limits import JointLimitTorque
@@ -35,6 +38,9 @@ from ..tasks import (
 )
 from ..terms import NullSpaceTerm, TorqueTerm
 from .schema import STRATEGY_NAMES, validate
+
+if TYPE_CHECKING:
+    from ..sim.mujoco_engine import MujocoPlant
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
 DEFAULT_SCENARIO = "paper-fig2"
@@ -84,6 +90,16 @@ class Scenario:
         if name not in STRATEGIES:
             raise ConfigError("strategy", f"unknown strategy {name!r}; allowed: {', '.join(STRATEGY_NAMES)}")
         return {**self.config["control"], **self.config["tuning"].get(name, {}), "strategy": name}
+
+    def controller(self, strategy: str | None = None) -> AvoidanceController:
+        """The controller for one's own loop that a run of ``strategy`` (default: ``control.strategy``) would use
+        (:func:`build_controller`; ``AvoidanceController.from_scenario`` calls this)."""
+        return build_controller(self, strategy)
+
+    def mujoco_plant(self, strategy: str | None = None) -> MujocoPlant:
+        """The scenario's MuJoCo plant, whatever its ``sim.engine`` (:func:`build_mujoco_plant`;
+        ``MujocoPlant.from_scenario`` calls this)."""
+        return build_mujoco_plant(self, strategy)
 
     def with_overrides(self, **sections: dict[str, Any]) -> Scenario:
         """A new validated scenario with some values replaced, e.g. ``with_overrides(control={"Kn": 10.0})``.
@@ -350,8 +366,25 @@ def build_world(scenario: Scenario, robot: Robot, obstacles: tuple[Obstacle, ...
     return PlantWorld(robot, obstacles, contact, self_pairs, pushes)
 
 
-def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulation:
-    """Everything a run needs, built from ``scenario`` (with ``strategy`` overriding ``control.strategy``)."""
+@dataclass(frozen=True)
+class _Controlled:
+    """What a scenario's controller is built from and acts on (:func:`_controlled`)."""
+
+    robot: Robot
+    q0: np.ndarray
+    state: RobotState
+    control: dict[str, Any]
+    friction: np.ndarray
+    self_pairs: tuple[tuple[int, int], ...] | list[tuple[int, int]]
+    distances: Distances
+    task: Task
+    path: SplinePath | PoseTrajectory
+    controller: PriorityController
+
+
+def _controlled(scenario: Scenario, strategy: str | None) -> _Controlled:
+    """The robot, its start and state, the distances and the Eq. 15 controller of ``scenario`` (with ``strategy``
+    overriding ``control.strategy``): the part of a run that the simulator and one's own loop share."""
     cfg = scenario.config
     robot_cfg, sim = cfg["robot"], cfg["sim"]
     control = scenario.control(strategy)
@@ -378,20 +411,13 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     path = build_reference(scenario, task, q0)
     controller = PriorityController(task, null_terms, torque_terms, Kn=Kn, friction=friction, reference=path,
                                     singular=control["task_singular"])  # fmt: skip
-    saturate = robot_cfg["saturate"] if robot_cfg["saturate"] is not None else robot_cfg["model"] is not None
-    world = build_world(scenario, robot, distances.obstacles, self_pairs)
-    effort = robot.effort_limit if saturate else None
-    if sim["engine"] == "mujoco":
-        try:
-            from ..sim.mujoco_engine import MujocoPlant
-        except ImportError as exc:
-            raise ConfigError("sim.engine", f"'mujoco' needs the optional extra: pip install 'pinavoid[mujoco]' "
-                              f"({exc})") from None  # fmt: skip
-        plant: Plant = MujocoPlant(robot, friction, sim["integrator"], sim["substeps"], effort, world,
-                                   dt=control["dt"])  # fmt: skip
-    else:
-        plant = Plant(robot, friction, sim["integrator"], sim["substeps"], effort, world, dynamics=sim["dynamics"])
-    J = task.update(state.update(q0, np.zeros(nv)), path(0.0)).J
+    return _Controlled(robot, q0, state, control, friction, self_pairs, distances, task, path, controller)
+
+
+def _check_controllable(scenario: Scenario, parts: _Controlled) -> None:
+    """Raise unless every task row is controllable at q0 (J of full rank)."""
+    task, nv = parts.task, parts.robot.nv
+    J = task.update(parts.state.update(parts.q0, np.zeros(nv)), parts.path(0.0)).J
     sigma = np.linalg.svd(J, compute_uv=False)
     if not sigma[-1] > 1e-9 * max(sigma[0], 1e-300):
         raise ConfigError(
@@ -400,6 +426,45 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
             f"{int(np.sum(sigma > 1e-9 * max(sigma[0], 1e-300)))} of {task.m}): a planar arm has no z, a frame "
             "fixed to the base none, a stretched arm loses a row",
         )
+
+
+def _saturates(scenario: Scenario) -> bool:
+    """Whether the plant saturates the commanded torques at the effort limits (``robot.saturate``; default: for a
+    model, not for a URDF)."""
+    robot_cfg = scenario.config["robot"]
+    return bool(robot_cfg["saturate"] if robot_cfg["saturate"] is not None else robot_cfg["model"] is not None)
+
+
+def _mujoco_plant(scenario: Scenario, robot: Robot, friction: np.ndarray, world: PlantWorld, dt: float,
+                  obstacles: tuple[Obstacle, ...] = ()) -> MujocoPlant:  # fmt: skip
+    """The MuJoCo plant (needs the optional extra)."""
+    try:
+        from ..sim.mujoco_engine import MujocoPlant
+    except ImportError as exc:
+        raise ConfigError("sim.engine", f"'mujoco' needs the optional extra: pip install 'pinavoid[mujoco]' "
+                          f"({exc})") from None  # fmt: skip
+    sim = scenario.config["sim"]
+    effort = robot.effort_limit if _saturates(scenario) else None
+    return MujocoPlant(robot, friction, sim["integrator"], sim["substeps"], effort, world, dt=dt,
+                       obstacles=obstacles)  # fmt: skip
+
+
+def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulation:
+    """Everything a run needs, built from ``scenario`` (with ``strategy`` overriding ``control.strategy``)."""
+    cfg = scenario.config
+    sim = cfg["sim"]
+    parts = _controlled(scenario, strategy)
+    robot, q0, state, control, distances = parts.robot, parts.q0, parts.state, parts.control, parts.distances
+    saturate = _saturates(scenario)
+    world = build_world(scenario, robot, distances.obstacles, parts.self_pairs)
+    effort = robot.effort_limit if saturate else None
+    if sim["engine"] == "mujoco":
+        plant: Plant = _mujoco_plant(scenario, robot, parts.friction, world, control["dt"])
+    else:
+        plant = Plant(robot, parts.friction, sim["integrator"], sim["substeps"], effort, world,
+                      dynamics=sim["dynamics"])  # fmt: skip
+    _check_controllable(scenario, parts)
+    task = parts.task
     meta = {
         "scenario": scenario.name, "strategy": control["strategy"], "robot": robot.name, "task": scenario.task,
         "task_frame": task.frame, "lower": robot.lower.tolist(), "upper": robot.upper.tolist(),
@@ -412,9 +477,35 @@ def build_simulation(scenario: Scenario, strategy: str | None = None) -> Simulat
     meta["sensor"] = dict(sensing)
     safety_filter = build_safety(scenario, robot, distances, state, q0, control["dt"])
     meta["safety"] = None if safety_filter is None else safety_meta(safety_filter)
-    return Simulation(state, distances, controller, plant, path, q0, dt=control["dt"], duration=sim["duration"],
-                      max_kinetic_energy=sim["max_kinetic_energy"], meta=meta, sensor=sensor,
-                      log_every=sim["log_every"], safety=safety_filter)  # fmt: skip
+    return Simulation(state, distances, parts.controller, plant, parts.path, q0, dt=control["dt"],
+                      duration=sim["duration"], max_kinetic_energy=sim["max_kinetic_energy"], meta=meta,
+                      sensor=sensor, log_every=sim["log_every"], safety=safety_filter)  # fmt: skip
+
+
+def build_controller(scenario: Scenario, strategy: str | None = None) -> AvoidanceController:
+    """The controller for one's own loop that a run of ``scenario`` (with ``strategy`` overriding
+    ``control.strategy``) would use: its Eq. 15 controller, distances, state (its ``sim.dynamics``) and safety filter,
+    stepping on the compiled kernel where it can (:class:`~pinavoid.control.AvoidanceController`). No plant, sensor
+    or simulation is built. :meth:`Scenario.controller` and ``AvoidanceController.from_scenario`` call it."""
+    parts = _controlled(scenario, strategy)
+    _check_controllable(scenario, parts)
+    safety = build_safety(scenario, parts.robot, parts.distances, parts.state, parts.q0, parts.control["dt"])
+    return AvoidanceController(parts.controller, parts.distances, parts.state, compiled=True, safety=safety)
+
+
+def build_mujoco_plant(scenario: Scenario, strategy: str | None = None) -> MujocoPlant:
+    """The MuJoCo plant of ``scenario``, whatever its ``sim.engine``: its robot, friction, integrator, limits,
+    contact, disturbances and obstacles (placed even without contact), with the control period of ``strategy``'s
+    ``[control]`` values. Needs the optional extra (``pinavoid[mujoco]``). :meth:`Scenario.mujoco_plant` and
+    ``MujocoPlant.from_scenario`` call it."""
+    cfg = scenario.config
+    control = scenario.control(strategy)
+    robot = build_robot(scenario)
+    friction = _per_joint(cfg["robot"]["friction"], robot.nv, "robot.friction")
+    self_pairs = robot.self_collision_pairs() if cfg["robot"]["self_collision"] else ()
+    obstacles = scenario.obstacles
+    world = build_world(scenario, robot, obstacles, self_pairs)
+    return _mujoco_plant(scenario, robot, friction, world, control["dt"], obstacles)
 
 
 def real_limits(scenario: Scenario) -> bool:

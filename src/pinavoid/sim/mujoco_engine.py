@@ -342,10 +342,10 @@ class MujocoPlant(Plant):
 
     @classmethod
     def from_scenario(cls, scenario: Any, strategy: str | None = None) -> MujocoPlant:
-        """The MuJoCo plant of a :class:`~pinavoid.scenarios.Scenario` (whatever its ``sim.engine``)."""
-        from ..scenarios import build_simulation
-
-        return cls.from_simulation(build_simulation(scenario, strategy))
+        """The MuJoCo plant of a :class:`~pinavoid.scenarios.Scenario` (whatever its ``sim.engine``):
+        ``scenario.mujoco_plant(strategy)`` (:func:`pinavoid.scenarios.build_mujoco_plant`; the scenarios import this
+        layer, not the other way round)."""
+        return scenario.mujoco_plant(strategy)
 
     def _rk4(self, m: Any, d: Any) -> None:
         mujoco.mj_RungeKutta(m, d, 4)

@@ -1,0 +1,136 @@
+"""Load (or compile) every kernel ahead of a timed loop: the one module that imports every kernel module.
+
+The kernel modules (``tasks/_kernels.py``, ``control/_kernels.py``, ``distance/_kernels.py``, ``sim/_kernels.py``,
+``strategies/_kernels.py``, ``limits/_kernels.py``, ``dynamics/_kernels.py``, the compiled loop ``sim/_loop.py``)
+import their shared helpers from :mod:`pinavoid._jit`, which imports none of them. This module runs their registered
+warm-ups (:func:`pinavoid._jit.warms_up`) and installs :func:`warm_up` as :func:`pinavoid._jit.warm_up` (``import
+pinavoid`` imports it), so the simulator and the compiled dynamics call it without importing what lies above them.
+``pinavoid warm-up`` (:mod:`pinavoid.experiments.warm`) runs it, then a few steps of the compiled loop and step.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+from collections.abc import Callable
+
+from . import _jit
+
+#: the kernel modules whose warm-ups :func:`warm_up` runs (``pinavoid.<name>._kernels``)
+MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
+#: the kernel modules a second process compiles on a cold cache (the rest: this one); with the compiled dynamics
+#: (``dynamics``: :func:`pinavoid.dynamics._kernels.warm`) it takes those too, and this one the compiled loop's own
+_HELPER_MODULES = {False: ("tasks", "control"), True: ("tasks", "dynamics")}
+#: whether this process already had kernels compiled by a second process (once a process at most)
+_COMPILE_PROCESS_TRIED = False
+
+
+def _import_kernels(names: tuple[str, ...] = MODULES) -> None:
+    """Import kernel modules (they register their warm-ups on import)."""
+    for name in names:
+        importlib.import_module(f"pinavoid.{name}._kernels")
+
+
+@_jit.installs_warm_up
+def warm_up(dynamics: bool = False) -> None:
+    """Load (or compile) every registered kernel now; with ``dynamics``, also the compiled dynamics' kernels
+    (``sim.dynamics = "compiled"``) and the compiled loop's (:mod:`pinavoid.sim._loop`, but for its step itself).
+
+    On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` and ``control``
+    kernels, or with ``dynamics`` the ``tasks`` and the dynamics' kernels, are compiled by a second Python process
+    meanwhile (it imports the kernel modules alone and writes the same cache; on two cores a cold start is then ~3 s
+    shorter, ~7 s with ``dynamics``); this process then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
+    """
+    global _COMPILE_PROCESS_TRIED
+    _import_kernels()
+    from .dynamics import _kernels as dynamics_kernels
+    from .sim import _loop
+    from .sim._kernels import _warm as warm_sim
+    from .sim._kernels import rk4_start
+    from .tasks._kernels import manipulability_terms
+
+    helper = None
+    if os.environ.get("PINAVOID_COMPILE_PROCESS", "1") != "0" and not _COMPILE_PROCESS_TRIED:
+        misses = getattr(rk4_start, "stats", None)  # no stats with NUMBA_DISABLE_JIT=1
+        warm_sim()
+        cold = misses is not None and bool(rk4_start.stats.cache_misses) and not manipulability_terms.overloads
+        cold = cold or (dynamics and misses is not None and not _cached(dynamics_kernels.rk4))
+    else:
+        cold = False
+    names = _HELPER_MODULES[dynamics]
+    if cold:
+        _COMPILE_PROCESS_TRIED = True  # once a process: its own compilations fill the cache for the next runs
+        # the kernel modules alone: empty packages stand for pinavoid's (whose imports are Pinocchio, coal, SciPy)
+        package = os.path.dirname(os.path.abspath(__file__))
+        code = (f"import sys, types; pkg = {package!r}\n"
+                f"for name in {('', *MODULES, 'dynamics')!r}:\n"
+                f"    module = types.ModuleType('pinavoid' + ('.' + name if name else ''))\n"
+                f"    module.__path__ = [pkg + ('/' + name if name else '')]\n"
+                f"    sys.modules[module.__name__] = module\n"
+                f"from pinavoid.warmup import warm_modules; warm_modules({names!r})")  # fmt: skip
+        # the same pinavoid as this process's, whatever the working folder
+        root = os.path.dirname(package)
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
+        try:
+            helper = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL, env=env)  # fmt: skip
+        except OSError:
+            helper = None
+    helped = [f for f in _jit._WARM_UPS if cold and _module_of(f) in names]
+    try:
+        for function in list(_jit._WARM_UPS):
+            if function not in helped:
+                function()
+        if dynamics:
+            _loop.warm()  # its pieces here meanwhile (they call no dynamics kernel)
+        if helper is not None:
+            helper.wait(timeout=120)
+    except BaseException:  # a hung helper, or an interrupt meanwhile: no orphan
+        if helper is not None:
+            helper.kill()
+            helper.wait()
+        if not isinstance(sys.exc_info()[1], subprocess.TimeoutExpired):
+            raise
+    for function in helped:  # loaded from the cache the other process wrote (or compiled here if it failed)
+        function()
+    if dynamics:
+        dynamics_kernels.warm()
+
+
+def warm_safety() -> None:
+    """Load (or compile) the safety filter's kernels (:func:`pinavoid.safety._kernels.warm`): not in a run's warm-up,
+    as only a run with the filter needs them (a :class:`~pinavoid.safety.SafetyFilter` loads them when made);
+    ``pinavoid warm-up`` runs this with the rest, before a run closes the compile notice's line."""
+    from .safety import _kernels
+
+    _kernels.warm()
+
+
+def warm_modules(names: tuple[str, ...]) -> None:
+    """Load (or compile) the warm-ups of the kernel modules ``names`` (e.g. ``("tasks",)``; the shared helpers
+    they call are compiled with them); ``dynamics``: the compiled dynamics' kernels
+    (:func:`pinavoid.dynamics._kernels.warm`)."""
+    _import_kernels(tuple(name for name in names if name != "dynamics"))
+    for function in list(_jit._WARM_UPS):
+        if _module_of(function) in names:
+            function()
+    if "dynamics" in names:
+        from .dynamics._kernels import warm
+
+        warm()
+
+
+def _cached(kernel: object) -> bool:
+    """Whether numba's cache has an index for ``kernel`` (a dispatcher): loaded or compiled by a run before (True
+    when numba does not say where its index is: no second process then)."""
+    if getattr(kernel, "overloads", None):
+        return True
+    path = getattr(getattr(getattr(kernel, "_cache", None), "_cache_file", None), "_index_path", None)
+    return not isinstance(path, str) or os.path.exists(path)
+
+
+def _module_of(warm: Callable[[], None]) -> str:
+    """The kernel module of a warm-up: ``tasks`` for ``pinavoid.tasks._kernels``."""
+    return warm.__module__.rsplit(".", 2)[-2]
