@@ -65,7 +65,7 @@ def test_dynamics_override_runs_the_compiled_loop(tmp_path, capsys):
     assert main(["run", str(scene), "--dynamics", "numpy", "--out", str(tmp_path / "bad")]) == 2
     assert "sim.dynamics: unknown value 'numpy'; allowed: pinocchio, compiled" in capsys.readouterr().err
     # asked for, but not covered: the summary says which loop ran and why
-    for strategy, line in (("force", None), ("velocity-mk", "the per-step loop, not the compiled one: ")):
+    for strategy, line in (("force", None), ("tactile", "the per-step loop, not the compiled one: ")):
         out = tmp_path / strategy
         assert main(["run", str(scene), "--dynamics", "compiled", "--strategy", strategy, "--no-plots", "--out",
                      str(out)]) == 0  # fmt: skip

@@ -482,10 +482,13 @@ def test_panda_critical_points_target_and_triad(panda):
     assert np.abs(transform(commands[f"/meshcat/critical/{hidden[0]:03d}_{first}_{second}/point"])[:3]).max() < 1e-5
 
 
-def test_live_view_does_not_change_the_run():
+def test_live_view_does_not_change_the_run(monkeypatch):
     # fresh simulations: coal's warm start also carries over from one run of a Simulation to its next
+    from pinavoid.distance import compiled
+
+    monkeypatch.setattr(compiled, "COAL_PAIRS_LIMIT", 10_000)  # (the pole's pairs: coal's, the compiled loop still)
     scene = scenario_from_dict(dict(PANDA, sim={"duration": 0.5}))
-    scene = scene.with_overrides(robot={"collision": "capsules"})  # (its convex hulls: the per-step loop, faster)
+    scene = scene.with_overrides(robot={"collision": "capsules"})  # (GJK's tolerance apart: the hulls and the pole)
     plain = build_simulation(scene).run()  # no viewer
     sim = build_simulation(scene)
     view = LiveView(SceneViewer(sim), fps=50.0, realtime=False)

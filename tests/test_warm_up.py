@@ -86,11 +86,11 @@ from pinavoid.control import AvoidanceController
 
 runs = []
 for name, strategy in (("paper-fig2", "force"), ("singular-stress", "velocity-pinv"), ("narrow-passage", "tactile"),
-                       ("panda-pose-ball", "force")):
+                       ("panda-fold", "force")):
     scenario = load_scenario(name).with_overrides(sim={"dynamics": "compiled", "duration": 0.01})
     result = build_simulation(scenario, strategy).run()
     runs.append(result.meta["loop"])
-scenario = load_scenario("panda-pose-ball").with_overrides(sim={"dynamics": "compiled"})
+scenario = load_scenario("panda-fold").with_overrides(sim={"dynamics": "compiled"})
 controller = AvoidanceController.from_scenario(scenario)
 q = np.asarray(build_simulation(scenario).q0, dtype=float)
 for obstacles in (None, [o.state(0.0) for o in controller.distances.obstacles]):

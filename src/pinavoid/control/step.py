@@ -38,7 +38,17 @@ from ..tasks._kernels import (
     posture_rates,
     task_acceleration,
 )
-from ..terms import FORCES, JOINT_LIMITS, JOINT_RANGE, MANIPULABILITY, POSTURE, TABLE_WIDTH, VELOCITY, Term
+from ..terms import (
+    FORCES,
+    JOINT_LIMITS,
+    JOINT_RANGE,
+    MANIPULABILITY,
+    POSTURE,
+    TABLE_WIDTH,
+    VELOCITY,
+    PackedTerm,
+    Term,
+)
 from ._kernels import priority_torques
 
 if TYPE_CHECKING:
@@ -114,8 +124,9 @@ def term_table(controller: PriorityController) -> TermTable | None:
         row = term.pack() if packable(term) else None
         if row is None or (row.code in NULL_SPACE) != (i < len(controller.null_terms)):
             return None
-        if row.code == MANIPULABILITY and (getattr(term, "frame_id", None) != task.frame_id
-                                           or not np.array_equal(getattr(term, "rows", None), task.rows)):  # fmt: skip
+        rows = getattr(term, "rows", None)
+        if row.code == MANIPULABILITY and (getattr(term, "frame_id", None) != task.frame_id or rows is None
+                                           or not np.array_equal(rows, task.rows)):  # fmt: skip
             return None
         packed.append(row)
     T = len(terms)
@@ -128,9 +139,9 @@ def term_table(controller: PriorityController) -> TermTable | None:
     return table
 
 
-def _fill(table: TermTable, t: int, row: object) -> None:
+def _fill(table: TermTable, t: int, row: PackedTerm) -> None:
     """Row ``t`` of the table from a packed term."""
-    code, ints, reals, vectors = row  # type: ignore[misc]
+    code, ints, reals, vectors = row.code, row.ints, row.reals, row.vectors
     table.codes[t] = code
     table.ints[t], table.reals[t], table.vectors[t] = 0, 0.0, 0.0
     table.ints[t, : len(ints)] = ints

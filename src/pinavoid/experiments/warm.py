@@ -18,13 +18,14 @@ import numpy as np
 
 from .. import _jit, warmup
 from ..control import AvoidanceController
+from ..control.compiled import CompiledStep
 from ..scenarios import build_simulation, load_scenario
 
-#: the scenes whose first steps a warm-up runs (strategy; the planar arm's compiled loop, and a 3-D arm's pose task
-#: with self-collision and meshes through the compiled loop and the controller step)
+#: the scenes whose first steps a warm-up runs (strategy; the planar arm's compiled loop, and a 3-D arm with
+#: self-collision and convex hulls, their pairs by the compiled GJK, through the compiled loop and the controller step)
 SCENES = (("paper-fig2", "force"), ("paper-fig2", "velocity-mk"), ("paper-fig2", "tactile"),
           (str(Path(__file__).resolve().parents[1] / "safety" / "warm-up.toml"), "none"),  # the filter's kernels
-          ("panda-pose-ball", "force"))  # fmt: skip
+          ("panda-fold", "force"))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -52,11 +53,15 @@ def warm_up_all() -> WarmUp:
     start, before = time.perf_counter(), _jit.NOTICE.compilations
     warmup.warm_up(dynamics=True)
     warmup.warm_safety()  # (one notice line: before a run closes it)
+    # the compiled controller step of one's own loop, before a run closes the line (an AvoidanceController would too)
+    name, strategy = SCENES[-1]
+    scene = build_simulation(load_scenario(name).with_overrides(sim={"dynamics": "compiled"}), strategy)
+    CompiledStep(scene.state, scene.controller, scene.distances)
     for name, strategy in SCENES:
         scenario = load_scenario(name).with_overrides(sim={"dynamics": "compiled", "duration": 0.003})
         sim = build_simulation(scenario, strategy)
         sim.run()
-    # the compiled controller step, on the last scene (a Panda's pose task), from its start
+    # the compiled controller step, on the last scene (a Panda, its hull pairs by the compiled GJK), from its start
     controller = AvoidanceController.from_scenario(scenario)
     q = np.asarray(sim.q0, dtype=float)
     controller.step(0.0, q, np.zeros_like(q))

@@ -265,8 +265,9 @@ class Simulation:
         # the compiled loop where the scene allows it (an observer of every step needs the per-step loop; one of
         # frames, every `period` simulated seconds, is called between blocks that end at them)
         period = getattr(observe, "period", None)
-        periodic = isinstance(period, (int, float)) and period > 0
-        frame = max(1, math.ceil((float(period) - 1e-12) / dt)) if periodic else 0  # (LiveView's own spacing)
+        frame = 0
+        if isinstance(period, (int, float)) and period > 0:  # (LiveView's own spacing)
+            frame = max(1, math.ceil((float(period) - 1e-12) / dt))
         every = observe is not None and not frame
         fused, why = fused_loop(self) if not every else (None, "every step is observed (an observe without a period)")
         self._loop, self._loop_reason = "per-step" if fused is None else "compiled", why
