@@ -34,17 +34,15 @@ import numpy as np
 from pinavoid import build_simulation, load_scenario
 from pinavoid.control import AvoidanceController
 from pinavoid.scenarios import builtin_scenarios
-from pinavoid.sim.fused import _needs_coal
+from pinavoid.distance.compiled import coal_pair_count
 
 STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
 PANDA_SCENES = ("panda-pole", "panda-pose-ball", "panda-fold")
 
 
 def coal_pairs(sim) -> int:
-    """How many of the scene's pairs only coal measures."""
-    gm = sim.distances.geometry_model
-    shapes = [go.geometry for go in gm.geometryObjects]
-    return sum(_needs_coal(shapes[p.first]) or _needs_coal(shapes[p.second]) for p in gm.collisionPairs)
+    """How many of the scene's pairs only coal measures (neither a closed form nor the compiled GJK)."""
+    return coal_pair_count(sim.distances)
 
 
 def run_time(scene: str, strategy: str, dynamics: str | None, duration: float) -> tuple[float, str]:
