@@ -33,8 +33,8 @@ import numpy as np
 
 from pinavoid import build_simulation, load_scenario
 from pinavoid.control import AvoidanceController
-from pinavoid.scenarios import builtin_scenarios
 from pinavoid.distance.compiled import coal_pair_count
+from pinavoid.scenarios import builtin_scenarios
 
 STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
 PANDA_SCENES = ("panda-pole", "panda-pose-ball", "panda-fold")
