@@ -2,7 +2,7 @@
 
 Each shape pair at ``--pairs`` random placements that do not intersect (coal says so); the kernel called in a
 compiled loop over them (no dispatch counted: what the control loop would pay), coal's ``coal.distance`` in a Python
-loop over prebuilt transforms (what ``FusedLoop._coal`` pays a pair, its Python call included). Best of
+loop over prebuilt transforms (what ``CompiledPairs.coal`` pays a pair, its Python call included). Best of
 ``--rounds``. Figures only: nothing is asserted.
 
     python benchmarks/gjk.py [--pairs 2000] [--rounds 5]

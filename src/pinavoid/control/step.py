@@ -18,7 +18,6 @@ kinematics of ``dynamics._kernels._state_terms`` (Pinocchio's to 1e-12, tests/te
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -228,6 +227,9 @@ def null_space_term(table: tuple, t: int, kinematics: tuple, points: tuple, valu
         rate[:] = 0.0
         if not ok:
             return False, manipulability, speed, sigma
+    else:  # (no such code: term_table packs none)
+        value[:] = 0.0
+        rate[:] = 0.0
     return True, manipulability, speed, sigma
 
 
@@ -253,6 +255,8 @@ def torque_term(table: tuple, t: int, kinematics: tuple, points: tuple, tau: np.
             tau[:] = values
         else:
             tau[:] = 0.0
+    else:  # (no such code: term_table packs none)
+        tau[:] = 0.0
     return largest
 
 
@@ -416,16 +420,6 @@ def workspace(nv: int, m: int) -> tuple:
     return (np.empty(3), np.empty((3, 3)), np.empty((6, nv)), np.empty((6, nv)), np.empty((m, nv)),
             np.empty((m, nv)), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(nv), np.empty(nv),
             np.empty(nv), np.empty(nv), np.empty(nv))  # fmt: skip
-
-
-def no_points(nv: int) -> tuple:
-    """``points`` with none (a step without critical points)."""
-    return (0, 0, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, nv)), np.zeros(0), np.zeros((0, 3)))
-
-
-def codes_of(terms: Sequence[Term]) -> list[int | None]:
-    """Each term's code (None: no kernel), for messages."""
-    return [None if not packable(t) or t.pack() is None else t.pack().code for t in terms]  # type: ignore[union-attr]
 
 
 @warms_up

@@ -1,6 +1,7 @@
 """Compiled distances of the robot's pairs, one control step at a time: the sphere, capsule and half-space pairs in
-closed form (coal's, tests/test_fused.py), the other shapes listed for coal (the caller's, between two calls), the
-critical points with their Jacobians J_F and their obstacles' velocities v₂. The compiled loop
+closed form (coal's, tests/test_fused.py), pairs of two polytopes (convex hulls, boxes) by the compiled GJK
+(:mod:`._gjk`), the other pairs listed for coal (the caller's, between two calls), the critical points with their
+Jacobians J_F and their obstacles' velocities v₂. The compiled loop
 (:mod:`pinavoid.sim._loop`) and the compiled controller step of one's own loop
 (:class:`~pinavoid.control.AvoidanceController`) call :func:`critical_points` after :func:`place`; the tables come
 from :class:`pinavoid.distance.compiled.CompiledPairs`.
@@ -298,10 +299,11 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
                     best_o = min(best_o, d)
                 else:
                     best_s = min(best_s, d)
-    # the pairs only coal measures in closed form, in the order of their bounds (the capsules holding them): each
-    # computed while its bound is below its K_prox (the first call of the step) or its kind's nearest so far; by the
-    # compiled GJK where both shapes have one (hulls, boxes, spheres, capsules; a hull or box against a half-space by
-    # its support point), else listed for coal, whose results come back with `resumed`
+    # the pairs without a closed form, in the order of their bounds (the capsules holding them): each computed while
+    # its bound is below its K_prox (the first call of the step) or its kind's nearest so far; by the compiled GJK
+    # where it takes them (two polytopes: :func:`support_distance`), else listed for coal, whose results come back
+    # with `resumed`. A kind with no distance yet lists its pair of least bound only (its nearest is then known on
+    # the next call), not every pair that its unknown nearest cannot exclude
     best_o, best_s = _nearest(values, n_obstacle_pairs)
     candidates = 0
     for i in range(count):
@@ -316,15 +318,20 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
             bounds[c] = bound - 1e-9 * (1.0 + abs(bound))
         order = np.argsort(bounds)
         listed = near[:candidates].copy()
+        pending = np.zeros(2, dtype=np.bool_)  # a kind whose nearest is unknown has a pair listed for coal
         for o in range(candidates):
             i, bound = listed[order[o]], bounds[order[o]]
             obstacle = i < n_obstacle_pairs
-            if not ((not resumed and bound < kprox[i]) or bound < (best_o if obstacle else best_s)):
+            kind = 0 if obstacle else 1
+            within = not resumed and bound < kprox[i]
+            best = best_o if obstacle else best_s
+            if not (within or (bound < best and not (pending[kind] and best == np.inf))):
                 continue
             d = support_distance(shapes, G, poses, pairs[i, 0], pairs[i, 1], nearest[i], simplex)
             if d != d:  # none, touching or overlapping: coal's
                 need[wanted] = i
                 wanted += 1
+                pending[kind] = True
                 continue
             values[i] = d
             if obstacle:

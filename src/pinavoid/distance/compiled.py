@@ -25,12 +25,13 @@ if TYPE_CHECKING:
 #: the geometries the compiled distances compute in closed form (others go to coal between two calls of the kernel)
 SEGMENTS = (coal.Sphere, coal.Capsule)
 #: more pairs than this that only coal measures send a run (and one's own loop's step) to the per-step loop: each
-#: return of the compiled step to Python for coal's pairs costs dispatch and a Python call of coal per pair, where the
-#: per-step loop makes one batched call. Measured side by side on the loaded 2-core machine (1 s of each scene, the
-#: force strategy, after the compiled GJK took the polytope pairs): panda-pole (16 pairs of a hull and the pole's
-#: cylinder) 0.6-0.85x the per-step loop's speed, panda-pose-ball (16, a ball) 0.9-0.97x, xarm7-table-wall (14,
-#: half-spaces) 0.8x; panda-fold's 44 pairs of two hulls, none of them coal's now, 4.4x
-COAL_PAIRS_LIMIT = 8
+#: return of the compiled step to Python for coal's pairs costs dispatch and a Python call of coal per pair listed
+#: (a kind's nearest pair first, then those its bound cannot exclude), where the per-step loop makes one batched
+#: call. Measured side by side (1 s of each scene, the force strategy, the polytope pairs the compiled GJK's): the
+#: compiled loop 1.5x the per-step loop's speed on xarm7-table-wall (14 pairs of a hull and a half-space), 1.8x on
+#: panda-pole (16, a cylinder), 1.3-2.4x on panda-pose-ball (16, a ball); panda-fold's 44 pairs of two hulls, none
+#: of them coal's, 4.2x; 44 coal pairs of convex hulls ran 2x slower before the GJK
+COAL_PAIRS_LIMIT = 32
 
 
 def needs_coal(shape: Any) -> bool:
@@ -143,7 +144,8 @@ class CompiledPairs:
     ones after changing the distances), the obstacles where ``distances`` puts them at first.
 
     Attributes:
-        geometry: (G, pairs, K_prox, masks, other masks, relative, robot–obstacle pairs), the kernel's.
+        geometry: (G, pairs, K_prox, masks, other masks, relative, robot–obstacle pairs, the shapes for the compiled
+            GJK: :func:`support_shapes`), the kernel's.
         work: (ends, poses, values, nearest, need), the kernel's workspace.
         moving, planes, pair_moving: the moving obstacles' geometries, planes and each pair's index among them.
     """

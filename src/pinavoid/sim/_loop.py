@@ -1,14 +1,14 @@
 """The compiled closed loop of :mod:`pinavoid.sim.fused`: whole control steps in one compiled call.
 
 One step is the simulator's (:meth:`pinavoid.sim.Simulation.run`), in the same order and through the same kernels:
-the state's dynamic terms and the kinematics (``dynamics._kernels._state_terms``); the distances of the sphere,
-capsule and half-space pairs in closed form (coal's, tests/test_fused.py), coal's own for the other shapes (the
-caller's, between two calls); the critical points' Jacobians (``distance._kernels.point_jacobians``) and their
-obstacles' velocities; the controller's step (:func:`pinavoid.control.step.controller_step`: the task of Eq. 12,
-the term table's null-space and torque terms, Eq. 15 — the same kernels :class:`~pinavoid.control.PriorityController`
-calls term by term); the plant's step (``dynamics._kernels.rk4`` or ``semi_implicit_euler``). This module owns no
-law: it composes distances, the controller step and the plant. Each step's row of the log goes where the simulator
-puts it.
+the state's dynamic terms and the kinematics (``dynamics._kernels._state_terms``); the distances
+(:func:`pinavoid.distance._pairs.critical_points`: sphere, capsule and half-space pairs in closed form, two polytopes
+by the compiled GJK, coal's own for the other pairs, the caller's between two calls), the critical points' Jacobians
+and their obstacles' velocities; the controller's step (:func:`pinavoid.control.step.control_row`: the task of
+Eq. 12, the term table's null-space and torque terms, Eq. 15 — the same kernels
+:class:`~pinavoid.control.PriorityController` calls term by term — and the log's row); the plant's step
+(``dynamics._kernels.rk4`` or ``semi_implicit_euler``). This module owns no law: it composes distances, the
+controller step and the plant. Each step's row of the log goes where the simulator puts it.
 
 The pairs' tables are :mod:`pinavoid.distance._pairs`' (built by
 :class:`~pinavoid.distance.compiled.CompiledPairs`).

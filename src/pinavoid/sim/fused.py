@@ -14,12 +14,13 @@ own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-i
 task; every controller term with a kernel (its row of the term table, :mod:`pinavoid.control.step`): the
 manipulability criterion, posture, joint range, joint limits, the force strategy (Eq. 9, 16, with or without its
 damping K_d) and the velocity strategies (Eq. 5, 7, 14); obstacles of any shape (spheres, capsules and half-spaces
-in closed form, as coal computes them; the other shapes by coal, at the kernel's poses: a distance then carries
-GJK's tolerance, as in the per-step loop), static or moving (placed at each step by their motion, evaluated in
-Python for the block ahead); perfect sensing; no live viewer. Anything else (a term without a kernel: a user's own,
+in closed form, as coal computes them; two convex hulls or boxes by the compiled GJK, to coal's round-off; the
+other pairs by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step loop),
+static or moving (placed at each step by their motion, evaluated in Python for the block ahead); perfect sensing;
+the live viewer's frames between blocks. Anything else (a term without a kernel: a user's own,
 the tactile skin; sensed obstacles, point clouds, contact, MuJoCo, the safety filter) runs the per-step loop, and
-``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController` steps the same kernel without the plant,
-the obstacles placed as sensed (:meth:`FusedLoop.control_step`).
+``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController` steps the same controller step without the
+plant, the obstacles placed as sensed (:class:`pinavoid.control.compiled.CompiledStep`).
 """
 
 from __future__ import annotations
@@ -29,8 +30,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..control.compiled import CompiledStep, unsupported
-from ..distance.compiled import COAL_PAIRS_LIMIT
-from ..distance.compiled import needs_coal as _needs_coal  # noqa: F401 (the benchmarks')
 from . import _loop
 from .plant import Plant
 
@@ -42,7 +41,7 @@ if TYPE_CHECKING:
     from ..tasks import Target
     from .simulator import Simulation
 
-__all__ = ["COAL_PAIRS_LIMIT", "FusedLoop", "fused_loop", "unsupported"]
+__all__ = ["FusedLoop", "fused_loop", "unsupported"]
 
 #: whether this process has loaded (or compiled) the loop's kernel
 _WARM = [False]

@@ -12,7 +12,7 @@ from numba import njit
 from .._jit import matmul, matmul_bt, matvec, spd_inverse, warms_up
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def force_torques(
     distances: np.ndarray, normals: np.ndarray, jacobians: np.ndarray, Ks: float, Kprox: np.ndarray, p: float
 ) -> tuple[np.ndarray, np.ndarray, float]:
@@ -38,7 +38,7 @@ def force_torques(
     return tau, forces, largest
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def force_damping(distances: np.ndarray, normals: np.ndarray, jacobians: np.ndarray, Kprox: np.ndarray,
                   dq: np.ndarray, other_velocities: np.ndarray, Kd: float, forces: np.ndarray,
                   tau: np.ndarray) -> float:  # fmt: skip
@@ -73,7 +73,7 @@ STRUCTURAL = 1e-9
 MK, PINV = 0, 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def dls_pinv(A: np.ndarray, damping: float) -> tuple[np.ndarray, float]:
     """Damped least-squares pseudoinverse A# = V diag(σ/(σ² + λ²)) Uᵀ of ``A`` (r, c), shape (c, r), and its
     smallest non-structural singular value (NaN when ``A`` is zero). λ = ``damping`` (0: Moore–Penrose)."""
@@ -97,7 +97,7 @@ def dls_pinv(A: np.ndarray, damping: float) -> tuple[np.ndarray, float]:
     return out, smallest
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def generalized_inverse(J: np.ndarray, H_inv: np.ndarray, consistent: bool) -> tuple[np.ndarray, bool]:
     """J# of Eq. 1 (n, m): the dynamically consistent J̄ = H⁻¹Jᵀ(JH⁻¹Jᵀ)⁻¹ (``consistent``) or the Moore–Penrose
     J⁺ = Jᵀ(JJᵀ)⁻¹, and whether JWJᵀ was invertible (False: the matrix returned is meaningless)."""
@@ -108,7 +108,7 @@ def generalized_inverse(J: np.ndarray, H_inv: np.ndarray, consistent: bool) -> t
     return matmul(B, inverse), True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def avoidance_speed(distance: float, Kprox: float, v_max: float) -> tuple[float, float]:
     """(‖ẋ_o‖ [m/s], α_h [-]) at the signed distance ``distance`` [m]: v_max s and 3s² − 2s³, s = clip((K_prox −
     d)/K_prox, 0, 1)."""
@@ -116,7 +116,7 @@ def avoidance_speed(distance: float, Kprox: float, v_max: float) -> tuple[float,
     return v_max * s, s * s * (3.0 - 2.0 * s)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def null_projector(J: np.ndarray, J_inv: np.ndarray) -> np.ndarray:
     """N = I − J# J (n, n)."""
     N = matmul(J_inv, J)
@@ -126,7 +126,7 @@ def null_projector(J: np.ndarray, J_inv: np.ndarray) -> np.ndarray:
     return N
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def mk_null_velocity(J_F: np.ndarray, N: np.ndarray, J_inv: np.ndarray, xe_dot: np.ndarray, xo_dot: np.ndarray,
                      damping: float) -> tuple[np.ndarray, float]:  # fmt: skip
     """Eq. 5 (Maciejewski & Klein): φ̇ = [J_F N]# (ẋ_o − J_F J# ẋ_e) (n,), and σ_min of J_F N."""
@@ -135,7 +135,7 @@ def mk_null_velocity(J_F: np.ndarray, N: np.ndarray, J_inv: np.ndarray, xe_dot: 
     return matvec(A_inv, rhs), sigma
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def velocity_null_velocities(method: int, consistent: bool, J: np.ndarray, H_inv: np.ndarray, xe_dot: np.ndarray,
                              distances: np.ndarray, normals: np.ndarray, jacobians: np.ndarray, Kprox: np.ndarray,
                              other_velocities: np.ndarray, v_max: float, damping: float,

@@ -118,7 +118,7 @@ class AvoidanceVelocity(NullSpaceTerm):
         self.name = "obstacle_avoidance" if kind == OBSTACLE else "self_collision_avoidance"
 
     def pack(self) -> PackedTerm:
-        """The term's entry in the compiled controller's term table (:mod:`pinavoid.control.terms`)."""
+        """The term's entry in the compiled controller's term table (:mod:`pinavoid.control.step`)."""
         return PackedTerm(VELOCITY, (self.kind, MK if self.method == "mk" else PINV, self.inverse == "consistent",
                                      self.obstacle_velocity), (self.v_max, self.damping))  # fmt: skip
 
