@@ -251,6 +251,13 @@ def place_all(G: np.ndarray, oR: np.ndarray, op: np.ndarray, ends: np.ndarray, p
 
 
 @njit(cache=True, error_model="numpy")
+def _no_points(k: int, n: int) -> tuple:
+    """:func:`critical_points`' points when it returns before them (coal's pairs, a wider log): their count ``k`` and
+    no arrays (n joints)."""
+    return (k, 0, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, n)), np.zeros(0), np.zeros((0, 3)))
+
+
+@njit(cache=True, error_model="numpy")
 def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, j: int, resumed: bool,
                     width: int) -> tuple:  # fmt: skip
     """The step's critical points, the geometries placed (:func:`place_all`): (status, the nearest robot–obstacle
@@ -273,7 +280,6 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
     count = pairs.shape[0]
     near = np.empty(count, dtype=np.int64)
     J_world = np.empty((6, n))
-    none = (0, 0, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, n)), np.zeros(0), np.zeros((0, 3)))
     # every pair within its K_prox, then each kind's nearest: a pair whose bound is not below both is not computed
     wanted = 0  # the pairs for coal
     if not resumed:
@@ -340,7 +346,7 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
                 best_s = min(best_s, d)
     if wanted:
         need[need.shape[0] - 1] = wanted
-        return COAL_PAIRS, best_o, best_s, none, near[:0]
+        return COAL_PAIRS, best_o, best_s, _no_points(0, n), near[:0]
     best_o, best_s = _nearest(values, n_obstacle_pairs)
     k = 0
     for i in range(count):
@@ -348,7 +354,7 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
             near[k] = i
             k += 1
     if k > width:
-        return WIDEN, best_o, best_s, (k, 0, none[2], none[3], none[4], none[5], none[6]), near[:0]
+        return WIDEN, best_o, best_s, _no_points(k, n), near[:0]  # (k: the columns the log needs)
     critical = near[:k]
     n_obs = 0
     for c in range(k):
