@@ -14,9 +14,10 @@ failed here: see time_proxqp). Then the formulations tried for the relaxation or
 it lets a row give way where the hard problem is feasible, and how far its q̈ is from the slack-per-row optimum.
 
 Part 2 times what the filter adds, side by side with it off in the same process: SafetyFilter.filter alone, a
-control step (state, distances, Eq. 15, the filter) with the filter off and on at the same states, and whole
-per-step runs off and on, their median step (the filter on also computes the pairs within safety.range, which it
-needs). Medians throughout: on a shared machine a few steps take milliseconds of someone else's time. Scene: the
+control step (state, distances, Eq. 15, the filter) with the filter off and on at the same states, the same on
+``AvoidanceController.step``'s compiled step (the filter's points within the range from the compiled distances;
+"rows bind" there with the joints 60 times as fast), and whole per-step runs off and on, their median step (the
+filter on also computes the pairs within safety.range, which it needs). Medians throughout: on a shared machine a few steps take milliseconds of someone else's time. Scene: the
 Panda holding its hand among four balls, 16 pairs within the range; "nothing binds" at rest, "rows bind" with the
 nominal torque pushing at 300 rad/s².
 
@@ -33,6 +34,7 @@ from collections.abc import Callable
 import daqp
 import numpy as np
 
+from pinavoid.control import AvoidanceController
 from pinavoid.safety.barriers import BarrierRows
 from pinavoid.safety.filter import BARRIER_PENALTY, BARRIER_WEIGHT, JOINT_PENALTY, JOINT_WEIGHT
 from pinavoid.scenarios import build_simulation, scenario_from_dict
@@ -282,6 +284,27 @@ def per_step(count: int, runs: int) -> None:
         print(f"  a control step, {label:20s}: filter off {m_off:7.1f} µs, on {m_on:7.1f} µs: adds "
               f"{m_on - m_off:6.1f} µs, of which SafetyFilter.apply {statistics.median(t_filter) * 1e6:5.1f} µs and "
               "the pairs within safety.range the rest")  # fmt: skip
+    # one's own 1 kHz loop: AvoidanceController.step on the compiled step, the filter's points from the compiled
+    # distances (CompiledStep.range_points), side by side with the same controller without the filter
+    controllers = {enabled: AvoidanceController.from_scenario(panda(BALLS, enabled=enabled))
+                   for enabled in (False, True)}  # fmt: skip
+    for label, spread in (("nothing binds", 0.0), ("rows bind (the QP)", 3.0)):
+        times: dict[bool, list[float]] = {False: [], True: []}
+        bound = 0
+        for _ in range(2):  # side by side at each state, twice: the first pass warms caches
+            for enabled in (False, True):
+                times[enabled].clear()
+            for q, dq in states:
+                for enabled, controller in controllers.items():
+                    start = time.perf_counter()
+                    controller.step(0.0, q, dq * (1.0 + spread * 20.0))
+                    times[enabled].append(time.perf_counter() - start)
+                bound += controllers[True].last_safety.active_rows > 0
+        m_off, m_on = (statistics.median(times[e]) * 1e6 for e in (False, True))
+        compiled = all(c.compiled for c in controllers.values())
+        print(f"  AvoidanceController.step ({'compiled' if compiled else 'per-step'}), {label:20s}: filter off "
+              f"{m_off:7.1f} µs, on {m_on:7.1f} µs: adds {m_on - m_off:6.1f} µs ({bound // 2} of {len(states)} "
+              "steps with a row binding)")  # fmt: skip
     for obstacles, label in ((BALLS, "at rest"), ([*BALLS[:3], FAST], "a ball at 1 m/s into the elbow")):
         steps: dict[str, list[float]] = {"off": [], "on": []}
         active = 0

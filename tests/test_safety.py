@@ -314,7 +314,7 @@ def test_the_avoidance_controller_filters_its_step():
 
     inside = {"name": "ball", "shape": "sphere", "position": [-0.165, 0.08, 0.615], "radius": 0.07}
     controller = AvoidanceController.from_scenario(panda([inside]))
-    assert not controller.compiled and controller.compiled_reason == "the safety filter runs per step"
+    assert controller.compiled, controller.compiled_reason  # (tests/test_safety_compiled.py: as the per-step path)
     sim = build_simulation(panda([inside]))
     tau = controller.step(0.0, sim.q0, np.zeros(sim.state.nv))
     assert controller.last_safety is not None and controller.last_safety.active_rows > 0

@@ -13,6 +13,7 @@ import numpy as np
 from ..distance import Distances
 from ..distance import compiled as tables
 from ..distance.compiled import CompiledPairs, coal_pair_count, unbounded
+from ..safety import _kernels as safety_kernels
 from ..state import RobotState
 from ..tasks import PoseTask, PositionTask
 from ..tasks.manipulability import ancestry
@@ -25,8 +26,9 @@ if TYPE_CHECKING:
     from ..distance.motion import ObstacleState
     from ..tasks import Target
 
-#: whether this process has loaded (or compiled) the step's kernel
+#: whether this process has loaded (or compiled) the step's kernel, and the safety filter's range kernel
 _WARM = [False]
+_WARM_RANGE = [False]
 
 
 def unsupported(state: RobotState, controller: PriorityController, distances: Distances) -> str:
@@ -53,8 +55,8 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
     if not why:
         coal_pairs = coal_pair_count(distances)
         if coal_pairs > tables.COAL_PAIRS_LIMIT:
-            why = (f"{coal_pairs} pairs only coal measures (a sphere, capsule, cylinder, cone or half-space against a "
-                   f"convex hull or box): the compiled step returns to Python for them, slower than the per-step "
+            why = (f"{coal_pairs} pairs only coal measures (a cylinder or cone against any shape, a half-space against "
+                   f"a convex hull or box): the compiled step returns to Python for them, slower than the per-step "
                    f"loop above {tables.COAL_PAIRS_LIMIT}")  # fmt: skip
     return why
 
@@ -94,12 +96,33 @@ class CompiledStep:
                               np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6, 6)))  # fmt: skip
         self.row: tuple | None = None
         self._one: tuple | None = None  # the buffers of control_step, made at its first call
+        self._state: tuple | None = None  # the last control_step's (q, q̇)
+        #: each pair's obstacle (−1: robot–robot), for range_points' motion table
+        self._pair_obstacle = np.ascontiguousarray(distances.pair_tables().pair_obstacle, dtype=np.int64)
+        self._range: tuple | None = None  # range_points' outputs, made at its first call, and their views by count
+        self._views: dict[int, tuple] = {}
+        #: the obstacles' motion table of range_points (position, velocity, angular velocity, acceleration), and
+        #: whether it holds a state (else zeros)
+        self._motion, self._moved = np.zeros((len(distances.obstacles), 12)), False
         self._no_rotation = np.empty((1, 3, 3))
         if load and not _WARM[0]:  # compiled (once a machine) or loaded now, not in a timed loop
-            eye = np.eye(3)[None]
-            self._once(np.zeros(nv), np.zeros(nv), (np.zeros((1, task.p)), np.zeros((1, task.m)),
-                                                    np.zeros((1, task.m)), eye), self.pairs.still)  # fmt: skip
+            self._rest()
             _WARM[0] = True
+
+    def _rest(self) -> None:
+        """One step at q = q̇ = 0 toward a zero target (its row discarded): loads (or compiles) the kernel."""
+        nv, task = self.Kn.size, self._parts[0].task
+        self._state = (np.zeros(nv), np.zeros(nv))
+        self._once(*self._state, (np.zeros((1, task.p)), np.zeros((1, task.m)), np.zeros((1, task.m)), np.eye(3)[None]),
+                   self.pairs.still)  # fmt: skip
+
+    def warm_range(self) -> None:
+        """Load (or compile) :meth:`range_points`' kernel now, not at the first filtered step."""
+        if not _WARM_RANGE[0]:
+            if self._one is None:
+                self._rest()
+            self.range_points(0.1)
+            _WARM_RANGE[0] = True
 
     def read_gains(self) -> None:
         """Read the gains and limits of the controller and its terms again (into the tables, in place): what a step
@@ -139,11 +162,58 @@ class CompiledStep:
         Rd = self._no_rotation if target.R is None else np.ascontiguousarray(np.asarray(target.R, dtype=float)[None])
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         movers = self.pairs.sensed_movers(states) if states and self.uses_velocities() else self.pairs.still
+        self._state = (q, dq)
         status = self._once(q, dq, (*reference, Rd), movers)
         self.row = self._one[:3]  # type: ignore[index]
         if status == _step.SINGULAR_TASK:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
         return self._one[2][0, 0].copy()  # type: ignore[index]
+
+    def range_points(self, reach: float, states: dict[int, ObstacleState] | None = None) -> tuple[tuple, tuple]:
+        """After :meth:`control_step`, what the safety filter needs (:meth:`pinavoid.safety.SafetyFilter.
+        filter_points`): the state's terms (J, J̇ (6, nv), q, q̇, H, H⁻¹) and the points of every pair closer than
+        max(K_prox, ``reach``) [m] (d, p_robot, p_other, n, J_F, v_o, a_o, their pairs), the obstacles in ``states``
+        (by index) moving with their states' twists and accelerations (as ``Distances.compute`` gives
+        ``within_range``). Views of buffers that the next call overwrites.
+
+        Raises:
+            RuntimeError: no control step before.
+        """
+        if self._one is None or self._state is None:
+            raise RuntimeError("range_points follows a control_step")
+        nv = self._state[0].shape[0]
+        if self._range is None:  # the kernel's outputs (J and J̇ in Pinocchio's Fortran order, as the filter's warm-up)
+            c = max(len(self.pairs.pairs), 1)
+            J, dJ = np.asfortranarray(np.zeros((6, nv))), np.asfortranarray(np.zeros((6, nv)))
+            self._range = (np.zeros(c), np.zeros((c, 3)), np.zeros((c, 3)), np.zeros((c, 3)), np.zeros((c, 3, nv)),
+                           np.zeros((c, 3)), np.zeros((c, 3)), np.zeros(c, dtype=np.int64), J, dJ)  # fmt: skip
+        out, motion = self._range, self._motion
+        if states or self._moved:  # (a table of zeros stays so)
+            motion[:] = 0.0
+            for j, state in (states or {}).items():
+                row = motion[j]
+                row[0:3], row[3:6], row[6:9] = state.position, state.velocity, state.angular_velocity
+                if state.acceleration is not None:
+                    row[9:12] = state.acceleration
+            self._moved = bool(states)
+        st, S, Sd = self.dynamics_work[0], self.dynamics_work[3], self.dynamics_work[5]
+        while True:
+            k = safety_kernels.range_points(self.pairs.geometry, self.pairs.work, S, Sd, float(reach),
+                                            self._pair_obstacle, motion, out)  # fmt: skip
+            if k >= 0:
+                break
+            self.pairs.coal()
+        points = self._views.get(k)
+        if points is None:  # (views made once for each count)
+            points = self._views[k] = tuple(a[:k] for a in out[:8])
+        q, dq = self._state
+        return (out[8], out[9], q, dq, st[:nv], st[nv : 2 * nv]), points
+
+    @property
+    def bias(self) -> np.ndarray:
+        """The last :meth:`control_step`'s τ_bias = h + g + B_v q̇ [N m] (a view)."""
+        assert self._one is not None
+        return self._one[2][0, 4]
 
     def _once(self, q: np.ndarray, dq: np.ndarray, reference: tuple, movers: tuple) -> int:
         """One step into the row's buffers (made at the first call), coal's pairs between two calls; its status."""

@@ -64,8 +64,9 @@ class AvoidanceController:
             (:func:`pinavoid.control.compiled.unsupported`); the torques are the per-step path's to round-off, and
             :attr:`last` and :attr:`proximity` are then computed on demand by that path from the same inputs (a call
             given ``out`` takes the per-step path). :meth:`from_scenario` turns it on.
-        safety: the safety filter (:mod:`pinavoid.safety`) applied after Eq. 15 at every step (then always the
-            per-step path: :attr:`compiled_reason`); :attr:`last_safety` keeps what it did.
+        safety: the safety filter (:mod:`pinavoid.safety`) applied after Eq. 15 at every step, on either path (on
+            the compiled one, its points within ``safety.range`` come from the compiled distances:
+            :meth:`~pinavoid.control.compiled.CompiledStep.range_points`); :attr:`last_safety` keeps what it did.
     """
 
     def __init__(self, controller: PriorityController, distances: Distances, state: RobotState | None = None, *,
@@ -83,14 +84,14 @@ class AvoidanceController:
         self.last_safety: SafetyOutput | None = None
         #: why :meth:`step` takes the per-step path ("" when it runs the compiled kernel)
         self.compiled_reason = "not asked for (compiled = False)"
-        if compiled and safety is not None:
-            self.compiled_reason = "the safety filter runs per step"
-        elif compiled:
+        if compiled:
             from .compiled import CompiledStep, unsupported
 
             self.compiled_reason = unsupported(self.state, controller, distances)
             if not self.compiled_reason:
                 self._fused = CompiledStep(self.state, controller, distances)
+                if safety is not None:
+                    self._fused.warm_range()
             compile_done()  # the compile notice's line, if the kernels compiled now, ends here
         self._displaced = False
 
@@ -127,6 +128,8 @@ class AvoidanceController:
             state = self.state.update(q, dq)
             self._proximity = self.distances.compute(state.data, t, sensed, q)
             self._last = self.controller.compute(t, state, self._proximity, target)
+            if self.last_safety is not None and self.last_safety.active_rows:  # what was commanded, as apply writes it
+                self._last.tau[:] = self.last_safety.tau
 
     @classmethod
     def from_scenario(cls, scenario: Any, strategy: str | None = None) -> AvoidanceController:
@@ -194,4 +197,9 @@ class AvoidanceController:
             target = self.controller.reference(t)
         self._pending, self._last, self._proximity = (t, q.copy(), dq.copy(), sensed, target), None, None
         fused.read_gains()  # as the per-step path, the gains as they are now
-        return fused.control_step(q, dq, target, states)
+        tau = fused.control_step(q, dq, target, states)
+        if self.safety is not None:  # a stage after Eq. 15, its points within the range from the compiled distances
+            terms, points = fused.range_points(self.safety.range, states)
+            self.last_safety = self.safety.filter_points(terms, tau, fused.bias, points)
+            tau = self.last_safety.tau
+        return tau

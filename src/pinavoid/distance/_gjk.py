@@ -54,6 +54,21 @@ TOUCHING = 1e-10
 _W, _A, _B, _L = 0, 3, 6, 9
 
 
+@njit(cache=True)
+def takes(first: int, second: int) -> bool:
+    """Whether :func:`gjk_distance_into` measures a pair of these kinds (−1: none, coal's) as coal does, to
+    round-off: two polytopes (boxes, convex hulls), or a sphere or capsule against one (coal's distance of them
+    carries its request's ``gjk_tolerance``, which :class:`~pinavoid.distance.Distances` sets to :data:`TOLERANCE`;
+    tests/test_gjk.py). Cylinders and cones are given no kind (:func:`pinavoid.distance.compiled.support_shapes`):
+    coal's distance of them is not that precise. Two spheres or capsules have a closed form."""
+    if first < 0 or second < 0:
+        return False
+    if first >= BOX and second >= BOX:
+        return True
+    other = second if first < BOX else first
+    return other in (BOX, CONVEX)
+
+
 @njit(cache=True, error_model="numpy")
 def workspace() -> np.ndarray:
     """A workspace for :func:`gjk_distance_into` (4, 13): the simplex's vertices, one a row (w = a − b, a, b, λ, and the

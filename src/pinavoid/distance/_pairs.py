@@ -25,7 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ._gjk import BOX, gjk_distance_into
+from ._gjk import gjk_distance_into
+from ._gjk import takes as gjk_takes
 from ._gjk import workspace as gjk_workspace
 from ._kernels import point_jacobians, rigid_point_velocities
 
@@ -216,24 +217,21 @@ def _nearest(values: np.ndarray, split: int) -> tuple[float, float]:
 def support_distance(shapes: tuple, G: np.ndarray, poses: np.ndarray, first: int, second: int, out: np.ndarray,
                      simplex: np.ndarray) -> float:  # fmt: skip
     """The distance [m] of a pair by the compiled GJK (:mod:`._gjk`) at the geometries' ``poses``, and its nearest
-    points and normal into ``out`` (as :func:`pair_distance`), or NaN, for coal: a pair that is not of two
-    polytopes (hulls, boxes: coal's own distance of a sphere, capsule, cylinder or cone against them carries its GJK
-    tolerance, ~1e-6 m, and of a hull to a half-space ~1e-9 m, and the two loops are to agree to round-off), or the
-    pair touching or overlapping.
+    points and normal into ``out`` (as :func:`pair_distance`), or NaN, for coal: a pair the compiled GJK does not
+    take as coal measures it (:func:`pinavoid.distance._gjk.takes`: a sphere or capsule against a cylinder or cone;
+    a hull against a half-space, which coal's distance puts ~1e-9 m off its support point; the two loops are to
+    agree to round-off), or the pair touching or overlapping.
 
     ``shapes``: (each geometry's GJK kind (−1: none), first vertex and vertex count, (g, 3); its parameters (g, 4);
     every hull's vertices, in its frame (V, 3))."""
     kinds, params, vertices = shapes
-    k1 = kinds[first, 0]
-    if k1 < BOX:  # (none, or a sphere or capsule: coal's GJK of them carries its tolerance, ~1e-6 m, against a hull)
+    k1, k2 = kinds[first, 0], kinds[second, 0]
+    if not gjk_takes(k1, k2):  # (a sphere or capsule against a cylinder or cone: coal's, to its tolerance)
         return np.nan
     if G[second, KIND] == HALFSPACE:  # (coal's distance of a hull to a half-space is off its support point by ~1e-9 m)
         return np.nan
     v1 = vertices[kinds[first, 1] : kinds[first, 1] + kinds[first, 2]]
     R1, t1 = poses[first, :3], poses[first, 3]
-    k2 = kinds[second, 0]
-    if k2 < BOX:
-        return np.nan
     v2 = vertices[kinds[second, 1] : kinds[second, 1] + kinds[second, 2]]
     return gjk_distance_into(k1, params[first], v1, R1, t1, k2, params[second], v2, poses[second, :3],
                              poses[second, 3], out, simplex)  # fmt: skip

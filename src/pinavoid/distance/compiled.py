@@ -42,12 +42,13 @@ def needs_coal(shape: Any) -> bool:
 
 def coal_pair_count(distances: Distances) -> int:
     """How many of the pairs only coal measures: neither a closed form (spheres, capsules, half-spaces) nor the
-    compiled GJK (two polytopes: hulls, boxes) takes them."""
+    compiled GJK (:func:`pinavoid.distance._gjk.takes`: two of boxes, cylinders, cones and hulls, or a sphere or
+    capsule against a box or hull) takes them."""
     shapes = [go.geometry for go in distances.geometry_model.geometryObjects]
     kinds = support_shapes(shapes)[0][:, 0]
 
-    def coal_only(g: int, other: int) -> bool:  # (the compiled GJK takes two polytopes)
-        return needs_coal(shapes[g]) and (kinds[g] < _gjk.BOX or kinds[other] < _gjk.BOX)
+    def coal_only(g: int, other: int) -> bool:
+        return needs_coal(shapes[g]) and not _gjk.takes(int(kinds[g]), int(kinds[other]))
 
     return sum(coal_only(p.first, p.second) or coal_only(p.second, p.first)
                for p in distances.geometry_model.collisionPairs)  # fmt: skip

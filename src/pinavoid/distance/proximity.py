@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from ..errors import ConfigError
 from ..model import Robot
+from ._gjk import TOLERANCE as GJK_TOLERANCE
 from ._kernels import (
     DISTANCE,
     KEY,
@@ -385,6 +386,9 @@ class Distances:
             for request in self.geometry_data.distanceRequests:  # every query from the same guess: no history
                 request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
                 request.enable_cached_gjk_guess = False
+                # GJK to the compiled one's tolerance: a sphere or capsule against a hull is then the same distance
+                # to round-off on both loops (coal's default, 1e-6 relative, leaves ~1e-9 m against the Panda's)
+                request.gjk_tolerance = GJK_TOLERANCE
         self._results = list(self.geometry_data.distanceResults)
         count, nv = len(self.geometry_model.collisionPairs), self.robot.nv
         # the culling's state (_kernels.cull_select): per pair KEY (−inf: never computed), THRESHOLD, LOWER, KPROX,

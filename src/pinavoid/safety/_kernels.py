@@ -15,12 +15,17 @@ import math
 import numpy as np
 from numba import njit
 
+from ..distance._kernels import point_jacobians
+from ..distance._pairs import COAL, gjk_workspace, pair_distance, support_distance
+
 #: rows of the filter's per-joint table (``limits``, shape (5, nv))
 LOWER, UPPER, VELOCITY, BRAKING, EFFORT = 0, 1, 2, 3, 4
 #: entries of the filter's parameters (``params``)
 RANGE, DISTANCE, GAIN, DT = 0, 1, 2, 3
 #: rows of the filter's per-joint vectors (``vectors``, shape (4, nv))
 LO, HI, DDQ_NOM, F = 0, 1, 2, 3
+#: columns of the obstacles' motion table of :func:`range_points` (position, velocity, angular velocity, acceleration)
+POSITION, LINEAR, ANGULAR, ACCELERATION = 0, 3, 6, 9
 
 
 @njit(cache=True, error_model="numpy")
@@ -309,6 +314,86 @@ def finish(H: np.ndarray, tau_bias: np.ndarray, tau: np.ndarray, x: np.ndarray, 
     for i in range(nv + k, x.shape[0]):
         s_j = max(s_j, x[i])
     return active, s_b, s_j
+
+
+@njit(cache=True, error_model="numpy")
+def range_points(geometry: tuple, work: tuple, S: np.ndarray, Sd: np.ndarray, reach: float, pair_obstacle: np.ndarray,
+                 motion: np.ndarray, out: tuple) -> int:  # fmt: skip
+    """The filter's points after a compiled control step (:func:`pinavoid.control.step.control_once`): every pair
+    closer than max(K_prox, ``reach``) [m], as :attr:`pinavoid.distance.Proximity.within_range` holds them. The step
+    computed the pairs within K_prox and each kind's nearest (``work``'s ``values``; NaN: not computed); this computes
+    the others whose bound is below the reach: a closed form, the compiled GJK (two polytopes), or coal's, listed in
+    ``need`` (their count in ``need[-1]``) for the caller, who writes their values and nearest points and calls again.
+
+    Returns the count k of points (their arrays: ``out``'s first k rows) or −1 (coal's pairs listed).
+
+    ``geometry``, ``work``: :func:`pinavoid.distance._pairs.critical_points`' (the geometries as the step placed them).
+    ``S``, ``Sd``: the joints' world motion subspaces and their rates (rows 1…n: the world Jacobian's columns and
+    its time variation's). ``pair_obstacle``: each pair's obstacle (−1: a robot–robot pair); ``motion``: each
+    obstacle's position, velocity, angular velocity and acceleration (zeros: at rest), world frame (its
+    columns: :data:`POSITION` …). ``out``: (d (c,), p_robot (c, 3), p_other (c, 3), n (c, 3), J_F (c, 3, n),
+    v_o (c, 3), a_o (c, 3): each point's velocity and acceleration on its obstacle, v + ω × r and
+    a + ω × (ω × r), pair index (c,), J (6, n), J̇ (6, n)) with c ≥ the number of pairs."""
+    G, pairs, kprox, masks, other_masks, relative, _, shapes = geometry
+    ends, poses, values, nearest, need = work
+    d_out, p_robot, p_other, normals, jacobians, v_other, a_other, index, J, dJ = out
+    n = S.shape[0] - 1
+    scratch, simplex = np.empty((3, 3)), gjk_workspace()
+    wanted = 0
+    for i in range(pairs.shape[0]):
+        if values[i] == values[i]:
+            continue
+        first, second = pairs[i, 0], pairs[i, 1]
+        reach_i = max(kprox[i], reach)
+        if pairs[i, 2] == COAL:
+            bound = pair_distance(ends, G, first, second, scratch)  # of the capsules holding them
+            if bound - 1e-9 * (1.0 + abs(bound)) >= reach_i:
+                continue
+            d = support_distance(shapes, G, poses, first, second, nearest[i], simplex)
+        else:
+            d = pair_distance(ends, G, first, second, nearest[i])
+            if d >= reach_i:
+                continue
+            if math.isnan(nearest[i, 2, 0]):  # coincident nearest points: coal's own choice
+                d = np.nan
+        if d != d:
+            need[wanted] = i
+            wanted += 1
+        else:
+            values[i] = d
+    if wanted:
+        need[need.shape[0] - 1] = wanted
+        return -1
+    k = 0
+    for i in range(pairs.shape[0]):
+        if values[i] < max(kprox[i], reach):
+            index[k] = i
+            d_out[k] = values[i]
+            for r in range(3):
+                p_robot[k, r] = nearest[i, 0, r]
+                p_other[k, r] = nearest[i, 1, r]
+                normals[k, r] = nearest[i, 2, r]
+            o = pair_obstacle[i]
+            if o < 0:
+                for r in range(3):
+                    v_other[k, r] = a_other[k, r] = 0.0
+            else:
+                m = motion[o]
+                rx, ry, rz = (p_other[k, 0] - m[POSITION], p_other[k, 1] - m[POSITION + 1],
+                              p_other[k, 2] - m[POSITION + 2])  # fmt: skip
+                wx, wy, wz = m[ANGULAR], m[ANGULAR + 1], m[ANGULAR + 2]
+                ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx  # ω × r
+                v_other[k, 0], v_other[k, 1], v_other[k, 2] = m[LINEAR] + ux, m[LINEAR + 1] + uy, m[LINEAR + 2] + uz
+                a_other[k, 0] = m[ACCELERATION] + (wy * uz - wz * uy)
+                a_other[k, 1] = m[ACCELERATION + 1] + (wz * ux - wx * uz)
+                a_other[k, 2] = m[ACCELERATION + 2] + (wx * uy - wy * ux)
+            k += 1
+    for c in range(n):
+        for r in range(6):
+            J[r, c] = S[c + 1, r]
+            dJ[r, c] = Sd[c + 1, r]
+    jacobians[:k] = point_jacobians(J, p_robot[:k], p_other[:k], masks, other_masks, relative, index[:k])
+    return k
 
 
 def warm() -> None:

@@ -238,22 +238,21 @@ class SafetyFilter:
                  proximity: Proximity | None) -> tuple[int, bool]:  # fmt: skip
         """:func:`._kernels.prepare` for this step: (its barrier rows, whether τ keeps every row)."""
         ws = self._workspace
-        masks, others, relative = self._pair_tables()
         wide = None
         if self.distances is not None and proximity is not None:
             wide = proximity.within_range if proximity.within_range is not None else proximity
         if wide is None or wide.pair_index.size == 0:
             d, points, jacobians, index = self._empty
-            v_other = a_other = p_robot = p_other = normals = points
+            points = (d, points, points, points, jacobians, points, points, index)
         else:
             n = wide.pair_index.size
             if n > ws.capacity:
                 ws = self._workspace = _Workspace(self.nv, self.effort_rows.size, max(n, 2 * ws.capacity))
-            d, p_robot, p_other, normals = wide.point_distances, wide.p_robot, wide.p_other, wide.normals
-            jacobians, index = wide.jacobians, wide.pair_index
             still = ws.still[:n]  # (where a proximity has no velocities or accelerations of the other bodies)
             v_other = still if wide.other_velocities is None else wide.other_velocities
             a_other = still if wide.other_accelerations is None else wide.other_accelerations
+            points = (wide.point_distances, wide.p_robot, wide.p_other, wide.normals, wide.jacobians, v_other,
+                      a_other, wide.pair_index)  # fmt: skip
         data = state.data
         jacobians6 = self._jacobians
         if jacobians6 is None or jacobians6[0] is not data:
@@ -264,8 +263,14 @@ class SafetyFilter:
                 J, dJ = J.reshape(6, -1), dJ.reshape(6, -1)
             jacobians6 = self._jacobians = (data, J, dJ)
         _, J, dJ = jacobians6
-        return kernels.prepare(J, dJ, state.q, state.dq, state.H, state.H_inv, tau, tau_bias, d, p_robot, p_other,
-                               normals, jacobians, v_other, a_other, index, masks, others, relative, self._limits,
+        return self._prepare_points((J, dJ, state.q, state.dq, state.H, state.H_inv), tau, tau_bias, points)
+
+    def _prepare_points(self, terms: tuple, tau: np.ndarray, tau_bias: np.ndarray, points: tuple) -> tuple[int, bool]:
+        """:func:`._kernels.prepare` of the state's ``terms`` (J, J̇ (6, nv), q, q̇, H, H⁻¹) and the ``points``
+        within the range (d, p_robot, p_other, n, J_F, v_o, a_o, their pairs)."""
+        ws = self._workspace
+        masks, others, relative = self._pair_tables()
+        return kernels.prepare(*terms, tau, tau_bias, *points, masks, others, relative, self._limits,
                                self.effort_rows, self.joint_rows, self._params, ws.vectors, ws.P, ws.A, ws.bounds,
                                ws.rates, ws.pairs)  # fmt: skip
 
@@ -292,12 +297,29 @@ class SafetyFilter:
     def filter(self, state: RobotState, tau: np.ndarray, tau_bias: np.ndarray, proximity: Proximity) -> SafetyOutput:
         """The filtered torque for the strategy's ``tau`` [N m] and the controller's bias ``tau_bias`` [N m] (h + g +
         B_v q̇) at the updated ``state``, with the step's ``proximity``."""
-        k, feasible = self._prepare(state, tau, tau_bias, proximity)
+        return self._solved(self._prepare(state, tau, tau_bias, proximity), state.H, tau, tau_bias)
+
+    def filter_points(self, terms: tuple, tau: np.ndarray, tau_bias: np.ndarray, points: tuple) -> SafetyOutput:
+        """:meth:`filter` from arrays (a compiled control step's, :meth:`pinavoid.control.compiled.CompiledStep.
+        range_points`): the state's ``terms`` (J, J̇ (6, nv; Fortran order, as Pinocchio's), q, q̇, H, H⁻¹) and
+        the points of the pairs within the range (d, p_robot, p_other, n, J_F, v_o, a_o, their pair indices)."""
+        if self.distances is None:  # (no barrier rows)
+            d, p, jacobians, index = self._empty
+            points = (d, p, p, p, jacobians, p, p, index)
+        k = points[0].shape[0]
+        if k > self._workspace.capacity:
+            self._workspace = _Workspace(self.nv, self.effort_rows.size, max(k, 2 * self._workspace.capacity))
+        return self._solved(self._prepare_points(terms, tau, tau_bias, points), terms[4], tau, tau_bias)
+
+    def _solved(self, prepared: tuple[int, bool], H: np.ndarray, tau: np.ndarray,
+                tau_bias: np.ndarray) -> SafetyOutput:  # fmt: skip
+        """The step's output from its :meth:`_prepare`: the strategy's ``tau`` where it keeps every row, else the
+        QP's."""
+        k, feasible = prepared
         ws = self._workspace
         rows = self._rows(k)
         if feasible:
             return SafetyOutput(tau, self._zero, 0, 0.0, 0.0, ws.vectors[kernels.DDQ_NOM], rows)
-        H = state.H
         x, lam, first, slacks = self._solve_workspace(H, tau_bias, k, rows)
         out, correction = np.empty(self.nv), np.empty(self.nv)
         active, s_b, s_j = kernels.finish(H, tau_bias, tau, x, lam, first, slacks, self.effort, self.effort_rows, out,
