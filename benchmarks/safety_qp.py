@@ -17,9 +17,9 @@ Part 2 times what the filter adds, side by side with it off in the same process:
 control step (state, distances, Eq. 15, the filter) with the filter off and on at the same states, the same on
 ``AvoidanceController.step``'s compiled step (the filter's points within the range from the compiled distances;
 "rows bind" there with the joints 60 times as fast), and whole per-step runs off and on, their median step (the
-filter on also computes the pairs within safety.range, which it needs). Medians throughout: on a shared machine a few steps take milliseconds of someone else's time. Scene: the
-Panda holding its hand among four balls, 16 pairs within the range; "nothing binds" at rest, "rows bind" with the
-nominal torque pushing at 300 rad/s².
+filter on also computes the pairs within safety.range, which it needs). Medians throughout: on a shared machine
+a few steps take milliseconds of someone else's time. Scene: the Panda holding its hand among four balls, 16 pairs
+within the range; "nothing binds" at rest, "rows bind" with the nominal torque pushing at 300 rad/s².
 
 Figures only: nothing is asserted (the tests check behaviour, never speed).
 """

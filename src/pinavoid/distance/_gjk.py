@@ -66,7 +66,9 @@ def takes(first: int, second: int) -> bool:
     if first >= BOX and second >= BOX:
         return True
     other = second if first < BOX else first
-    return other in (BOX, CONVEX)
+    if other == BOX:
+        return True
+    return other == CONVEX
 
 
 @njit(cache=True, error_model="numpy")
