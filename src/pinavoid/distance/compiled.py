@@ -21,6 +21,7 @@ from .proximity import Distances, _bounding_sphere
 
 if TYPE_CHECKING:
     from .motion import ObstacleState
+    from .sensor import Sensor
 
 #: the geometries the compiled distances compute in closed form (others go to coal between two calls of the kernel)
 SEGMENTS = (coal.Sphere, coal.Capsule)
@@ -193,6 +194,8 @@ class CompiledPairs:
         #: the obstacles that move (their index, their geometry), placed by the kernel from `motion` at each step
         self.movers_of_run = list(tables.moving)
         self._obstacles = distances.obstacles
+        #: the sensor whose measurements place the obstacles (:meth:`sense`; None: their true motion)
+        self._sensor: Sensor | None = None
         self._pair_obstacle = tables.pair_obstacle
         #: their geometries, planes, motion rows (grown to the buffer's rows) and each pair's index among them (−1: a
         #: static obstacle or a robot–robot pair)
@@ -224,10 +227,37 @@ class CompiledPairs:
         if self.moving.size:
             if self.motion.shape[0] < rows:
                 self.motion = np.zeros((rows, len(self.movers_of_run), 18))
+            if self._sensor is not None:  # the obstacles as sensed (:meth:`sense`)
+                self._sensed_rows(self._sensor, times, start, stop)
+                return self.moving, self.planes, self.motion, self.pair_moving
             for j in range(start, stop):
                 for i, (index, _) in enumerate(self.movers_of_run):
                     motion_row(self.motion[j, i], self._obstacles[index].state(float(times[j])))
         return self.moving, self.planes, self.motion, self.pair_moving
+
+    def sense(self, sensor: Sensor) -> None:
+        """Place the obstacles as ``sensor`` measures them from now on: every obstacle with a geometry is one of the
+        moving ones (a static one sensed with noise jumps at each sample), and :meth:`run_movers` fills the motion
+        rows from :meth:`Sensor.measure` (the same draws as the per-step loop's: a sample's noise depends only on
+        its time and the sensor's seed) instead of the obstacles' true motion."""
+        self._sensor = sensor
+        self.movers_of_run = [(j, g) for j, g in enumerate(self.obstacle_geometry) if g is not None]
+        self.moving, self.planes, self.motion, self.pair_moving = self.mover_tables(
+            tuple(j for j, _ in self.movers_of_run)
+        )
+
+    def _sensed_rows(self, sensor: Sensor, times: np.ndarray, start: int, stop: int) -> None:
+        """Motion rows ``start`` .. ``stop − 1`` as ``sensor`` measures the obstacles at ``times`` [s] (a row whose
+        sample is the last row's, the same list from the sensor's cache, is copied)."""
+        last = None
+        for j in range(start, stop):
+            states = sensor.measure(float(times[j]))
+            if states is last:
+                self.motion[j] = self.motion[j - 1]
+                continue
+            for i, (index, _) in enumerate(self.movers_of_run):
+                motion_row(self.motion[j, i], states[index])
+            last = states
 
     def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
         """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the

@@ -22,12 +22,14 @@ import numpy as np
 from numba import njit
 
 from ..control.step import (  # noqa: F401 (the statuses and the log's scalars, shared with the simulator)
+    CLEARANCE,
     COAL_PAIRS,
     ENERGY,
     KINETIC_ENERGY,
     N_CRITICAL,
     OK,
     SCALARS,
+    SELF_CLEARANCE,
     STATE,
     TORQUE,
     WIDEN,
@@ -49,12 +51,13 @@ from ..distance._pairs import (  # noqa: F401 (the geometry table's columns and 
     ROTATION,
     SEGMENT,
     TRANSLATION,
+    critical_points,
     pair_distance,
     place,
     place_all,
     warm,
 )
-from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
+from ..dynamics._kernels import _kinematics, _state_terms, rk4, semi_implicit_euler
 from ._kernels import saturate
 
 #: the integrators (``sim.integrator``)
@@ -126,3 +129,37 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
         if not math.isfinite(total):
             return STATE, j
     return OK, stop
+
+
+@njit(cache=True, error_model="numpy")
+def true_rows(models: tuple, geometry: tuple, work: tuple, movers: tuple, logs: tuple, kinematics: tuple,
+              start: int, stop: int, resume: bool) -> tuple[int, int, int]:  # fmt: skip
+    """The true world of rows ``start`` .. ``stop − 1`` of a sensed run's log, after :func:`run_steps` wrote them
+    (the controller's distances are then the sensor's): each row's q placed (the kinematics of ``models``' P and T
+    into ``kinematics``' oR, op, S), the obstacles where ``movers``' row puts them (their true motion), and the
+    distances (:func:`~pinavoid.distance._pairs.critical_points` on the true world's tables ``geometry`` and
+    workspace ``work``) into the log's clearance and self-clearance columns, critical pairs and distances, as the
+    per-step loop's ``true_distances``. Returns (status, row, count): (OK, ``stop``, 0); (:data:`COAL_PAIRS`, the
+    row, 0): the caller writes coal's pairs of ``work``'s ``need`` and calls again from that row with ``resume``;
+    (:data:`WIDEN`, the row, the count of its points): the log needs more columns.
+
+    ``logs``: the simulator's arrays q, the critical pairs and distances, the scalars (:data:`SCALARS`)."""
+    P, T = models
+    log_q, log_pairs, log_critical, scalars = logs
+    oR, op, S = kinematics
+    G, ends, poses = geometry[0], work[0], work[1]
+    width = log_pairs.shape[1]
+    for j in range(start, stop):
+        resumed = resume and j == start  # the row's geometries are placed, coal's pairs added
+        if not resumed:
+            _kinematics(P, T, log_q[j], oR, op, S)
+            place_all(G, oR, op, ends, poses, movers, j)
+        status, best_o, best_s, points, critical = critical_points(geometry, work, movers, S, j, resumed, width)
+        if status != OK:
+            return status, j, points[0]
+        k, distances = points[0], points[2]
+        for c in range(k):
+            log_pairs[j, c] = critical[c]
+            log_critical[j, c] = distances[c]
+        scalars[j, CLEARANCE], scalars[j, SELF_CLEARANCE] = best_o, best_s
+    return OK, stop, 0

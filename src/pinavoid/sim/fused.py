@@ -30,18 +30,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..control.compiled import CompiledStep, unsupported
+from ..distance.compiled import CompiledPairs
 from . import _loop
 from .plant import Plant
 
 if TYPE_CHECKING:
     from ..control import PriorityController
-    from ..distance import Distances
+    from ..distance import Distances, Sensor
     from ..distance.motion import ObstacleState
     from ..state import RobotState
     from ..tasks import Target
     from .simulator import Simulation
 
-__all__ = ["FusedLoop", "fused_loop", "unsupported"]
+__all__ = ["FusedLoop", "SensedLoop", "fused_loop", "unsupported"]
 
 #: whether this process has loaded (or compiled) the loop's kernel
 _WARM = [False]
@@ -58,14 +59,15 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = "the plant has contact or disturbances"
     elif plant.dynamics.nv != sim.state.nv:
         why = "the plant's robot has another number of joints than the controller's"
-    elif sim.sensor is not None:
-        why = "the obstacles are sensed"
     elif getattr(sim, "safety", None) is not None:
         why = "the safety filter runs per step"
     else:
         why = unsupported(sim.state, sim.controller, sim.distances)
     if why:
         return None, why
+    if sim.sensor is not None:
+        return SensedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy, sim.sensor,
+                          sim.true_distances), ""  # fmt: skip
     return FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy), ""
 
 
@@ -171,3 +173,76 @@ class FusedLoop:
                      states: dict[int, ObstacleState] | None = None) -> np.ndarray:  # fmt: skip
         """The controller's torques of one step, without the plant (:meth:`CompiledStep.control_step`)."""
         return self.step.control_step(q, dq, target, states)
+
+
+class SensedLoop(FusedLoop):
+    """A :class:`FusedLoop` whose controller senses the obstacles (a :class:`~pinavoid.distance.Sensor` that is not
+    perfect): the controller's distances among the obstacles as ``sensor`` measures them at each step (their sampled,
+    delayed, noisy poses, and their sampled twists as v₂: the motion rows of the block, filled in Python from
+    :meth:`Sensor.measure`, so both loops see the same draws), the log's clearances, critical pairs and distances
+    of the true world (``true_distances``' pairs, the obstacles at t: :func:`pinavoid.sim._loop.true_rows` after each
+    block), as the per-step loop logs them; ``n_critical``, ``n_self_critical`` and ``sensed_clearance`` are the
+    sensed ones."""
+
+    def __init__(self, state: RobotState, controller: PriorityController, distances: Distances, plant: Plant | None,
+                 dt: float, max_kinetic_energy: float, sensor: Sensor, true_distances: Distances) -> None:  # fmt: skip
+        super().__init__(state, controller, distances, plant, dt, max_kinetic_energy)
+        self.pairs_.sense(sensor)
+        #: the true world's tables and workspace (the log's distances)
+        self.true_pairs = CompiledPairs(true_distances)
+        N = state.nv + 1
+        self._true_kinematics = (np.empty((N, 3, 3)), np.empty((N, 3)), np.zeros((N, 6)))
+        #: the controller's critical pairs and distances (its rows of the log, which are the true world's)
+        self._sensed_pairs, self._sensed_distances = np.empty((0, 1), dtype=np.int64), np.empty((0, 1))
+
+    def steps(self, q: np.ndarray, dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray,
+              xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
+              terms: np.ndarray, *, motion: bool = True) -> tuple[int, int]:  # fmt: skip
+        """:meth:`FusedLoop.steps` among the sensed obstacles, then the true world of the rows done into the log;
+        (:data:`~pinavoid.sim._loop.WIDEN`, row) when the true world has more critical points than the log's columns
+        (``q``, ``dq`` put back to that row's, its ``n_critical`` the count)."""
+        rows = terms.shape[0]
+        if not motion or stop <= start:  # (the warm-up's call)
+            return super().steps(q, dq, start, stop, xd, xd_dot, xd_ddot, Rd, arrays, scalars, terms, motion=motion)
+        pairs = arrays["critical_pairs"]
+        if self._sensed_pairs.shape[0] < rows or self._sensed_pairs.shape[1] < pairs.shape[1]:
+            self._widen_sensed(rows, pairs.shape[1])
+        sensed = dict(arrays)  # the controller's critical points go to its own rows, not the log's
+        row = start
+        while True:
+            sensed["critical_pairs"], sensed["critical_distances"] = self._sensed_pairs, self._sensed_distances
+            status, row = super().steps(q, dq, row, stop, xd, xd_dot, xd_ddot, Rd, sensed, scalars, terms)
+            if status != _loop.WIDEN:
+                break
+            self._widen_sensed(rows, max(int(scalars[row, _loop.N_CRITICAL]), 2 * self._sensed_pairs.shape[1]))
+        end = row + 1 if status == _loop.STATE else row
+        true_status, true_row, count = self._true_world(arrays, scalars, start, end, rows)
+        if true_status == _loop.WIDEN:
+            q[:], dq[:] = arrays["q"][true_row], arrays["dq"][true_row]  # that row's state: the step again
+            scalars[true_row, _loop.N_CRITICAL] = count
+            return int(_loop.WIDEN), int(true_row)
+        return status, row
+
+    def _widen_sensed(self, rows: int, columns: int) -> None:
+        """The controller's rows of critical points, at least ``rows`` × ``columns``."""
+        rows, columns = max(rows, self._sensed_pairs.shape[0]), max(columns, self._sensed_pairs.shape[1])
+        self._sensed_pairs = np.full((rows, columns), -1, dtype=np.int64)
+        self._sensed_distances = np.full((rows, columns), np.nan)
+
+    def _true_world(self, arrays: dict[str, np.ndarray], scalars: np.ndarray, start: int, stop: int,
+                    rows: int) -> tuple[int, int, int]:  # fmt: skip
+        """Rows ``start`` .. ``stop − 1`` of the log's true world (:func:`pinavoid.sim._loop.true_rows`), coal's
+        pairs computed between calls; its (status, row, count)."""
+        if stop <= start:
+            return int(_loop.OK), start, 0
+        true = self.true_pairs
+        movers = true.run_movers(arrays["t"], start, stop, rows) if true.moving.size else true.still
+        logs = (arrays["q"], arrays["critical_pairs"], arrays["critical_distances"], scalars)
+        row, resume = start, False
+        while True:
+            status, row, count = _loop.true_rows(self._models[:2], true.geometry, true.work, movers, logs,
+                                                 self._true_kinematics, row, stop, resume)  # fmt: skip
+            if status != _loop.COAL_PAIRS:
+                return int(status), int(row), int(count)
+            true.coal()
+            resume = True
