@@ -1,6 +1,7 @@
 """The tables of a :class:`~pinavoid.distance.Distances`' pairs for the compiled distances (:mod:`._pairs`), and the
-Python side of them: placing a sensed obstacle, the moving obstacles' motion rows, and coal's distance of the pairs
-the kernel has no closed form for (between two of its calls).
+Python side of them: placing a sensed obstacle, the moving obstacles' motion rows (or every obstacle's as a sensor
+measures it, :meth:`CompiledPairs.sense`), and coal's distance of the pairs the kernel has no closed form for
+(between two of its calls).
 
 Used by the compiled controller step of one's own loop (:mod:`pinavoid.control.compiled`) and by the simulator's
 compiled loop (:mod:`pinavoid.sim.fused`).

@@ -11,7 +11,9 @@ Eq. 12, the term table's null-space and torque terms, Eq. 15 — the same kernel
 controller step and the plant. Each step's row of the log goes where the simulator puts it.
 
 The pairs' tables are :mod:`pinavoid.distance._pairs`' (built by
-:class:`~pinavoid.distance.compiled.CompiledPairs`).
+:class:`~pinavoid.distance.compiled.CompiledPairs`). A run whose controller senses the obstacles (rate, latency,
+noise) gets their sensed states as the movers' motion; :func:`true_rows` then writes its log's distances from the
+true world (a second :func:`~pinavoid.distance._pairs.critical_points` on its own tables), as the per-step loop's.
 """
 
 from __future__ import annotations

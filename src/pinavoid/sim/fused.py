@@ -16,9 +16,13 @@ manipulability criterion, posture, joint range, joint limits, the force strategy
 damping K_d) and the velocity strategies (Eq. 5, 7, 14); obstacles of any shape (spheres, capsules and half-spaces
 in closed form, as coal computes them; two convex hulls or boxes by the compiled GJK, to coal's round-off; the
 other pairs by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step loop),
-static or moving (placed at each step by their motion, evaluated in Python for the block ahead); perfect sensing;
-the live viewer's frames between blocks. Anything else (a term without a kernel: a user's own,
-the tactile skin; sensed obstacles, point clouds, contact, MuJoCo, the safety filter) runs the per-step loop, and
+static or moving (placed at each step by their motion, evaluated in Python for the block ahead); perfect or sensed
+obstacles (:class:`SensedLoop`: a sensor's rate, latency and noise; the controller's obstacles placed at each step
+as :meth:`Sensor.measure <pinavoid.distance.Sensor.measure>` gives them for the block ahead, the noise drawn in
+Python from the sensor's seeded generator as in the per-step loop, the log's distances those of the true world,
+:func:`pinavoid.sim._loop.true_rows`); the live viewer's frames between blocks. Anything else (a term without a
+kernel: a user's own, the tactile skin; point clouds, sensed or not, contact, MuJoCo, the safety filter) runs the
+per-step loop, and
 ``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController` steps the same controller step without the
 plant, the obstacles placed as sensed (:class:`pinavoid.control.compiled.CompiledStep`).
 """
@@ -65,7 +69,7 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = unsupported(sim.state, sim.controller, sim.distances)
     if why:
         return None, why
-    if sim.sensor is not None:
+    if sim.sensor is not None and sim.true_distances is not None:
         return SensedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy, sim.sensor,
                           sim.true_distances), ""  # fmt: skip
     return FusedLoop(sim.state, sim.controller, sim.distances, plant, sim.dt, sim.max_kinetic_energy), ""
