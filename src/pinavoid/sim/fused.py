@@ -198,6 +198,11 @@ class SensedLoop(FusedLoop):
         self._true_kinematics = (np.empty((N, 3, 3)), np.empty((N, 3)), np.zeros((N, 6)))
         #: the controller's critical pairs and distances (its rows of the log, which are the true world's)
         self._sensed_pairs, self._sensed_distances = np.empty((0, 1), dtype=np.int64), np.empty((0, 1))
+        # the true world's kernel compiled (once a machine) or loaded now, not in the timed loop
+        logs = (np.zeros((1, state.nv)), np.empty((1, 1), dtype=np.int64), np.empty((1, 1)),
+                np.empty((1, len(_loop.SCALARS))))  # fmt: skip
+        _loop.true_rows(self._models[:2], self.true_pairs.geometry, self.true_pairs.work, self.true_pairs.still, logs,
+                        self._true_kinematics, 0, 0, False)  # fmt: skip
 
     def steps(self, q: np.ndarray, dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray,
               xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
