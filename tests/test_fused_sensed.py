@@ -153,3 +153,24 @@ def test_a_sensed_point_cloud_still_runs_per_step(tmp_path):
     assert loop is None and "point cloud" in why
     result = sim.run()
     assert result.meta["loop"] == "per-step" and result.meta["loop_reason"] == why
+
+
+def test_a_sensed_panda_with_a_table_and_self_collision_runs_as_the_per_step_loop():
+    """The Panda as capsules, a pose task, self-collision, a ball, a bar and a table top (a half-space: its plane
+    moved by the noise, turned by nothing), all three sensor effects: as the per-step loop."""
+    base = load_scenario("panda-pose-ball")
+    extra = [{"name": "bar", "shape": "capsule", "position": [0.3, 0.0, 0.75], "rpy": [1.5708, 0.0, 0.0],
+              "radius": 0.03, "length": 0.8},
+             {"name": "table", "shape": "halfspace", "normal": [0.0, 0.0, 1.0], "offset": 0.05}]  # fmt: skip
+    document = {**base.config, "obstacles": [*base.config["obstacles"], *extra], "sensor": SENSORS["all"],
+                "robot": {**base.config["robot"], "collision": "capsules", "self_collision": True},
+                "control": {**base.config["control"], "Kprox_self": 0.1},
+                "sim": {**base.config["sim"], "dynamics": "compiled", "duration": 0.2}}  # fmt: skip
+    sim = build_simulation(scenario_from_dict(document, base_dir=base.base_dir))
+    fused, per_step = sim.run(), sim.run(observe=_noop)
+    assert np.nanmax(fused.arrays["n_self_critical"]) > 0 and np.nanmax(fused.arrays["n_critical"]) > 0
+    for name in ("bar", "table"):
+        pairs = [i for i, (_, other) in enumerate(fused.meta["pairs"]) if other == name]
+        assert np.isin(fused.arrays["critical_pairs"], pairs).any(), name
+    assert _differs(fused)
+    _compare(fused, per_step)
