@@ -22,9 +22,8 @@ as :meth:`Sensor.measure <pinavoid.distance.Sensor.measure>` gives them for the 
 Python from the sensor's seeded generator as in the per-step loop, the log's distances those of the true world,
 :func:`pinavoid.sim._loop.true_rows`); the live viewer's frames between blocks. Anything else (a term without a
 kernel: a user's own, the tactile skin; point clouds, sensed or not, contact, MuJoCo, the safety filter) runs the
-per-step loop, and
-``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController` steps the same controller step without the
-plant, the obstacles placed as sensed (:class:`pinavoid.control.compiled.CompiledStep`).
+per-step loop, and ``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController` steps the same
+controller step without the plant, the obstacles placed as sensed (:class:`pinavoid.control.compiled.CompiledStep`).
 """
 
 from __future__ import annotations
