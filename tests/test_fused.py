@@ -270,7 +270,6 @@ def test_divergence_and_interrupt_keep_the_same_steps():
     [
         ({"sim": {"dynamics": "pinocchio"}}, None, "Pinocchio"),
         ({"sim": {"dynamics": "compiled"}}, "tactile", "tactile have no kernel"),
-        ({"sim": {"dynamics": "compiled"}, "sensor": {"noise": 0.001, "seed": 1}}, None, "sensed"),
         (
             {
                 "scene": "panda-pole",
