@@ -32,10 +32,10 @@ def _noop(step: int, t: float, q: np.ndarray) -> None:
     pass
 
 
-def _compare(fused, per_step, q_tol: float = 1e-11) -> None:
-    """Every logged array of the two runs: the same shape, NaNs and integers; floats within round-off (positions to
-    ``q_tol`` rad, the rest relative to each array's largest entry)."""
-    assert fused.meta["loop"] == "compiled" and per_step.meta["loop"] == "per-step"
+def _compare(fused, per_step, q_tol: float = 1e-11, loops: tuple[str, str] = ("compiled", "per-step")) -> None:
+    """Every logged array of the two runs (their ``loops``): the same shape, NaNs and integers; floats within
+    round-off (positions to ``q_tol`` rad, the rest relative to each array's largest entry)."""
+    assert (fused.meta["loop"], per_step.meta["loop"]) == loops
     assert fused.arrays.keys() == per_step.arrays.keys()
     for name, a in fused.arrays.items():
         b = per_step.arrays[name]

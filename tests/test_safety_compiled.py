@@ -12,6 +12,7 @@ import pytest
 from pinavoid.control import AvoidanceController
 from pinavoid.distance import ObstacleState
 from pinavoid.scenarios import build_simulation, load_scenario, scenario_from_dict
+from test_fused import _compare
 
 #: the Panda's hand at its SRDF q0 [m] (held by the task)
 HAND = [0.307, 0.0, 0.487]
@@ -123,3 +124,21 @@ def test_pairs_only_coal_measures_within_the_range_go_to_coal():
     names = [compiled.distances.pairs[i][1] for i in rows.tolist()]
     assert "post" in names, names
     assert seen["bound"] + seen["free"] == 60
+
+
+@pytest.mark.parametrize(("scene", "strategy"), [("panda-fast-ball", "force"), ("xarm7-pose-limit", "force"),
+                                                 ("planar-limits", "none")])  # fmt: skip
+def test_a_filtered_run_steps_the_compiled_controller_as_the_per_step_loop(scene, strategy):
+    """A run with the filter on: each step the compiled controller step, the filter on its points, the plant
+    (loop_reason says so); the whole log and the metrics the per-step loop's (``sim.dynamics = "pinocchio"``)."""
+    base = load_scenario(scene).with_overrides(safety={"enabled": True})
+    duration = {"panda-fast-ball": 0.45, "xarm7-pose-limit": 0.5, "planar-limits": 0.5}[scene]
+    runs = []
+    for dynamics in ("compiled", "pinocchio"):
+        sim = build_simulation(base.with_overrides(sim={"dynamics": dynamics, "duration": duration}), strategy)
+        runs.append(sim.run())
+    compiled, reference = runs
+    assert "(each step the compiled controller step, then the filter)" in compiled.meta["loop_reason"]
+    assert "compiled controller step" not in reference.meta["loop_reason"]
+    assert compiled.metrics()["safety_active_steps"] > 0
+    _compare(compiled, reference, q_tol=1e-9, loops=("per-step", "per-step"))

@@ -95,15 +95,22 @@ controller = AvoidanceController.from_scenario(scenario)
 q = np.asarray(build_simulation(scenario).q0, dtype=float)
 for obstacles in (None, [o.state(0.0) for o in controller.distances.obstacles]):
     controller.step(0.0, q, np.zeros_like(q), obstacles)
-print(json.dumps({"compiled": _jit.NOTICE.compilations, "loops": runs, "stepped": controller.compiled}))
+sensed = load_scenario("narrow-passage").with_overrides(sim={"dynamics": "compiled", "duration": 0.01},
+                                                        sensor={"latency": 0.002, "noise": 0.001})
+runs.append(build_simulation(sensed, "force").run().meta["loop"])
+filtered = load_scenario("panda-pose-ball").with_overrides(sim={"dynamics": "compiled"}, safety={"enabled": True})
+safe = AvoidanceController.from_scenario(filtered)
+safe.step(0.0, q, np.zeros_like(q))
+print(json.dumps({"compiled": _jit.NOTICE.compilations, "loops": runs,
+                  "stepped": controller.compiled and safe.compiled and safe.last_safety is not None}))
 """
 
 
 def test_a_warmed_cache_means_a_fresh_process_compiles_nothing(tmp_path):
     """On an empty cache (NUMBA_CACHE_DIR: a new folder, as on a new machine), `pinavoid warm-up` compiles, says so
     on stderr and prints where the cache is; a fresh process running every kind of step (the compiled loop on the
-    planar arm and a Panda, the velocity and tactile strategies, the compiled controller step with and without
-    sensed obstacles) then compiles nothing and says nothing."""
+    planar arm and a Panda, the velocity and tactile strategies, a sensed run, the compiled controller step with and
+    without sensed obstacles and with the safety filter) then compiles nothing and says nothing."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     warm = subprocess.run([sys.executable, "-m", "pinavoid", "warm-up"], capture_output=True, text=True, env=env)
     assert warm.returncode == 0, warm.stderr

@@ -210,6 +210,13 @@ class CompiledStep:
         return (out[8], out[9], q, dq, st[:nv], st[nv : 2 * nv]), points
 
     @property
+    def term_values(self) -> np.ndarray:
+        """The last :meth:`control_step`'s value of each table row's term (T, nv: φ̇ of a null-space term, τ of a
+        torque term; :attr:`table`'s ``names``), a view."""
+        assert self._one is not None
+        return self._one[3][9][:, 0]
+
+    @property
     def bias(self) -> np.ndarray:
         """The last :meth:`control_step`'s τ_bias = h + g + B_v q̇ [N m] (a view)."""
         assert self._one is not None

@@ -65,5 +65,12 @@ def warm_up_all() -> WarmUp:
     controller = AvoidanceController.from_scenario(scenario)
     q = np.asarray(sim.q0, dtype=float)
     controller.step(0.0, q, np.zeros_like(q))
+    # a sensed run (its true world's pass: sim._loop.true_rows), and the filter after the compiled controller step
+    # (its points within the range: CompiledStep.range_points)
+    sensed = load_scenario(SCENES[0][0]).with_overrides(sim={"dynamics": "compiled", "duration": 0.003},
+                                                        sensor={"rate": 100.0, "noise": 0.001})  # fmt: skip
+    build_simulation(sensed, SCENES[0][1]).run()
+    filtered = load_scenario(SCENES[3][0]).with_overrides(sim={"dynamics": "compiled"})
+    AvoidanceController.from_scenario(filtered).step(0.0, q, np.zeros_like(q))
     _jit.compile_done()
     return WarmUp(time.perf_counter() - start, _jit.NOTICE.compilations - before, cache_folder())

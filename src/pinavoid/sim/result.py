@@ -609,6 +609,15 @@ def empty_slot(dtype: np.dtype) -> Any:
     return -1 if dtype.kind == "i" else np.nan
 
 
+def widen_columns(arrays: dict[str, np.ndarray], name: str, columns: int) -> np.ndarray:
+    """Replace ``arrays[name]`` (n, K) by a copy with at least ``columns`` columns (doubling), padded as it was."""
+    old = arrays[name]
+    wide = np.full((old.shape[0], max(columns, 2 * old.shape[1])), empty_slot(old.dtype), dtype=old.dtype)
+    wide[:, : old.shape[1]] = old
+    arrays[name] = wide
+    return wide
+
+
 def load_result(folder: str | Path) -> Result:
     """The :class:`Result` of a run folder written by ``pinavoid run`` or :func:`~pinavoid.results.write_run`: its
     ``trajectory/`` (a streamed log: one ``.npy`` per array and ``meta.json``) if it has one, else its

@@ -24,9 +24,10 @@ from ..safety import SafetyFilter, SafetyOutput
 from ..state import RobotState
 from ..tasks import PoseTrajectory, SplinePath, Target
 from ._loop import ENERGY, KINETIC_ENERGY, N_CRITICAL, SCALARS, SINGULAR, STATE, TORQUE, WIDEN
+from .filtered import filtered_step
 from .fused import fused_loop
 from .plant import Plant
-from .result import ARRAYS, SAFETY_ARRAYS, Result, RunningMetrics, StreamedLog, empty_slot
+from .result import ARRAYS, SAFETY_ARRAYS, Result, RunningMetrics, StreamedLog, empty_slot, widen_columns
 
 #: rows of the (6, nv) buffer the controller writes its torque terms and ė_n into
 _TERM_ROWS = ("tau", "tau_task", "tau_null", "tau_obstacle", "tau_bias", "null_velocity_error")
@@ -250,9 +251,7 @@ class Simulation:
         dq = np.zeros(nv)
         state, dt, controller = self.state, self.dt, self.controller
         sensor, true_distances, runtime, safety = self.sensor, self.true_distances, self.runtime, self.safety
-        if safety is not None:
-            a_correction, a_rows, a_slack = arrays["tau_safety"], arrays["safety_rows"], arrays["safety_slack"]
-            a_barriers, pair_geometries = arrays["safety_barriers"], _pair_geometries(self.distances)
+        pair_geometries = None if safety is None else _pair_geometries(self.distances)
         if true_distances is not None:
             true_distances.reset()
         k = done = 0  # the step under way, the steps complete
@@ -270,6 +269,9 @@ class Simulation:
             frame = max(1, math.ceil((float(period) - 1e-12) / dt))
         every = observe is not None and not frame
         fused, why = fused_loop(self) if not every else (None, "every step is observed (an observe without a period)")
+        filtered = filtered_step(self) if fused is None else None  # a filtered run: the compiled controller step
+        if filtered is not None:
+            why += " (each step the compiled controller step, then the filter)"
         self._loop, self._loop_reason = "per-step" if fused is None else "compiled", why
         compile_done()  # the compile notice's line, if one is open, ends before the progress bar
         start = time.perf_counter()
@@ -294,8 +296,8 @@ class Simulation:
                                               terms)  # fmt: skip
                     k = done = base + row
                 if status == WIDEN:  # more critical points than ever before: a wider log, and the step again
-                    _widen(arrays, "critical_pairs", int(scalars[row, N_CRITICAL]))
-                    _widen(arrays, "critical_distances", int(scalars[row, N_CRITICAL]))
+                    widen_columns(arrays, "critical_pairs", int(scalars[row, N_CRITICAL]))
+                    widen_columns(arrays, "critical_distances", int(scalars[row, N_CRITICAL]))
                 elif status == ENERGY:
                     raise self._diverged(ENERGY, k, scalars[row, KINETIC_ENERGY])
                 elif status in (SINGULAR, TORQUE):
@@ -315,6 +317,29 @@ class Simulation:
                 t = k * dt
                 if observe is not None and (not frame or k % frame == 0):
                     observe(k, t, q)
+                if filtered is not None:  # the compiled controller step, the filter, the log's row; then the plant
+                    target = Target(xd[j], xd_dot[j], xd_ddot[j], None if Rd is None else Rd[j])
+                    try:
+                        commanded = filtered(t, q, dq, target, j, arrays, scalars, terms)
+                    except np.linalg.LinAlgError:
+                        raise self._diverged(SINGULAR, k) from None
+                    a_pairs, a_critical = arrays["critical_pairs"], arrays["critical_distances"]  # (maybe widened)
+                    energy = scalars[j, KINETIC_ENERGY]
+                    if not energy <= self.max_kinetic_energy:
+                        raise self._diverged(ENERGY, k, energy)
+                    tau = terms[j, 0]
+                    self._log_guard(commanded, j, arrays, cast(np.ndarray, pair_geometries))
+                    if not math.isfinite(tau.sum()):
+                        raise self._diverged(TORQUE, k)
+                    q, dq = self.plant.step(q, dq, tau, dt, t)
+                    if contact:
+                        a_contact[j], a_depth[j] = self.plant.normal_forces, self.plant.penetration
+                    if not math.isfinite(q.sum() + dq.sum()):
+                        raise self._diverged(STATE, k)
+                    done = k + 1
+                    if progress is not None and (k + 1) % progress_every == 0:
+                        progress(k + 1, n)
+                    continue
                 state.update(q, dq)
                 energy = state.kinetic_energy()
                 if not energy <= self.max_kinetic_energy:
@@ -339,18 +364,14 @@ class Simulation:
                 except np.linalg.LinAlgError:
                     raise self._diverged(SINGULAR, k) from None
                 if guard is not None:
-                    a_correction[j], a_rows[j] = guard.correction, guard.active_rows
-                    a_slack[j] = max(guard.barrier_slack, guard.joint_slack)
-                    a_barriers[j] = 0.0
-                    if guard.active_rows and guard.barriers.b.size:
-                        a_barriers[j, _binding_geometries(guard, pair_geometries)] = 1.0
+                    self._log_guard(guard, j, arrays, cast(np.ndarray, pair_geometries))
                 diagnostics = out.diagnostics
                 a_q[j], a_dq[j], a_x[j], a_phi[j] = q, dq, out.task.x, out.phi_dot
                 critical = true.pair_index.size
                 if critical:
                     if critical > a_pairs.shape[1]:  # more critical points than ever before: a wider log
-                        a_pairs = _widen(arrays, "critical_pairs", critical)
-                        a_critical = _widen(arrays, "critical_distances", critical)
+                        a_pairs = widen_columns(arrays, "critical_pairs", critical)
+                        a_critical = widen_columns(arrays, "critical_distances", critical)
                     a_pairs[j, :critical], a_critical[j, :critical] = true.pair_index, true.point_distances
                 if p < out.task.e.size:
                     a_oe[j] = out.task.e[p:]
@@ -412,6 +433,16 @@ class Simulation:
             if chunks is not None:  # on any error too: the log stays as flushed
                 chunks.sink.close()
         return self._result(arrays, start, "ok", None)
+
+    @staticmethod
+    def _log_guard(guard: SafetyOutput, j: int, arrays: dict[str, np.ndarray], pair_geometries: np.ndarray) -> None:
+        """Row ``j`` of the safety filter's arrays from its output ``guard``."""
+        arrays["tau_safety"][j], arrays["safety_rows"][j] = guard.correction, guard.active_rows
+        arrays["safety_slack"][j] = max(guard.barrier_slack, guard.joint_slack)
+        barriers = arrays["safety_barriers"][j]
+        barriers[:] = 0.0
+        if guard.active_rows and guard.barriers.b.size:
+            barriers[_binding_geometries(guard, pair_geometries)] = 1.0
 
     def _diverged(self, status: int, k: int, energy: float = math.nan) -> SimulationDiverged:
         """The error of step ``k`` stopping a run for ``status`` (the compiled loop's: ENERGY — the kinetic energy
@@ -481,7 +512,7 @@ class _MemoryLog:
             log = self.arrays[name]
             if a.ndim == 2:
                 if a.shape[1] > log.shape[1]:
-                    log = _widen(self.arrays, name, a.shape[1])
+                    log = widen_columns(self.arrays, name, a.shape[1])
                 log[start : start + rows, : a.shape[1]] = a
             else:
                 log[start : start + rows] = a
@@ -560,15 +591,6 @@ def _binding_geometries(guard: SafetyOutput, pair_geometries: np.ndarray) -> np.
     binding = rows.A @ guard.ddq <= rows.b + 1e-6 * (1.0 + np.abs(rows.b))
     ids = pair_geometries[rows.pairs[binding]].ravel()
     return ids[ids >= 0]
-
-
-def _widen(arrays: dict[str, np.ndarray], name: str, columns: int) -> np.ndarray:
-    """Replace ``arrays[name]`` (n, K) by a copy with at least ``columns`` columns (doubling), padded as it was."""
-    old = arrays[name]
-    wide = np.full((old.shape[0], max(columns, 2 * old.shape[1])), empty_slot(old.dtype), dtype=old.dtype)
-    wide[:, : old.shape[1]] = old
-    arrays[name] = wide
-    return wide
 
 
 def _available_memory() -> int | None:
