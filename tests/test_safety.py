@@ -158,13 +158,17 @@ def test_the_qp_solution_meets_its_kkt_conditions(free_panda):
 
 def test_far_from_every_limit_and_obstacle_the_torque_is_the_strategys_bit_for_bit():
     # panda-pole's first second: the pole within the range (barrier rows), none binding
-    scene = load_scenario("panda-pole").with_overrides(sim={"duration": 0.6})
+    # (the per-step path on both: a filtered run of the compiled step is the per-step loop's to round-off,
+    # tests/test_safety_compiled.py)
+    scene = load_scenario("panda-pole").with_overrides(sim={"duration": 0.6, "dynamics": "pinocchio"})
     on = build_simulation(scene.with_overrides(safety={"enabled": True}))
     result = on.run()
     off = build_simulation(scene).run(observe=lambda k, t, q: None)  # the per-step loop, as the filter's run
     m = result.metrics()
     assert m["safety_active_steps"] == 0 and m["safety_infeasible_steps"] == 0
-    assert m["max_abs_safety_correction_Nm"] == 0.0 and result.meta["loop_reason"] == "the safety filter runs per step"
+    assert m["max_abs_safety_correction_Nm"] == 0.0 and result.meta["loop_reason"].startswith(
+        "the safety filter runs per step"
+    )
     assert np.array_equal(result.tau, off.tau) and np.array_equal(result.q, off.q)
     assert result.clearance.min() < on.safety.range  # the barrier's pairs were there
 

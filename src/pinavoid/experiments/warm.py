@@ -20,6 +20,7 @@ from .. import _jit, warmup
 from ..control import AvoidanceController
 from ..control.compiled import CompiledStep
 from ..scenarios import build_simulation, load_scenario
+from ..sim.fused import fused_loop
 
 #: the scenes whose first steps a warm-up runs (strategy; the planar arm's compiled loop, and a 3-D arm with
 #: self-collision and convex hulls, their pairs by the compiled GJK, through the compiled loop and the controller step)
@@ -57,6 +58,13 @@ def warm_up_all() -> WarmUp:
     name, strategy = SCENES[-1]
     scene = build_simulation(load_scenario(name).with_overrides(sim={"dynamics": "compiled"}), strategy)
     CompiledStep(scene.state, scene.controller, scene.distances)
+    # the filter after the compiled controller step (its points within the range: CompiledStep.range_points), and a
+    # sensed run's true world (its pass: sim._loop.true_rows), before a run closes the line
+    filtered = build_simulation(load_scenario(SCENES[3][0]).with_overrides(sim={"dynamics": "compiled"}))
+    CompiledStep(filtered.state, filtered.controller, filtered.distances).warm_range()
+    sensed = load_scenario(SCENES[0][0]).with_overrides(sim={"dynamics": "compiled"},
+                                                        sensor={"rate": 100.0, "noise": 0.001})  # fmt: skip
+    fused_loop(build_simulation(sensed, SCENES[0][1]))
     for name, strategy in SCENES:
         scenario = load_scenario(name).with_overrides(sim={"dynamics": "compiled", "duration": 0.003})
         sim = build_simulation(scenario, strategy)
@@ -65,12 +73,5 @@ def warm_up_all() -> WarmUp:
     controller = AvoidanceController.from_scenario(scenario)
     q = np.asarray(sim.q0, dtype=float)
     controller.step(0.0, q, np.zeros_like(q))
-    # a sensed run (its true world's pass: sim._loop.true_rows), and the filter after the compiled controller step
-    # (its points within the range: CompiledStep.range_points)
-    sensed = load_scenario(SCENES[0][0]).with_overrides(sim={"dynamics": "compiled", "duration": 0.003},
-                                                        sensor={"rate": 100.0, "noise": 0.001})  # fmt: skip
-    build_simulation(sensed, SCENES[0][1]).run()
-    filtered = load_scenario(SCENES[3][0]).with_overrides(sim={"dynamics": "compiled"})
-    AvoidanceController.from_scenario(filtered).step(0.0, q, np.zeros_like(q))
     _jit.compile_done()
     return WarmUp(time.perf_counter() - start, _jit.NOTICE.compilations - before, cache_folder())

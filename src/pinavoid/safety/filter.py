@@ -201,7 +201,9 @@ class SafetyFilter:
         self._jacobians: tuple[object, np.ndarray, np.ndarray] | None = None
         pairs = 0 if distances is None else distances.n_pairs  # room for a point of each (a point cloud's grow it)
         self._workspace = _Workspace(self.nv, self.effort_rows.size, max(1, pairs))
-        self._empty = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, self.nv)), np.zeros(0, dtype=np.int64))
+        none = np.zeros((0, 3))  # no points within the range: (d, p_robot, p_other, n, J_F, v_o, a_o, pairs)
+        self._no_points = (np.zeros(0), none, none, none, np.zeros((0, 3, self.nv)), none, none,
+                           np.zeros(0, dtype=np.int64))  # fmt: skip
         kernels.warm()  # loaded (or compiled) now, not in a timed loop
 
     def __copy__(self) -> SafetyFilter:
@@ -241,10 +243,8 @@ class SafetyFilter:
         wide = None
         if self.distances is not None and proximity is not None:
             wide = proximity.within_range if proximity.within_range is not None else proximity
-        if wide is None or wide.pair_index.size == 0:
-            d, points, jacobians, index = self._empty
-            points = (d, points, points, points, jacobians, points, points, index)
-        else:
+        points: tuple = self._no_points
+        if wide is not None and wide.pair_index.size:
             n = wide.pair_index.size
             if n > ws.capacity:
                 ws = self._workspace = _Workspace(self.nv, self.effort_rows.size, max(n, 2 * ws.capacity))
@@ -270,9 +270,12 @@ class SafetyFilter:
         within the range (d, p_robot, p_other, n, J_F, v_o, a_o, their pairs)."""
         ws = self._workspace
         masks, others, relative = self._pair_tables()
-        return kernels.prepare(*terms, tau, tau_bias, *points, masks, others, relative, self._limits,
-                               self.effort_rows, self.joint_rows, self._params, ws.vectors, ws.P, ws.A, ws.bounds,
-                               ws.rates, ws.pairs)  # fmt: skip
+        J, dJ, q, dq, H, H_inv = terms
+        d, p_robot, p_other, normals, jacobians, v_other, a_other, index = points
+        return kernels.prepare(J, dJ, q, dq, H, H_inv, tau, tau_bias, d, p_robot, p_other, normals, jacobians,
+                               v_other, a_other, index, masks, others, relative, self._limits, self.effort_rows,
+                               self.joint_rows, self._params, ws.vectors, ws.P, ws.A, ws.bounds, ws.rates,
+                               ws.pairs)  # fmt: skip
 
     def _rows(self, k: int) -> BarrierRows:
         """The workspace's k barrier rows (views, made once for each k: the kernels write into the same arrays)."""
@@ -304,8 +307,7 @@ class SafetyFilter:
         range_points`): the state's ``terms`` (J, J̇ (6, nv; Fortran order, as Pinocchio's), q, q̇, H, H⁻¹) and
         the points of the pairs within the range (d, p_robot, p_other, n, J_F, v_o, a_o, their pair indices)."""
         if self.distances is None:  # (no barrier rows)
-            d, p, jacobians, index = self._empty
-            points = (d, p, p, p, jacobians, p, p, index)
+            points = self._no_points
         k = points[0].shape[0]
         if k > self._workspace.capacity:
             self._workspace = _Workspace(self.nv, self.effort_rows.size, max(k, 2 * self._workspace.capacity))
