@@ -166,9 +166,7 @@ def test_far_from_every_limit_and_obstacle_the_torque_is_the_strategys_bit_for_b
     off = build_simulation(scene).run(observe=lambda k, t, q: None)  # the per-step loop, as the filter's run
     m = result.metrics()
     assert m["safety_active_steps"] == 0 and m["safety_infeasible_steps"] == 0
-    assert m["max_abs_safety_correction_Nm"] == 0.0 and result.meta["loop_reason"].startswith(
-        "the safety filter runs per step"
-    )
+    assert m["max_abs_safety_correction_Nm"] == 0.0 and result.meta["loop"] == "per-step"
     assert np.array_equal(result.tau, off.tau) and np.array_equal(result.q, off.q)
     assert result.clearance.min() < on.safety.range  # the barrier's pairs were there
 
