@@ -274,6 +274,20 @@ class Simulation:
             why += " (each step the compiled controller step, then the filter)"
         self._loop, self._loop_reason = "per-step" if fused is None else "compiled", why
         compile_done()  # the compile notice's line, if one is open, ends before the progress bar
+
+        def advance(k: int, j: int, t: float, q: np.ndarray, dq: np.ndarray,
+                    tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+            """The plant's step k (row j) under ``tau``, the row's contact columns; a non-finite torque or state
+            stops the run."""
+            if not math.isfinite(tau.sum()):
+                raise self._diverged(TORQUE, k)
+            q, dq = self.plant.step(q, dq, tau, dt, t)
+            if contact:
+                a_contact[j], a_depth[j] = self.plant.normal_forces, self.plant.penetration
+            if not math.isfinite(q.sum() + dq.sum()):
+                raise self._diverged(STATE, k)
+            return q, dq
+
         start = time.perf_counter()
         try:
             # blocks of steps in one compiled call each (the per-step loop below then has none left)
@@ -327,15 +341,8 @@ class Simulation:
                     energy = scalars[j, KINETIC_ENERGY]
                     if not energy <= self.max_kinetic_energy:
                         raise self._diverged(ENERGY, k, energy)
-                    tau = terms[j, 0]
                     self._log_guard(commanded, j, arrays, cast(np.ndarray, pair_geometries))
-                    if not math.isfinite(tau.sum()):
-                        raise self._diverged(TORQUE, k)
-                    q, dq = self.plant.step(q, dq, tau, dt, t)
-                    if contact:
-                        a_contact[j], a_depth[j] = self.plant.normal_forces, self.plant.penetration
-                    if not math.isfinite(q.sum() + dq.sum()):
-                        raise self._diverged(STATE, k)
+                    q, dq = advance(k, j, t, q, dq, terms[j, 0])
                     done = k + 1
                     if progress is not None and (k + 1) % progress_every == 0:
                         progress(k + 1, n)
@@ -391,13 +398,7 @@ class Simulation:
                 )  # fmt: skip (SCALARS' order)
                 for name, log in term_logs:
                     log[j] = out.terms[name].value
-                if not math.isfinite(out.tau.sum()):
-                    raise self._diverged(TORQUE, k)
-                q, dq = self.plant.step(q, dq, out.tau, dt, t)
-                if contact:
-                    a_contact[j], a_depth[j] = self.plant.normal_forces, self.plant.penetration
-                if not math.isfinite(q.sum() + dq.sum()):
-                    raise self._diverged(STATE, k)
+                q, dq = advance(k, j, t, q, dq, out.tau)
                 done = k + 1
                 if progress is not None and (k + 1) % progress_every == 0:
                     progress(k + 1, n)
