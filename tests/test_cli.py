@@ -65,10 +65,11 @@ def test_dynamics_override_runs_the_compiled_loop(tmp_path, capsys):
     assert main(["run", str(scene), "--dynamics", "numpy", "--out", str(tmp_path / "bad")]) == 2
     assert "sim.dynamics: unknown value 'numpy'; allowed: pinocchio, compiled" in capsys.readouterr().err
     # asked for, but not covered: the summary says which loop ran and why
-    for strategy, line in (("force", None), ("tactile", "the per-step loop, not the compiled one: ")):
-        out = tmp_path / strategy
+    for strategy, line, extra in (("force", None, []), ("tactile", None, []),
+                                  ("force", "the per-step loop, not the compiled one: ", ["--safety"])):  # fmt: skip
+        out = tmp_path / f"{strategy}{len(extra)}"
         assert main(["run", str(scene), "--dynamics", "compiled", "--strategy", strategy, "--no-plots", "--out",
-                     str(out)]) == 0  # fmt: skip
+                     str(out), *extra]) == 0  # fmt: skip
         printed = capsys.readouterr().out
         assert (line is not None and line in printed) or (line is None and "per-step loop" not in printed)
 

@@ -269,7 +269,6 @@ def test_divergence_and_interrupt_keep_the_same_steps():
     ("overrides", "strategy", "reason"),
     [
         ({"sim": {"dynamics": "pinocchio"}}, None, "Pinocchio"),
-        ({"sim": {"dynamics": "compiled"}}, "tactile", "tactile have no kernel"),
         ({"sim": {"dynamics": "compiled"}, "sensor": {"noise": 0.001, "seed": 1}}, None, "sensed"),
         (
             {
@@ -367,7 +366,7 @@ def test_shapes_only_coal_computes_go_to_coal_between_kernel_calls():
 
 
 @pytest.mark.parametrize(("strategy", "Kd"), [("force", 0.0), ("force", 30.0), ("velocity-mk", 0.0),
-                                             ("velocity-pinv", 0.0)])  # fmt: skip
+                                             ("velocity-pinv", 0.0), ("tactile", 0.0)])  # fmt: skip
 def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
     """AvoidanceController.step on the compiled kernel (from_scenario with sim.dynamics = "compiled"): the torques
     of the per-step path to round-off with the obstacles as sensed (moved, a half-space turned, each with a twist:
@@ -383,7 +382,7 @@ def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
     document = {**base.config, "obstacles": obstacles,
                 "robot": {**base.config["robot"], "collision": "capsules", "self_collision": True},
                 "control": {**base.config["control"], "strategy": strategy, "Kprox": 0.3, "Kprox_self": 0.1,
-                            "Kd_o": Kd}}  # fmt: skip
+                            "Kd_o": Kd, "dt": 0.05}}  # fmt: skip (dt: the steps' spacing, the tactile skin's clock)
     scenario = scenario_from_dict(document, base_dir=base.base_dir)
     from pinavoid.control import AvoidanceController
 
@@ -421,7 +420,7 @@ def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
             np.testing.assert_allclose(fast.last.tau, tau_fast, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
             np.testing.assert_array_equal(fast.proximity.pair_index, plain.proximity.pair_index)
     assert max(counts) > 3 and min(counts) < max(counts)
-    twists = Kd > 0.0 or strategy != "force"  # (the velocity strategies add an obstacle's approach speed)
+    twists = Kd > 0.0 or strategy.startswith("velocity")  # (the velocity strategies add an approach speed)
     assert (damping > 1e-3) == twists  # the sensed twists matter with damping or a velocity strategy only
     assert (len(fast._fused.pairs.step_movers) > 2) == twists  # several subsets of obstacles with a twist
     fast.reset()
@@ -777,8 +776,8 @@ def test_a_meshs_holding_capsule_is_fitted_once(monkeypatch):
     assert fits
 
 
-#: the strategies whose every built-in scene runs on both loops (tactile has no kernel: its skin remembers)
-LOOP_STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
+#: the strategies whose every built-in scene runs on both loops
+LOOP_STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none", "tactile")
 #: the scene × strategy runs whose short comparison round-off decides (as tests/test_regression.py lists them): a
 #: singular configuration amplifies the last bits (none today)
 LOOP_ROUND_OFF: tuple[str, ...] = ()

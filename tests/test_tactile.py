@@ -62,4 +62,4 @@ def test_the_skin_feels_the_arm_touching_itself():
     assert m["status"] == "ok" and m["min_self_clearance_m"] > 0.0 and m["self_contact_steps"] == 0
     assert m["max_tracking_error_m"] < 1e-3
     term = next(t for t in sim.controller.null_terms if t.name == "tactile_self")
-    assert term._memory and all(memory[4][2] >= 0 for memory in term._memory.values())  # the second link's joint
+    assert term.remembered and all(other >= 0 for _, other in term.remembered.values())  # the second link's joint

@@ -63,27 +63,35 @@ class TermOutput(NamedTuple):
 
 class PackedTerm(NamedTuple):
     """A built-in term's row of the compiled controller's term table (:mod:`pinavoid.control.step`): its kind's
-    code and its parameters, each field at most :data:`TABLE_WIDTH` long.
+    code and its parameters, each field at most :data:`TABLE_WIDTH` long (``ints`` one less: the table writes the
+    index of the row's memory in its last column).
 
     Attributes:
         code: which kernel computes it (:data:`MANIPULABILITY` …).
         ints: its integer parameters (a pair kind, a method, flags).
         reals: its scalar parameters (gains [their units]).
         vectors: its per-joint parameters, arrays of shape (nv,) (a gain per joint, a reference, limits).
+        memory: what a term that remembers over time carries from step to step (the tactile skin's touches): a
+            float64 array of shape (rows, :data:`MEMORY_WIDTH`) that the term owns and its kernel updates in place;
+            the table holds that same array (not a copy), so both see the same memory. None: the term remembers
+            nothing.
     """
 
     code: int
     ints: tuple[int, ...] = ()
     reals: tuple[float, ...] = ()
     vectors: tuple[np.ndarray, ...] = ()
+    memory: np.ndarray | None = None
 
 
 #: the codes of the built-in terms' kernels in the compiled controller's term table: the null-space terms
-#: (Eq. 17's criterion, posture, joint range, a velocity strategy's φ̇) and the torque terms (joint limits, the
-#: force strategy's artificial forces); 0 is no term
-MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY, JOINT_LIMITS, FORCES = 1, 2, 3, 4, 5, 6
+#: (Eq. 17's criterion, posture, joint range, a velocity strategy's φ̇, the tactile skin's φ̇) and the torque
+#: terms (joint limits, the force strategy's artificial forces); 0 is no term
+MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY, JOINT_LIMITS, FORCES, TACTILE = 1, 2, 3, 4, 5, 6, 7
 #: the most ints, reals and vectors a packed term has
-TABLE_WIDTH = 4
+TABLE_WIDTH = 8
+#: the columns of a term's memory; the most terms with a memory in one table
+MEMORY_WIDTH, MEMORIES = 16, 2
 
 
 #: diagnostics a term may report: name -> (unit, how the values of several terms combine)
@@ -109,8 +117,8 @@ class Term(ABC):
         """Forget what the term remembers over time (a run starts)."""
 
     def pack(self) -> PackedTerm | None:
-        """The term's row of the compiled controller's term table, or None: a term without a kernel (a user's own,
-        or one that remembers over time), which the per-step loop computes by :meth:`compute`."""
+        """The term's row of the compiled controller's term table, or None: a term without a kernel (a user's own),
+        which the per-step loop computes by :meth:`compute`."""
         return None
 
 

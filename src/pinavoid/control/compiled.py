@@ -16,7 +16,7 @@ from ..distance.compiled import CompiledPairs, coal_pair_count, unbounded
 from ..state import RobotState
 from ..tasks import PoseTask, PositionTask
 from ..tasks.manipulability import ancestry
-from ..terms import FORCES, VELOCITY
+from ..terms import FORCES, MEMORIES, VELOCITY
 from . import step as _step
 from .controller import PriorityController
 from .step import packable, term_table
@@ -44,10 +44,15 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
         return "a part of the step is a subclass or has a method replaced"
     if term_table(controller) is None:
         terms = (*controller.null_terms, *controller.torque_terms)
-        names = [term.name for term in terms if not packable(term) or term.pack() is None]
+        rows = [term.pack() if packable(term) else None for term in terms]
+        names = [term.name for term, row in zip(terms, rows, strict=True) if row is None]
         if names:
-            return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or the tactile "
-                    "skin, which remembers its contacts): the per-step loop computes them")  # fmt: skip
+            return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or a tactile "
+                    "skin built without its control period): the per-step loop computes them")  # fmt: skip
+        remembering = [term.name for term, row in zip(terms, rows, strict=True) if row.memory is not None]
+        if len(remembering) > MEMORIES:
+            return (f"more than {MEMORIES} terms remember over time ({', '.join(remembering)}): the compiled step "
+                    f"carries {MEMORIES} memories")  # fmt: skip
         return "the manipulability criterion is on another frame or other rows than the task's"
     why = unbounded(distances)
     if not why:
@@ -97,8 +102,11 @@ class CompiledStep:
         self._no_rotation = np.empty((1, 3, 3))
         if load and not _WARM[0]:  # compiled (once a machine) or loaded now, not in a timed loop
             eye = np.eye(3)[None]
+            remembered = [memory.copy() for memory in table.memories]  # (a step the terms must not remember)
             self._once(np.zeros(nv), np.zeros(nv), (np.zeros((1, task.p)), np.zeros((1, task.m)),
                                                     np.zeros((1, task.m)), eye), self.pairs.still)  # fmt: skip
+            for memory, before in zip(table.memories, remembered, strict=True):
+                memory[:] = before
             _WARM[0] = True
 
     def read_gains(self) -> None:
@@ -114,7 +122,7 @@ class CompiledStep:
     def uses_velocities(self) -> bool:
         """Whether a term reads the obstacles' velocities v₂ (damped forces, K_d > 0; a velocity strategy that adds
         a moving obstacle's approach speed)."""
-        codes, ints, reals, _ = self.table.arrays()
+        codes, ints, reals = self.table.codes, self.table.ints, self.table.reals
         return bool(np.any(((codes == FORCES) & (reals[:, 2] > 0.0)) | ((codes == VELOCITY) & (ints[:, 3] != 0))))
 
     def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:

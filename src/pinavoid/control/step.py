@@ -4,12 +4,15 @@ kernels.
 
 **The term table.** Each built-in term packs its own parameters (:meth:`pinavoid.terms.Term.pack`, a
 :class:`~pinavoid.terms.PackedTerm`: a code, ints, reals, per-joint vectors) into one row of four arrays
-(:func:`term_table`): ``codes`` (T,), ``ints`` (T, 4), ``reals`` (T, 4) and ``vectors`` (T, 4, nv), the null-space
-terms first, then the torque terms, each in the controller's order. :func:`null_space_term` and
-:func:`torque_term` dispatch a row on its code to its kernel (:data:`pinavoid.terms.MANIPULABILITY` …), so a new
-built-in term is its kernel, its ``pack`` and one line of dispatch. A term without ``pack`` (a user's own, the
-tactile skin that remembers) makes the table None: the controller then runs term by term in Python (the per-step
-loop), and ``loop_reason`` says so.
+(:func:`term_table`): ``codes`` (T,), ``ints`` (T, 8), ``reals`` (T, 8) and ``vectors`` (T, 8, nv), the null-space
+terms first, then the torque terms, each in the controller's order; a fifth entry, ``memories``, holds the memory
+of each term that remembers over time (the tactile skin's touches, :data:`pinavoid.terms.MEMORIES` of them at most:
+the very arrays the terms own, updated in place, so the memory is carried across the compiled loop's blocks and the
+steps of :class:`~pinavoid.control.AvoidanceController`), the row's index into it in the last column of ``ints``.
+:func:`null_space_term` and :func:`torque_term` dispatch a row on its code to its kernel
+(:data:`pinavoid.terms.MANIPULABILITY` …), so a new built-in term is its kernel, its ``pack`` and one line of
+dispatch. A term without ``pack`` (a user's own) makes the table None: the controller then runs term by term in
+Python (the per-step loop), and ``loop_reason`` says so.
 
 :func:`frame_jacobians` gives the task frame's placement, LOCAL_WORLD_ALIGNED Jacobian and its rate from the
 kinematics of ``dynamics._kernels._state_terms`` (Pinocchio's to 1e-12, tests/test_fused.py).
@@ -25,10 +28,16 @@ from numba import njit
 
 from .._jit import warms_up
 from ..distance import _pairs
-from ..distance._pairs import critical_points, place_all
+from ..distance._pairs import JOINT, critical_points, place_all
 from ..dynamics._kernels import _state_terms
 from ..limits._kernels import joint_limit_torques
-from ..strategies._kernels import force_damping, force_torques, velocity_null_velocities
+from ..strategies._kernels import (
+    force_damping,
+    force_torques,
+    tactile_memory,
+    tactile_null_velocities,
+    velocity_null_velocities,
+)
 from ..tasks._kernels import (
     joint_range_rates,
     log3,
@@ -42,8 +51,11 @@ from ..terms import (
     JOINT_LIMITS,
     JOINT_RANGE,
     MANIPULABILITY,
+    MEMORIES,
+    MEMORY_WIDTH,
     POSTURE,
     TABLE_WIDTH,
+    TACTILE,
     VELOCITY,
     PackedTerm,
     Term,
@@ -54,7 +66,7 @@ if TYPE_CHECKING:
     from .controller import PriorityController
 
 #: the null-space terms' codes (the others are torque terms)
-NULL_SPACE = (MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY)
+NULL_SPACE = (MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY, TACTILE)
 #: controller_step's statuses: done; JH⁻¹Jᵀ singular (no joint moves the task frame); done with the task-space
 #: inertia damped (the controller's DAMPED)
 SINGULAR, DONE, DAMPED = 0, 1, 2
@@ -76,10 +88,13 @@ class TermTable(NamedTuple):
 
     Attributes:
         codes: each term's kernel, shape (T,).
-        ints, reals: its integer and scalar parameters, shape (T, 4).
-        vectors: its per-joint parameters, shape (T, 4, nv).
+        ints, reals: its integer and scalar parameters, shape (T, 8); ``ints[:, -1]``: the row's index in
+            ``memories``.
+        vectors: its per-joint parameters, shape (T, 8, nv).
         names: each row's log, ``phi_dot_<name>`` or ``tau_o_<name>``.
         terms: the term objects, in the table's order.
+        memories: the memories of the terms that remember over time (:attr:`pinavoid.terms.PackedTerm.memory`, the
+            terms' own arrays), :data:`pinavoid.terms.MEMORIES` entries (an unused one: an empty memory).
     """
 
     codes: np.ndarray
@@ -88,14 +103,16 @@ class TermTable(NamedTuple):
     vectors: np.ndarray
     names: tuple[str, ...]
     terms: tuple[Term, ...]
+    memories: list[np.ndarray]
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(codes, ints, reals, vectors): what the kernels take."""
-        return self.codes, self.ints, self.reals, self.vectors
+    def arrays(self) -> tuple:
+        """(codes, ints, reals, vectors, memories): what the kernels take."""
+        return self.codes, self.ints, self.reals, self.vectors, tuple(self.memories)
 
     def read(self) -> None:
         """Pack the terms again, in place: a step uses their parameters as they are now (a user who retunes a gain
-        between two steps of :class:`~pinavoid.control.AvoidanceController`)."""
+        between two steps of :class:`~pinavoid.control.AvoidanceController`); a memory stays as it is (the terms'
+        own arrays: reading the table again keeps what they remember)."""
         for t, term in enumerate(self.terms):
             _fill(self, t, term.pack())  # type: ignore[arg-type]
 
@@ -123,30 +140,44 @@ def term_table(controller: PriorityController) -> TermTable | None:
         row = term.pack() if packable(term) else None
         if row is None or (row.code in NULL_SPACE) != (i < len(controller.null_terms)):
             return None
+        if row.memory is not None and not (row.memory.dtype == np.float64 and row.memory.ndim == 2
+                                           and row.memory.shape[1] == MEMORY_WIDTH
+                                           and row.memory.flags.c_contiguous):  # fmt: skip
+            return None
         rows = getattr(term, "rows", None)
         if row.code == MANIPULABILITY and (getattr(term, "frame_id", None) != task.frame_id or rows is None
                                            or not np.array_equal(rows, task.rows)):  # fmt: skip
             return None
         packed.append(row)
+    if sum(row.memory is not None for row in packed) > MEMORIES:
+        return None
     T = len(terms)
     table = TermTable(np.zeros(T, dtype=np.int64), np.zeros((T, TABLE_WIDTH), dtype=np.int64),
                       np.zeros((T, TABLE_WIDTH)), np.zeros((T, TABLE_WIDTH, nv)),
                       tuple(f"{'phi_dot' if i < len(controller.null_terms) else 'tau_o'}_{term.name}"
-                            for i, term in enumerate(terms)), terms)  # fmt: skip
+                            for i, term in enumerate(terms)), terms,
+                      [np.zeros((1, MEMORY_WIDTH)) for _ in range(MEMORIES)])  # fmt: skip
+    memories = [t for t, row in enumerate(packed) if row.memory is not None]
+    table.ints[memories, TABLE_WIDTH - 1] = np.arange(len(memories))
     for t, row in enumerate(packed):
         _fill(table, t, row)
     return table
 
 
 def _fill(table: TermTable, t: int, row: PackedTerm) -> None:
-    """Row ``t`` of the table from a packed term."""
+    """Row ``t`` of the table from a packed term; its memory (the term's own array) goes to its entry of
+    ``memories``, the index :func:`term_table` wrote in the row's last int."""
     code, ints, reals, vectors = row.code, row.ints, row.reals, row.vectors
+    index = int(table.ints[t, TABLE_WIDTH - 1])
     table.codes[t] = code
     table.ints[t], table.reals[t], table.vectors[t] = 0, 0.0, 0.0
     table.ints[t, : len(ints)] = ints
+    table.ints[t, TABLE_WIDTH - 1] = index
     table.reals[t, : len(reals)] = reals
     for i, vector in enumerate(vectors):
         table.vectors[t, i] = vector
+    if row.memory is not None:
+        table.memories[index] = row.memory
 
 
 @njit(cache=True, error_model="numpy")
@@ -196,16 +227,53 @@ def _span(ints: np.ndarray, t: int, n_obs: int, k: int) -> tuple[int, int]:
 
 
 @njit(cache=True, error_model="numpy")
+def tactile_row(table: tuple, t: int, kinematics: tuple, points: tuple, value: np.ndarray) -> tuple[bool, float]:
+    """Row ``t``'s tactile φ̇ into ``value`` (:func:`pinavoid.strategies._kernels.tactile_null_velocities`, its
+    memory updated in place), at the time one control period (``reals[t, 6]``) after its last step (0 after a
+    reset): its kind's critical points with their pairs, nearest points and links, and the joints' placements,
+    WORLD Jacobians and support masks from the kinematics. Returns (whether J W Jᵀ was invertible, max ‖ẋ_o‖)."""
+    ints, reals, memories = table[1], table[2], table[4]
+    q, before, J, H_inv, xe_dot, oR, op, S = (kinematics[0], kinematics[5], kinematics[6], kinematics[7],
+                                               kinematics[8], kinematics[9], kinematics[10], kinematics[11])  # fmt: skip
+    k, n_obs, distances, normals = points[0], points[1], points[2], points[3]
+    critical, nearest, G, pairs, relative = points[7]
+    lo, hi = _span(ints, t, n_obs, k)
+    memory = memories[ints[t, TABLE_WIDTH - 1]]
+    last = memory[0, 0]  # (the header's last step time, NaN after a reset)
+    now = last + reals[t, 6] if last == last else 0.0
+    n, m = q.shape[0], hi - lo
+    p_robot, p_other, joints = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 2), dtype=np.int64)
+    for c in range(m):
+        i = critical[lo + c]
+        joints[c, 0] = int(G[pairs[i, 0], JOINT])
+        joints[c, 1] = int(G[pairs[i, 1], JOINT]) if relative[i] else -1
+        for r in range(3):
+            p_robot[c, r] = nearest[i, 0, r]
+            p_other[c, r] = nearest[i, 1, r]
+    J_world, support = np.empty((6, n)), np.zeros((n + 1, n))
+    for c in range(n):
+        for r in range(6):
+            J_world[r, c] = S[c + 1, r]
+        for a in range(n):
+            support[c + 1, a] = 1.0 if before[a, c] else 0.0  # (joint c + 1 is moved by velocity a)
+    law = (reals[t, 0], reals[t, 1], reals[t, 2], reals[t, 3], reals[t, 4], reals[t, 5], ints[t, 1] != 0)
+    kind = (distances[lo:hi], normals[lo:hi], critical[lo:hi], p_robot, p_other, joints)
+    return tactile_null_velocities(now, law, memory, kind, (oR, op, J_world, support), J, H_inv, xe_dot, value)
+
+
+@njit(cache=True, error_model="numpy")
 def null_space_term(table: tuple, t: int, kinematics: tuple, points: tuple, value: np.ndarray,
                     rate: np.ndarray) -> tuple[bool, float, float, float]:  # fmt: skip
     """Row ``t``'s φ̇ and φ̈ [rad/s, rad/s²] into ``value`` and ``rate``; returns (whether J W Jᵀ was invertible, the
     criterion's manipulability (NaN: not this term's), max ‖ẋ_o‖ [m/s], σ_min (NaN: none)).
 
     ``kinematics``: (q, q̇, J6, J̇6 of the task frame, the task's rows, each joint's ancestry, the task's J, H⁻¹,
-    ẋ_d); ``points``: (their count k, the robot–obstacle ones among them, d, n, J_F, K_prox, v₂)."""
-    codes, ints, reals, vectors = table
-    q, dq, J6, dJ6, rows, before, J, H_inv, xe_dot = kinematics
-    k, n_obs, distances, normals, jacobians, kprox, others = points
+    ẋ_d, the joints' oR, op, S); ``points``: (their count k, the robot–obstacle ones among them, d, n, J_F, K_prox,
+    v₂, (their pairs (k,), every pair's nearest points and normal, the geometry table G, the pairs' geometries,
+    whether each is robot–robot))."""
+    codes, ints, reals, vectors = table[0], table[1], table[2], table[3]
+    q, dq, J6, dJ6, rows, before, J, H_inv, xe_dot = kinematics[:9]
+    k, n_obs, distances, normals, jacobians, kprox, others = points[:7]
     code = codes[t]
     manipulability, speed, sigma = np.nan, 0.0, np.nan
     if code == MANIPULABILITY:
@@ -227,6 +295,11 @@ def null_space_term(table: tuple, t: int, kinematics: tuple, points: tuple, valu
         rate[:] = 0.0
         if not ok:
             return False, manipulability, speed, sigma
+    elif code == TACTILE:
+        ok, speed = tactile_row(table, t, kinematics, points, value)
+        rate[:] = 0.0
+        if not ok:
+            return False, manipulability, speed, sigma
     else:  # (no such code: term_table packs none)
         value[:] = 0.0
         rate[:] = 0.0
@@ -237,9 +310,9 @@ def null_space_term(table: tuple, t: int, kinematics: tuple, points: tuple, valu
 def torque_term(table: tuple, t: int, kinematics: tuple, points: tuple, tau: np.ndarray) -> float:
     """Row ``t``'s τ_o [N m] into ``tau``; returns its largest artificial force ‖F‖ [N] (0 for joint limits).
     ``kinematics`` and ``points`` as :func:`null_space_term`'s."""
-    codes, ints, reals, vectors = table
+    codes, ints, reals, vectors = table[0], table[1], table[2], table[3]
     q, dq = kinematics[0], kinematics[1]
-    k, n_obs, distances, normals, jacobians, kprox, others = points
+    k, n_obs, distances, normals, jacobians, kprox, others = points[:7]
     code = codes[t]
     largest = 0.0
     if code == JOINT_LIMITS:
@@ -299,12 +372,14 @@ def controller_step(controller: tuple, table: tuple, state: tuple, reference: tu
         for i in range(3):
             e[p + i] = rotvec[i]
     task_acceleration(J, dJ, dq, e, xd_dot, xd_ddot, Kp, Kv, xc, a, dx)
-    kinematics = (q, dq, J6, dJ6, rows, before, J, H_inv, xd_dot)
+    kinematics = (q, dq, J6, dJ6, rows, before, J, H_inv, xd_dot, oR, op, S)
     codes = table[0]
     manipulability, largest, speed, sigma = np.nan, 0.0, 0.0, np.nan
     nulls, torques = False, False
     for t in range(codes.shape[0]):
-        if codes[t] == MANIPULABILITY or codes[t] == POSTURE or codes[t] == JOINT_RANGE or codes[t] == VELOCITY:
+        code = codes[t]
+        if (code == MANIPULABILITY or code == POSTURE or code == JOINT_RANGE or code == VELOCITY
+                or code == TACTILE):  # fmt: skip
             ok, measure, s, smallest = null_space_term(table, t, kinematics, points, value, rate)
             if not ok:
                 return SINGULAR, manipulability, largest, speed, sigma
@@ -363,6 +438,8 @@ def control_row(controller: tuple, table: tuple, state: tuple, reference: tuple,
     if status == WIDEN:
         scalars[j, N_CRITICAL] = k  # how many columns the log needs
         return WIDEN
+    points = (k, n_obs, distances, points[3], points[4], points[5], points[6],
+              (critical, pair_work[3], geometry[0], geometry[1], geometry[5]))  # fmt: skip
     out = terms[j]
     reference_j = (xd[j], xd_dot[j], xd_ddot[j], Rd[min(j, Rd.shape[0] - 1)])
     result, manipulability, largest, speed, sigma = controller_step(controller, table, state, reference_j, points,
@@ -435,15 +512,17 @@ def _warm() -> None:
     st = np.zeros((3 * n + 1, n))
     st[:n] = st[n : 2 * n] = np.eye(n)
     q, dq = np.zeros(n), np.zeros(n)
-    T = 6
-    codes = np.array([MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY, JOINT_LIMITS, FORCES], dtype=np.int64)
+    T = 7
+    codes = np.array([MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY, TACTILE, JOINT_LIMITS, FORCES], dtype=np.int64)
     table = (codes, np.zeros((T, TABLE_WIDTH), dtype=np.int64), np.ones((T, TABLE_WIDTH)),
-             np.ones((T, TABLE_WIDTH, n)))  # fmt: skip
+             np.ones((T, TABLE_WIDTH, n)), (tactile_memory(), tactile_memory()))  # fmt: skip
     controller = (2, frame, rows, 2, np.ones(2), np.ones(2), np.ones(n), np.zeros(n), 0.005,
                   np.ones((n, n), dtype=np.bool_))  # fmt: skip
     reference = (np.zeros(2), np.zeros(2), np.zeros(2), np.eye(3))
+    G, pairs = np.zeros((2, 23)), np.array([[1, 0, 0]], dtype=np.int64)
     points = (1, 1, np.full(1, 0.05), np.array([[1.0, 0.0, 0.0]]), np.ones((1, 3, n)), np.full(1, 0.1),
-              np.zeros((1, 3)))  # fmt: skip
+              np.zeros((1, 3)), (np.zeros(1, dtype=np.int64), np.zeros((1, 3, 3)), G, pairs,
+                                 np.zeros(1, dtype=np.bool_)))  # fmt: skip
     state = (P, st, oR, op, S, v, Sd, q, dq)
     term_log = np.zeros((T, 2, n))[:, 0]  # (a step's rows of the loop's (T, rows, n) term logs: not contiguous)
     controller_step(controller, table, state, reference, points, np.zeros((6, n)), term_log, workspace(n, 2))
