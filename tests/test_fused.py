@@ -366,7 +366,8 @@ def test_shapes_only_coal_computes_go_to_coal_between_kernel_calls():
 
 
 @pytest.mark.parametrize(("strategy", "Kd"), [("force", 0.0), ("force", 30.0), ("velocity-mk", 0.0),
-                                             ("velocity-pinv", 0.0), ("tactile", 0.0)])  # fmt: skip
+                                             ("velocity-pinv", 0.0)])  # fmt: skip
+# (tactile: tests/test_tactile_compiled.py, its steps once per time: this test steps `fast` twice at some times)
 def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
     """AvoidanceController.step on the compiled kernel (from_scenario with sim.dynamics = "compiled"): the torques
     of the per-step path to round-off with the obstacles as sensed (moved, a half-space turned, each with a twist:
@@ -382,7 +383,7 @@ def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
     document = {**base.config, "obstacles": obstacles,
                 "robot": {**base.config["robot"], "collision": "capsules", "self_collision": True},
                 "control": {**base.config["control"], "strategy": strategy, "Kprox": 0.3, "Kprox_self": 0.1,
-                            "Kd_o": Kd, "dt": 0.05}}  # fmt: skip (dt: the steps' spacing, the tactile skin's clock)
+                            "Kd_o": Kd}}  # fmt: skip
     scenario = scenario_from_dict(document, base_dir=base.base_dir)
     from pinavoid.control import AvoidanceController
 
@@ -420,7 +421,7 @@ def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
             np.testing.assert_allclose(fast.last.tau, tau_fast, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
             np.testing.assert_array_equal(fast.proximity.pair_index, plain.proximity.pair_index)
     assert max(counts) > 3 and min(counts) < max(counts)
-    twists = Kd > 0.0 or strategy.startswith("velocity")  # (the velocity strategies add an approach speed)
+    twists = Kd > 0.0 or strategy != "force"  # (the velocity strategies add an obstacle's approach speed)
     assert (damping > 1e-3) == twists  # the sensed twists matter with damping or a velocity strategy only
     assert (len(fast._fused.pairs.step_movers) > 2) == twists  # several subsets of obstacles with a twist
     fast.reset()

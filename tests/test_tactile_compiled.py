@@ -11,7 +11,7 @@ import pytest
 from pinavoid import build_simulation, load_scenario
 from pinavoid.control import AvoidanceController
 from pinavoid.strategies import TactileVelocity
-from pinavoid.strategies import _kernels as K
+from pinavoid.strategies import _kernels as K  # noqa: N812
 from pinavoid.terms import MEMORIES
 from tolerance import differences
 
@@ -110,8 +110,8 @@ def test_the_kernel_is_the_numpy_law_over_random_touch_histories(seed):
     oR = np.array([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(N)])
     op = rng.normal(size=(N, 3))
     support = np.tril(np.ones((N, nv)), -1)  # joint j moves with the velocities before it
-    pair_joints = np.stack([rng.integers(1, N, pairs_total), np.where(rng.random(pairs_total) < 0.3,
-                                                                      rng.integers(1, N, pairs_total), -1)], axis=1)
+    second = np.where(rng.random(pairs_total) < 0.3, rng.integers(1, N, pairs_total), -1)  # robot–robot pairs
+    pair_joints = np.stack([rng.integers(1, N, pairs_total), second], axis=1)
     A = rng.normal(size=(nv, nv))
     H_inv = np.linalg.inv(A @ A.T + nv * np.eye(nv))
     consistent = bool(seed % 2)
@@ -220,3 +220,34 @@ def test_the_compiled_controller_step_is_the_per_step_one_on_a_tactile_skin():
     assert skin.remembered
     fast.reset()
     assert skin.remembered == {}
+
+
+def test_the_compiled_step_told_the_time_is_the_per_step_one_at_any_times():
+    """CompiledStep.control_step(..., t=t): irregular step times, each step computed twice (a second call at the same
+    time, as a user's loop may make, changes nothing): the per-step path's torques at those times; without the
+    time, the compiled step's clock takes the control period (one step further at the second call)."""
+    from pinavoid.control.compiled import CompiledStep
+
+    scenario = load_scenario("contact-start")
+    run = build_simulation(scenario.with_overrides(sim={"duration": 0.15}), "tactile").run(observe=_noop)
+    fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}), "tactile")
+    plain = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "pinocchio"}), "tactile")
+    step = CompiledStep(fast.state, fast.controller, fast.distances)
+    skin = next(t for t in fast.controller.null_terms if isinstance(t, TactileVelocity))
+    rng = np.random.default_rng(3)
+    t = 0.0
+    for k in range(run.arrays["q"].shape[0]):
+        t += float(rng.choice([0.0005, 0.001, 0.003]))
+        q, dq = run.arrays["q"][k], run.arrays["dq"][k]
+        target = fast.controller.reference(t)
+        first = step.control_step(q, dq, target, t=t)
+        again = step.control_step(q, dq, target, t=t)
+        expected = plain.step(t, q, dq)
+        scale = max(1.0, np.abs(expected).max())
+        np.testing.assert_allclose(first, expected, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(again, expected, rtol=0, atol=1e-9 * scale)
+    assert skin.memory[0, K.LAST_T] == t and plain.last.diagnostics["max_avoid_speed"] > 0.05
+    held = skin.speed(next(iter(skin.remembered)), t)
+    step.control_step(q, dq, target)  # no time: one control period on
+    assert skin.memory[0, K.LAST_T] == pytest.approx(t + float(scenario.config["control"]["dt"]), abs=1e-15)
+    assert held > 0.0

@@ -73,8 +73,8 @@ class PackedTerm(NamedTuple):
         vectors: its per-joint parameters, arrays of shape (nv,) (a gain per joint, a reference, limits).
         memory: what a term that remembers over time carries from step to step (the tactile skin's touches): a
             float64 array of shape (rows, :data:`MEMORY_WIDTH`) that the term owns and its kernel updates in place;
-            the table holds that same array (not a copy), so both see the same memory. None: the term remembers
-            nothing.
+            the table holds that same array (not a copy), so both see the same memory. Row 0 starts with the
+            times :data:`LAST_T` and :data:`NEXT_T`. None: the term remembers nothing.
     """
 
     code: int
@@ -92,6 +92,9 @@ MANIPULABILITY, POSTURE, JOINT_RANGE, VELOCITY, JOINT_LIMITS, FORCES, TACTILE = 
 TABLE_WIDTH = 8
 #: the columns of a term's memory; the most terms with a memory in one table
 MEMORY_WIDTH, MEMORIES = 16, 2
+#: a memory's header (its row 0): the last step's time [s] (NaN: none since the reset), and the next step's time [s]
+#: when the compiled step is told it (NaN: one period after the last), which the term's kernel clears
+LAST_T, NEXT_T = 0, 2
 
 
 #: diagnostics a term may report: name -> (unit, how the values of several terms combine)

@@ -16,7 +16,7 @@ from ..distance.compiled import CompiledPairs, coal_pair_count, unbounded
 from ..state import RobotState
 from ..tasks import PoseTask, PositionTask
 from ..tasks.manipulability import ancestry
-from ..terms import FORCES, MEMORIES, VELOCITY
+from ..terms import FORCES, MEMORIES, NEXT_T, VELOCITY
 from . import step as _step
 from .controller import PriorityController
 from .step import packable, term_table
@@ -49,7 +49,8 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
         if names:
             return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or a tactile "
                     "skin built without its control period): the per-step loop computes them")  # fmt: skip
-        remembering = [term.name for term, row in zip(terms, rows, strict=True) if row.memory is not None]
+        remembering = [term.name for term, row in zip(terms, rows, strict=True)
+                       if row is not None and row.memory is not None]  # fmt: skip
         if len(remembering) > MEMORIES:
             return (f"more than {MEMORIES} terms remember over time ({', '.join(remembering)}): the compiled step "
                     f"carries {MEMORIES} memories")  # fmt: skip
@@ -131,11 +132,14 @@ class CompiledStep:
         self.pairs.place_obstacle(index, rotation, position)
 
     def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
-                     states: dict[int, ObstacleState] | None = None) -> np.ndarray:  # fmt: skip
+                     states: dict[int, ObstacleState] | None = None, *,
+                     t: float | None = None) -> np.ndarray:  # fmt: skip
         """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles where last
         placed (:meth:`place_obstacle`), those in ``states`` (by index, as :meth:`Distances.query_states` gives
         them) moving with their states' twists (the damped forces' K_d, a velocity strategy's approach speed). The
-        step's row (its critical points, scalars, terms) stays in :attr:`row`.
+        step's row (its critical points, scalars, terms) stays in :attr:`row`. ``t`` [s]: the step's time, for the
+        terms that remember over time (the tactile skin; None: one control period after their last step, as the
+        simulator's steps are spaced).
 
         Raises:
             numpy.linalg.LinAlgError: JH⁻¹Jᵀ is zero (no joint moves the task frame), as the controller's compute.
@@ -147,6 +151,9 @@ class CompiledStep:
         Rd = self._no_rotation if target.R is None else np.ascontiguousarray(np.asarray(target.R, dtype=float)[None])
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         movers = self.pairs.sensed_movers(states) if states and self.uses_velocities() else self.pairs.still
+        if t is not None:  # (the terms' kernels clear it)
+            for memory in self.table.memories:
+                memory[0, NEXT_T] = float(t)
         status = self._once(q, dq, (*reference, Rd), movers)
         self.row = self._one[:3]  # type: ignore[index]
         if status == _step.SINGULAR_TASK:

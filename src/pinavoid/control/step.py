@@ -50,9 +50,11 @@ from ..terms import (
     FORCES,
     JOINT_LIMITS,
     JOINT_RANGE,
+    LAST_T,
     MANIPULABILITY,
     MEMORIES,
     MEMORY_WIDTH,
+    NEXT_T,
     POSTURE,
     TABLE_WIDTH,
     TACTILE,
@@ -229,18 +231,20 @@ def _span(ints: np.ndarray, t: int, n_obs: int, k: int) -> tuple[int, int]:
 @njit(cache=True, error_model="numpy")
 def tactile_row(table: tuple, t: int, kinematics: tuple, points: tuple, value: np.ndarray) -> tuple[bool, float]:
     """Row ``t``'s tactile φ̇ into ``value`` (:func:`pinavoid.strategies._kernels.tactile_null_velocities`, its
-    memory updated in place), at the time one control period (``reals[t, 6]``) after its last step (0 after a
-    reset): its kind's critical points with their pairs, nearest points and links, and the joints' placements,
-    WORLD Jacobians and support masks from the kinematics. Returns (whether J W Jᵀ was invertible, max ‖ẋ_o‖)."""
+    memory updated in place) at the time the caller wrote in its memory's header (:data:`pinavoid.terms.NEXT_T`),
+    else one control period (``reals[t, 6]``) after its last step (0 after a reset): its kind's critical points with
+    their pairs, nearest points and links, and the joints' placements, WORLD Jacobians and support masks from the
+    kinematics. Returns (whether J W Jᵀ was invertible, max ‖ẋ_o‖)."""
     ints, reals, memories = table[1], table[2], table[4]
-    q, before, J, H_inv, xe_dot, oR, op, S = (kinematics[0], kinematics[5], kinematics[6], kinematics[7],
-                                               kinematics[8], kinematics[9], kinematics[10], kinematics[11])  # fmt: skip
+    q, before, J, H_inv, xe_dot = kinematics[0], kinematics[5], kinematics[6], kinematics[7], kinematics[8]
+    oR, op, S = kinematics[9], kinematics[10], kinematics[11]
     k, n_obs, distances, normals = points[0], points[1], points[2], points[3]
     critical, nearest, G, pairs, relative = points[7]
     lo, hi = _span(ints, t, n_obs, k)
     memory = memories[ints[t, TABLE_WIDTH - 1]]
-    last = memory[0, 0]  # (the header's last step time, NaN after a reset)
-    now = last + reals[t, 6] if last == last else 0.0
+    last, now = memory[0, LAST_T], memory[0, NEXT_T]  # (NaN: none since the reset; not told)
+    if now != now:
+        now = last + reals[t, 6] if last == last else 0.0
     n, m = q.shape[0], hi - lo
     p_robot, p_other, joints = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 2), dtype=np.int64)
     for c in range(m):
@@ -378,8 +382,7 @@ def controller_step(controller: tuple, table: tuple, state: tuple, reference: tu
     nulls, torques = False, False
     for t in range(codes.shape[0]):
         code = codes[t]
-        if (code == MANIPULABILITY or code == POSTURE or code == JOINT_RANGE or code == VELOCITY
-                or code == TACTILE):  # fmt: skip
+        if MANIPULABILITY <= code <= VELOCITY or code == TACTILE:  # (NULL_SPACE's codes)
             ok, measure, s, smallest = null_space_term(table, t, kinematics, points, value, rate)
             if not ok:
                 return SINGULAR, manipulability, largest, speed, sigma

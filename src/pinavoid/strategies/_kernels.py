@@ -11,7 +11,9 @@ import numpy as np
 from numba import njit
 
 from .._jit import matmul, matmul_bt, matvec, spd_inverse, warms_up
+from ..terms import LAST_T as TERM_LAST_T
 from ..terms import MEMORY_WIDTH
+from ..terms import NEXT_T as TERM_NEXT_T
 
 
 @njit(cache=True, error_model="numpy")
@@ -191,8 +193,8 @@ TACTILE_CAPACITY = 16
 #: header, each other row (a slot) one remembered pair
 TACTILE_WIDTH = MEMORY_WIDTH
 #: the header's columns: the last step's time [s] (NaN: none since the reset), the touches not remembered (the
-#: memory full) [steps]
-LAST_T, DROPPED = 0, 1
+#: memory full) [steps], the next step's time [s] if the compiled step was told it (NaN: one period after the last)
+LAST_T, DROPPED, NEXT_T = TERM_LAST_T, 1, TERM_NEXT_T
 #: a slot's columns: its pair (−1: free), the contact's start [s] (a later touch starts earlier by the speed it
 #: still has), its release [s] (NaN: in contact), the speed reached at the release [m/s], the last normal n (world,
 #: 3), the touched link's joint and the touched point in its frame (3), the second link's joint (−1: an obstacle)
@@ -212,7 +214,7 @@ def tactile_memory() -> np.ndarray:
 def tactile_reset(memory: np.ndarray) -> None:
     """Forget everything, in place (the array a term table holds stays the same)."""
     memory[:] = 0.0
-    memory[0, LAST_T] = np.nan
+    memory[0, LAST_T] = memory[0, NEXT_T] = np.nan
     memory[1:, PAIR] = -1.0
     memory[1:, RELEASED] = np.nan
 
@@ -295,7 +297,7 @@ def tactile_remember(t: float, law: tuple, memory: np.ndarray, points: tuple, oR
         if memory[s, PAIR] >= 0.0 and not touched[s] and memory[s, RELEASED] != memory[s, RELEASED]:
             memory[s, REACHED] = _slot_speed(memory, s, t, law)  # released now: the speed reached is kept
             memory[s, RELEASED] = t
-    memory[0, LAST_T] = t
+    memory[0, LAST_T], memory[0, NEXT_T] = t, np.nan
 
 
 @njit(cache=True, error_model="numpy")
@@ -386,4 +388,5 @@ def _warm() -> None:
     oR, op = np.zeros((2, 3, 3)), np.zeros((2, 3))
     oR[:, 0, 0] = oR[:, 1, 1] = oR[:, 2, 2] = 1.0
     tactile_null_velocities(0.0, law, tactile_memory(), (d, n, pairs, n, n, joints),
-                            (oR, op, np.zeros((6, 3)), np.zeros((2, 3))), task, H_inv, np.zeros(2), np.zeros(3))
+                            (oR, op, np.zeros((6, 3)), np.zeros((2, 3))), task, H_inv, np.zeros(2),
+                            np.zeros(3))  # fmt: skip
