@@ -143,6 +143,14 @@ def test_the_kernel_is_the_numpy_law_over_random_touch_histories(seed):
     assert oracle.dropped > 0 and active_steps > 40  # the capacity was reached, and the law acted
 
 
+def test_the_memory_layout_is_the_tables():
+    """The kernels' copy of the table's memory layout (they import no module above them)."""
+    from pinavoid import terms
+
+    assert (K.TACTILE_WIDTH, K.LAST_T, K.NEXT_T) == (terms.MEMORY_WIDTH, terms.LAST_T, terms.NEXT_T)
+    assert K.tactile_memory().shape == (1 + K.TACTILE_CAPACITY, terms.MEMORY_WIDTH)
+
+
 def test_reset_and_reading_the_table_again_keep_the_same_memory():
     """The term table holds the term's own memory array: a re-read (each AvoidanceController step) keeps what it
     remembers, reset() clears it in place, and two memories (obstacle and self skins) are two arrays."""

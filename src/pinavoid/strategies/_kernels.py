@@ -11,9 +11,6 @@ import numpy as np
 from numba import njit
 
 from .._jit import matmul, matmul_bt, matvec, spd_inverse, warms_up
-from ..terms import LAST_T as TERM_LAST_T
-from ..terms import MEMORY_WIDTH
-from ..terms import NEXT_T as TERM_NEXT_T
 
 
 @njit(cache=True, error_model="numpy")
@@ -191,10 +188,11 @@ def velocity_null_velocities(method: int, consistent: bool, J: np.ndarray, H_inv
 TACTILE_CAPACITY = 16
 #: the columns of a tactile memory (a float64 array of shape (1 + TACTILE_CAPACITY, TACTILE_WIDTH)): row 0 is its
 #: header, each other row (a slot) one remembered pair
-TACTILE_WIDTH = MEMORY_WIDTH
+TACTILE_WIDTH = 16  # (terms.MEMORY_WIDTH: the kernels import no module above them)
 #: the header's columns: the last step's time [s] (NaN: none since the reset), the touches not remembered (the
 #: memory full) [steps], the next step's time [s] if the compiled step was told it (NaN: one period after the last)
-LAST_T, DROPPED, NEXT_T = TERM_LAST_T, 1, TERM_NEXT_T
+#: (LAST_T and NEXT_T: terms.LAST_T and terms.NEXT_T, every memory's)
+LAST_T, DROPPED, NEXT_T = 0, 1, 2
 #: a slot's columns: its pair (−1: free), the contact's start [s] (a later touch starts earlier by the speed it
 #: still has), its release [s] (NaN: in contact), the speed reached at the release [m/s], the last normal n (world,
 #: 3), the touched link's joint and the touched point in its frame (3), the second link's joint (−1: an obstacle)

@@ -32,7 +32,7 @@ from ..distance import OBSTACLE, SELF
 from ..errors import ConfigError
 from ..terms import TACTILE, NullSpaceTerm, PackedTerm, StepContext, Term, TermOutput
 from . import _kernels
-from ._kernels import DROPPED, JOINT1, JOINT2, LAST_T, PAIR, RELEASED, tactile_memory, tactile_reset
+from ._kernels import DROPPED, JOINT1, JOINT2, LAST_T, NEXT_T, PAIR, RELEASED, tactile_memory, tactile_reset
 from .base import Strategy
 from .velocity import INVERSES
 
@@ -134,7 +134,7 @@ class TactileVelocity(NullSpaceTerm):
         phi = np.zeros(nv)
         d = points.point_distances
         if not np.any(d < self.skin) and not np.any(self.memory[1:, PAIR] >= 0.0):  # nothing touched, nothing held
-            self.memory[0, LAST_T] = t
+            self.memory[0, LAST_T], self.memory[0, NEXT_T] = t, np.nan  # (as the kernel leaves its header)
             return TermOutput(phi, diagnostics={"max_avoid_speed": 0.0})
         c = np.ascontiguousarray
         pairs = c(points.pair_index, dtype=np.int64)
