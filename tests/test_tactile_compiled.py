@@ -10,6 +10,7 @@ import pytest
 
 from pinavoid import build_simulation, load_scenario
 from pinavoid.control import AvoidanceController
+from pinavoid.errors import ConfigError
 from pinavoid.strategies import TactileVelocity
 from pinavoid.strategies import _kernels as K  # noqa: N812
 from pinavoid.terms import MEMORIES
@@ -259,3 +260,25 @@ def test_the_compiled_step_told_the_time_is_the_per_step_one_at_any_times():
     step.control_step(q, dq, target)  # no time: one control period on
     assert skin.memory[0, K.LAST_T] == pytest.approx(t + float(scenario.config["control"]["dt"]), abs=1e-15)
     assert held > 0.0
+
+
+def test_what_the_compiled_step_cannot_carry_runs_per_step_and_says_why():
+    """A skin built without its control period has no row; more than MEMORIES skins, no room: the per-step path,
+    the reason naming them."""
+    from pinavoid.control.compiled import unsupported
+
+    sim = build_simulation(load_scenario("panda-fold").with_overrides(sim={"dynamics": "compiled"}), "tactile")
+    controller, skins = sim.controller, [t for t in sim.controller.null_terms if isinstance(t, TactileVelocity)]
+    assert unsupported(sim.state, controller, sim.distances) == ""
+    others = tuple(t for t in controller.null_terms if not isinstance(t, TactileVelocity))
+    bare = TactileVelocity(SKIN, RATE, CAP, HOLD, DECAY)  # (no period)
+    bare.name = "bare_skin"
+    controller.null_terms = (*others, bare)
+    assert "bare_skin have no kernel" in unsupported(sim.state, controller, sim.distances)
+    third = TactileVelocity(SKIN, RATE, CAP, HOLD, DECAY, period=0.001)
+    third.name = "third_skin"
+    controller.null_terms = (*others, *skins, third)
+    why = unsupported(sim.state, controller, sim.distances)
+    assert f"more than {MEMORIES} terms remember over time" in why and "third_skin" in why
+    with pytest.raises(ConfigError, match=r"control\.dt"):
+        TactileVelocity(SKIN, RATE, CAP, HOLD, DECAY, period=0.0)
