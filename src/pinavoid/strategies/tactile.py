@@ -15,9 +15,10 @@ pair, :data:`~pinavoid.strategies._kernels.TACTILE_CAPACITY` of them) and hands 
 table as that same array, so it is carried across the compiled loop's blocks and across
 :meth:`~pinavoid.control.AvoidanceController.step` calls. When every slot holds a pair still remembered, a new touch
 is not remembered (and does not act) until a slot frees; :attr:`TactileVelocity.dropped` counts such steps. The
-per-step path takes each step's time t; the compiled step has no clock of its own and takes its steps every control
-period (``period``, ``control.dt``) after the last one (the first after :meth:`~TactileVelocity.reset` at t = 0), as
-the simulator's steps are.
+per-step path takes each step's time t; the compiled step takes the time it is told
+(:meth:`~pinavoid.control.compiled.CompiledStep.control_step`'s ``t``), else one control period (``period``,
+``control.dt``) after the last step (the first after :meth:`~TactileVelocity.reset` at t = 0), as the simulator's
+steps are spaced.
 """
 
 from __future__ import annotations
