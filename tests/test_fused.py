@@ -269,7 +269,6 @@ def test_divergence_and_interrupt_keep_the_same_steps():
     ("overrides", "strategy", "reason"),
     [
         ({"sim": {"dynamics": "pinocchio"}}, None, "Pinocchio"),
-        ({"sim": {"dynamics": "compiled"}}, "tactile", "tactile have no kernel"),
         (
             {
                 "scene": "panda-pole",
@@ -367,6 +366,7 @@ def test_shapes_only_coal_computes_go_to_coal_between_kernel_calls():
 
 @pytest.mark.parametrize(("strategy", "Kd"), [("force", 0.0), ("force", 30.0), ("velocity-mk", 0.0),
                                              ("velocity-pinv", 0.0)])  # fmt: skip
+# (tactile: tests/test_tactile_compiled.py, its steps once per time: this test steps `fast` twice at some times)
 def test_the_compiled_controller_step_is_the_per_step_one(strategy, Kd):
     """AvoidanceController.step on the compiled kernel (from_scenario with sim.dynamics = "compiled"): the torques
     of the per-step path to round-off with the obstacles as sensed (moved, a half-space turned, each with a twist:
@@ -776,8 +776,8 @@ def test_a_meshs_holding_capsule_is_fitted_once(monkeypatch):
     assert fits
 
 
-#: the strategies whose every built-in scene runs on both loops (tactile has no kernel: its skin remembers)
-LOOP_STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
+#: the strategies whose every built-in scene runs on both loops
+LOOP_STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none", "tactile")
 #: the scene × strategy runs whose short comparison round-off decides (as tests/test_regression.py lists them): a
 #: singular configuration amplifies the last bits (none today)
 LOOP_ROUND_OFF: tuple[str, ...] = ()

@@ -17,7 +17,7 @@ from ..safety import _kernels as safety_kernels
 from ..state import RobotState
 from ..tasks import PoseTask, PositionTask
 from ..tasks.manipulability import ancestry
-from ..terms import FORCES, VELOCITY
+from ..terms import FORCES, MEMORIES, NEXT_T, VELOCITY
 from . import step as _step
 from .controller import PriorityController
 from .step import packable, term_table
@@ -46,10 +46,16 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
         return "a part of the step is a subclass or has a method replaced"
     if term_table(controller) is None:
         terms = (*controller.null_terms, *controller.torque_terms)
-        names = [term.name for term in terms if not packable(term) or term.pack() is None]
+        rows = [term.pack() if packable(term) else None for term in terms]
+        names = [term.name for term, row in zip(terms, rows, strict=True) if row is None]
         if names:
-            return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or the tactile "
-                    "skin, which remembers its contacts): the per-step loop computes them")  # fmt: skip
+            return (f"the controller's term(s) {', '.join(names)} have no kernel (a user's own term, or a tactile "
+                    "skin built without its control period): the per-step loop computes them")  # fmt: skip
+        remembering = [term.name for term, row in zip(terms, rows, strict=True)
+                       if row is not None and row.memory is not None]  # fmt: skip
+        if len(remembering) > MEMORIES:
+            return (f"more than {MEMORIES} terms remember over time ({', '.join(remembering)}): the compiled step "
+                    f"carries {MEMORIES} memories")  # fmt: skip
         return "the manipulability criterion is on another frame or other rows than the task's"
     why = unbounded(distances)
     if not why:
@@ -113,8 +119,11 @@ class CompiledStep:
         """One step at q = q̇ = 0 toward a zero target (its row discarded): loads (or compiles) the kernel."""
         nv, task = self.Kn.size, self._parts[0].task
         self._state = (np.zeros(nv), np.zeros(nv))
+        remembered = [memory.copy() for memory in self.table.memories]  # (a step the terms must not remember)
         self._once(*self._state, (np.zeros((1, task.p)), np.zeros((1, task.m)), np.zeros((1, task.m)), np.eye(3)[None]),
                    self.pairs.still)  # fmt: skip
+        for memory, before in zip(self.table.memories, remembered, strict=True):
+            memory[:] = before
 
     def warm_range(self) -> None:
         """Load (or compile) :meth:`range_points`' kernel now, not at the first filtered step."""
@@ -137,7 +146,7 @@ class CompiledStep:
     def uses_velocities(self) -> bool:
         """Whether a term reads the obstacles' velocities v₂ (damped forces, K_d > 0; a velocity strategy that adds
         a moving obstacle's approach speed)."""
-        codes, ints, reals, _ = self.table.arrays()
+        codes, ints, reals = self.table.codes, self.table.ints, self.table.reals
         return bool(np.any(((codes == FORCES) & (reals[:, 2] > 0.0)) | ((codes == VELOCITY) & (ints[:, 3] != 0))))
 
     def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
@@ -146,11 +155,14 @@ class CompiledStep:
         self.pairs.place_obstacle(index, rotation, position)
 
     def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
-                     states: dict[int, ObstacleState] | None = None) -> np.ndarray:  # fmt: skip
+                     states: dict[int, ObstacleState] | None = None, *,
+                     t: float | None = None) -> np.ndarray:  # fmt: skip
         """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles where last
         placed (:meth:`place_obstacle`), those in ``states`` (by index, as :meth:`Distances.query_states` gives
         them) moving with their states' twists (the damped forces' K_d, a velocity strategy's approach speed). The
-        step's row (its critical points, scalars, terms) stays in :attr:`row`.
+        step's row (its critical points, scalars, terms) stays in :attr:`row`. ``t`` [s]: the step's time, for the
+        terms that remember over time (the tactile skin; None: one control period after their last step, as the
+        simulator's steps are spaced).
 
         Raises:
             numpy.linalg.LinAlgError: JH⁻¹Jᵀ is zero (no joint moves the task frame), as the controller's compute.
@@ -163,6 +175,9 @@ class CompiledStep:
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         movers = self.pairs.sensed_movers(states) if states and self.uses_velocities() else self.pairs.still
         self._state = (q, dq)
+        if t is not None:  # (the terms' kernels clear it)
+            for memory in self.table.memories:
+                memory[0, NEXT_T] = float(t)
         status = self._once(q, dq, (*reference, Rd), movers)
         self.row = self._one[:3]  # type: ignore[index]
         if status == _step.SINGULAR_TASK:

@@ -197,7 +197,7 @@ class AvoidanceController:
             target = self.controller.reference(t)
         self._pending, self._last, self._proximity = (t, q.copy(), dq.copy(), sensed, target), None, None
         fused.read_gains()  # as the per-step path, the gains as they are now
-        tau = fused.control_step(q, dq, target, states)
+        tau = fused.control_step(q, dq, target, states, t=t)
         if self.safety is not None:  # a stage after Eq. 15, its points within the range from the compiled distances
             terms, points = fused.range_points(self.safety.range, states)
             self.last_safety = self.safety.filter_points(terms, tau, fused.bias, points)
