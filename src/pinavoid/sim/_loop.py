@@ -7,7 +7,8 @@ by the compiled GJK, coal's own for the other pairs, the caller's between two ca
 and their obstacles' velocities; the controller's step (:func:`pinavoid.control.step.control_row`: the task of
 Eq. 12, the term table's null-space and torque terms, Eq. 15 — the same kernels
 :class:`~pinavoid.control.PriorityController` calls term by term — and the log's row); the plant's step
-(``dynamics._kernels.rk4`` or ``semi_implicit_euler``). This module owns no law: it composes distances, the
+(``dynamics._kernels.rk4`` or ``semi_implicit_euler``; with contact or pushes ``sim._contact.world_step``, their
+torques at every stage). This module owns no law: it composes distances, the
 controller step and the plant. Each step's row of the log goes where the simulator puts it.
 
 The pairs' tables are :mod:`pinavoid.distance._pairs`' (built by
@@ -55,6 +56,7 @@ from ..distance._pairs import (  # noqa: F401 (the geometry table's columns and 
     warm,
 )
 from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
+from ._contact import world_step
 from ._kernels import saturate
 
 #: the integrators (``sim.integrator``)
@@ -74,7 +76,9 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
     (masks), whether a pair is robot–robot, the number of robot–obstacle pairs). ``controller`` and ``table``: the
     controller's parameters and its term table, as :func:`pinavoid.control.step.controller_step` takes them.
     ``plant``: (whether to integrate (0: the torques of one step only; ``q``, ``dq`` stay), the integrator, its
-    substeps, its step h [s], the kinetic energy bound [J], its friction B_v, its effort limits τ_max (inf: none)).
+    substeps, its step h [s], the kinetic energy bound [J], its friction B_v, its effort limits τ_max (inf: none),
+    its world: contact and pushes, :func:`pinavoid.sim._contact.world_step`'s tables, whose first entry says whether
+    there is one).
     ``reference``: the rows' x_d, ẋ_d, ẍ_d and R_d (rows, 3, 3; a pose task's). ``logs``: the simulator's arrays (q,
     q̇, x, the orientation error, φ̇, the critical pairs and distances, the scalars, the (6, n) terms) and each term's
     value by table row (T, rows, n).
@@ -93,7 +97,7 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
     """
     P, T, plant_P, plant_T = models
     G = geometry[0]
-    integrate, integrator, substeps, h, max_energy, plant_friction, effort = plant
+    integrate, integrator, substeps, h, max_energy, plant_friction, effort, world = plant
     st, oR, op, S, v, Sd, Y, ends, poses, values, nearest, need = work
     n, m = q.shape[0], controller[2].shape[0]
     applied = np.empty(n)
@@ -115,7 +119,9 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
         if not integrate:
             continue
         saturate(logs[8][j, 0], effort, applied)
-        if integrator == RK4:  # the plant's own model (a controller's model may be another's)
+        if world[0]:  # contact and pushes at every stage (sim._contact), the contact's log row
+            world_step(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, integrator, world, j, state)
+        elif integrator == RK4:  # the plant's own model (a controller's model may be another's)
             rk4(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, state)
         else:
             semi_implicit_euler(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, state)

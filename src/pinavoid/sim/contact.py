@@ -25,7 +25,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..distance import Distances, Obstacle, Proximity
+from ..distance.compiled import CompiledPairs, motion_row, needs_coal, unbounded
 from ..model import Robot
+from ._contact import contact_torque, no_world, push_torque
 
 #: contact models of the plant (``sim.contact``)
 CONTACT_MODELS = ("none", "compliant")
@@ -87,6 +89,11 @@ class PlantWorld:
         # K_prox = 0: the critical points are the penetrating pairs, with J_F and the obstacles' point velocities
         self.distances = Distances(robot, obstacles, 0.0, self_pairs, 0.0) if contact is not None else None
         self.disturbances = tuple(disturbances)
+        #: the law's parameters and each push's row (start, stop, F, M), as the kernels take them (sim._contact)
+        self.law = np.zeros(5) if contact is None else np.array(
+            [contact.stiffness, contact.exponent, contact.damping, contact.friction, contact.slip_speed], dtype=float
+        )  # fmt: skip
+        self.push_rows = [np.array([p.start, p.stop, *p.force, *p.torque], dtype=float) for p in self.disturbances]
         n_pairs = self.distances.n_pairs if self.distances is not None else 0
         #: normal force [N] of every pair and the deepest penetration [m] at the last evaluation
         self.normal_forces = np.zeros(n_pairs)
@@ -125,11 +132,12 @@ class PlantWorld:
         tau = np.zeros(model.nv)
         if self.distances is not None and self.contact is not None:
             tau += self._contact(self.distances, self.contact, data, q, dq, t)
-        for push in self.disturbances:
-            if push.start <= t < push.stop:
-                pin.updateFramePlacement(model, data, push.frame_id)
-                J = pin.getFrameJacobian(model, data, push.frame_id, pin.LOCAL_WORLD_ALIGNED).reshape(6, -1)
-                tau += J.T @ np.concatenate([push.force, push.torque])
+        for push, row in zip(self.disturbances, self.push_rows, strict=True):
+            if push.start <= t < push.stop:  # (the kernel's law: sim._contact.push_torque)
+                joint = model.frames[push.frame_id].parentJoint
+                point = pin.updateFramePlacement(model, data, push.frame_id).translation
+                J_world = np.ascontiguousarray(pin.getJointJacobian(model, data, joint, pin.WORLD).reshape(6, -1))
+                push_torque(J_world, np.ascontiguousarray(point, dtype=float), row, tau)
         return tau
 
     def _contact(self, distances: Distances, p: ContactParameters, data: pin.Data, q: np.ndarray, dq: np.ndarray,
@@ -140,15 +148,98 @@ class PlantWorld:
         self.penetration = max(0.0, -float(prox.distances.min())) if prox.distances.size else 0.0
         if prox.n_points == 0:
             return np.zeros(self.model.nv)
-        J, n = prox.jacobians, prox.normals
-        v_rel = np.einsum("kin,n->ki", J, dq)
-        if prox.other_velocities is not None:
-            v_rel = v_rel - prox.other_velocities
-        depth = -prox.point_distances
-        rate = np.einsum("ki,ki->k", n, v_rel)  # δ̇ > 0 while the link goes further in
-        f_n = np.maximum(p.stiffness * depth**p.exponent * (1.0 + p.damping * rate), 0.0)
-        tangential = v_rel - rate[:, None] * n
-        slip = np.sqrt((tangential**2).sum(axis=1) + p.slip_speed**2)
-        forces = -f_n[:, None] * n - (p.friction * f_n / slip)[:, None] * tangential
+        k = prox.n_points
+        others = prox.other_velocities if prox.other_velocities is not None else np.zeros((k, 3))
+        f_n, tau = np.empty(k), np.zeros(self.model.nv)
+        contact_torque(np.ascontiguousarray(prox.jacobians), np.ascontiguousarray(prox.normals),
+                       -prox.point_distances, np.ascontiguousarray(dq, dtype=float), np.ascontiguousarray(others),
+                       self.law, f_n, tau)  # fmt: skip
         self.normal_forces[prox.pair_index] = f_n
-        return np.einsum("kin,ki->n", J, forces)
+        return tau
+
+    def compiled_reason(self) -> str:
+        """Why the compiled loop cannot evaluate this world at every stage ("" when it can: pushes, and contact
+        between spheres, capsules and half-spaces, whose distances have closed forms)."""
+        if self.distances is None:
+            return ""
+        why = unbounded(self.distances)
+        if why:
+            return f"{why} in contact"
+        geoms = self.distances.geometry_model.geometryObjects
+        named = []
+        for pair in self.distances.geometry_model.collisionPairs:
+            for g in (pair.first, pair.second):
+                go = geoms[g]
+                label = f"{type(go.geometry).__name__} {go.name!r}"
+                if needs_coal(go.geometry) and label not in named:
+                    named.append(label)
+        if named:
+            return ("the plant's contact would call coal at every integration stage (coal-only shapes in contact: "
+                    f"{', '.join(named[:3])}{', ...' if len(named) > 3 else ''})")  # fmt: skip
+        return ""
+
+
+class CompiledWorld:
+    """A :class:`PlantWorld`'s tables for the compiled loop (:func:`pinavoid.sim._contact.world_step`; a copy:
+    build a new one after changing the world): the contact pairs' geometry (the world's own distances, K_prox = 0:
+    :class:`~pinavoid.distance.compiled.CompiledPairs`), the law's parameters and the pushes; :meth:`tables` adds
+    the moving obstacles' motion at every stage time of a block of steps and the log's rows.
+
+    Args:
+        world: the world (:meth:`PlantWorld.compiled_reason` empty).
+        integrator: the plant's (``rk4`` or ``semi-implicit-euler``).
+        substeps: the plant's integration substeps per control period [-].
+        dt: the control period [s].
+    """
+
+    def __init__(self, world: PlantWorld, integrator: str, substeps: int, dt: float) -> None:
+        model = world.model
+        empty = no_world(model.nv)
+        contact, work = empty[1], empty[4]
+        #: the obstacles that move (the world's), in the order of the kernel's motion rows
+        self.movers: list[Obstacle] = []
+        if world.distances is not None:
+            pairs = CompiledPairs(world.distances)
+            G, table, _, masks, other_masks, relative = pairs.geometry[:6]
+            contact = (True, world.law.copy(), G, table, masks, other_masks, relative, pairs.moving, pairs.planes,
+                       pairs.pair_moving)  # fmt: skip
+            ends, poses, values, nearest, _ = pairs.work
+            work = (ends, poses, nearest, values)
+            self.movers = [world.distances.obstacles[index] for index, _ in pairs.movers_of_run]
+        frames = [model.frames[push.frame_id] for push in world.disturbances]
+        pushes = (np.array(world.push_rows, dtype=float).reshape(-1, 8),
+                  np.array([f.parentJoint for f in frames], dtype=np.int64),
+                  np.array([f.placement.translation for f in frames], dtype=float).reshape(-1, 3))  # fmt: skip
+        self.n_pairs = world.n_pairs
+        self._substeps, self._h, self._rk4 = int(substeps), dt / substeps, integrator == "rk4"
+        #: stage times of a substep (RK4: t₀, t₀ + h/2, t₀ + h; Euler: t₀)
+        self.stages = (3 if self._rk4 else 1) * self._substeps
+        self._motion = np.zeros((0, self.stages, len(self.movers), 18))
+        self._times = np.zeros((0, self.stages))
+        self._parts = (contact, pushes, work)
+        self._no_logs = empty[5]
+
+    def tables(self, times: np.ndarray, start: int, stop: int, rows: int, arrays: dict[str, np.ndarray]) -> tuple:
+        """The kernel's world for rows ``start`` .. ``stop − 1`` of a buffer of ``rows`` rows whose steps start at
+        ``times`` [s]: each stage's time, as the per-step plant computes it (t₀ = t + i h, then t₀ + h/2 and
+        t₀ + h), and the moving obstacles' states then (their motion evaluated in Python); the log's rows are
+        ``arrays``' ``contact_force`` and ``penetration``."""
+        if self._times.shape[0] < rows:
+            self._motion = np.zeros((rows, self.stages, len(self.movers), 18))
+            self._times = np.zeros((rows, self.stages))
+        h = self._h
+        for j in range(start, stop):
+            t = float(times[j])
+            stage = 0
+            for i in range(self._substeps):
+                t0 = t + i * h
+                for when in (t0, t0 + 0.5 * h, t0 + h) if self._rk4 else (t0,):
+                    self._times[j, stage] = when
+                    for m, obstacle in enumerate(self.movers):
+                        motion_row(self._motion[j, stage, m], obstacle.state(when))
+                    stage += 1
+        logs = self._no_logs
+        if self.n_pairs and "contact_force" in arrays:
+            logs = (arrays["contact_force"], arrays["penetration"])
+        contact, pushes, work = self._parts
+        return (True, contact, pushes, (self._motion, self._times), work, logs)

@@ -10,7 +10,10 @@ block), the errors, and coal's distances of the pairs the kernel has no closed f
 It is what ``sim.dynamics = "compiled"`` runs when the scene allows it (:func:`fused_loop`; the reason otherwise);
 the result is the per-step loop's to round-off (tests/test_fused.py compares whole runs: `paper-fig2` to 1e-11 rad).
 It covers the compiled dynamics (:class:`~pinavoid.dynamics.ChainDynamics`) in the plant and the state; pinavoid's
-own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-implicit-euler``); a position or pose
+own plant (saturated or not, ``rk4`` or ``semi-implicit-euler``), with its compliant contact and pushes evaluated
+at every integration stage (:mod:`pinavoid.sim._contact`: the law's kernels, which the per-step plant calls too, on
+the closed-form distances of the plant's own pairs, moving obstacles at their pose at each stage's time) where every
+contact pair is of spheres, capsules and half-spaces; a position or pose
 task; every controller term with a kernel (its row of the term table, :mod:`pinavoid.control.step`): the
 manipulability criterion, posture, joint range, joint limits, the force strategy (Eq. 9, 16, with or without its
 damping K_d) and the velocity strategies (Eq. 5, 7, 14); obstacles of any shape (spheres, capsules and half-spaces
@@ -18,7 +21,8 @@ in closed form, as coal computes them; two convex hulls or boxes by the compiled
 other pairs by coal, at the kernel's poses: a distance then carries GJK's tolerance, as in the per-step loop),
 static or moving (placed at each step by their motion, evaluated in Python for the block ahead); perfect sensing;
 the live viewer's frames between blocks. Anything else (a term without a kernel: a user's own,
-the tactile skin; sensed obstacles, point clouds, contact, MuJoCo, the safety filter) runs the per-step loop, and
+the tactile skin; sensed obstacles, point clouds, contact with a shape only coal measures (a box, a cylinder, a
+convex hull or a mesh), MuJoCo, the safety filter) runs the per-step loop, and
 ``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController` steps the same controller step without the
 plant, the obstacles placed as sensed (:class:`pinavoid.control.compiled.CompiledStep`).
 """
@@ -31,6 +35,8 @@ import numpy as np
 
 from ..control.compiled import CompiledStep, unsupported
 from . import _loop
+from ._contact import no_world
+from .contact import CompiledWorld
 from .plant import Plant
 
 if TYPE_CHECKING:
@@ -54,8 +60,8 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = "the plant is not pinavoid's Plant (an external engine, a subclass or its step replaced)"
     elif plant.dynamics is None:
         why = "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
-    elif plant.world is not None:
-        why = "the plant has contact or disturbances"
+    elif plant.world is not None and plant.world.compiled_reason():
+        why = plant.world.compiled_reason()
     elif plant.dynamics.nv != sim.state.nv:
         why = "the plant's robot has another number of joints than the controller's"
     elif sim.sensor is not None:
@@ -87,6 +93,11 @@ class FusedLoop:
         self.plant_friction = np.zeros(nv) if plant is None else plant.friction.astype(float)
         self.plant: tuple = ()
         self._plant = (plant, dt, max_kinetic_energy)
+        #: the plant's contact and pushes (None: none), their tables added to the plant's by each call of steps
+        self.world = None if plant is None or plant.world is None else CompiledWorld(
+            plant.world, plant.integrator, plant.substeps, dt
+        )  # fmt: skip
+        self._no_world = no_world(nv)
         self.read_gains()
         #: the simulator's log of each table row's term
         self.term_logs = self.table.names
@@ -126,7 +137,7 @@ class FusedLoop:
         integrator = _loop.RK4 if plant is None or plant.integrator == "rk4" else _loop.EULER
         substeps = 1 if plant is None else plant.substeps
         self.plant = (plant is not None, np.int64(integrator), np.int64(substeps), dt / substeps,
-                      float(max_kinetic_energy), self.plant_friction, self.effort)  # fmt: skip
+                      float(max_kinetic_energy), self.plant_friction, self.effort, self._no_world)  # fmt: skip
 
     def steps(self, q: np.ndarray, dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray,
               xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
@@ -148,7 +159,10 @@ class FusedLoop:
                 a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
                 self._terms)  # fmt: skip
         row, resume = start, False
-        parts = (self._models, self.pairs_.geometry, self.step.controller, self.table.arrays(), self.plant,
+        plant = self.plant
+        if self.world is not None:  # the world's tables of these rows: the moving obstacles at every stage time
+            plant = (*plant[:-1], self.world.tables(a("t", spare[0]), start, stop, terms.shape[0], arrays))
+        parts = (self._models, self.pairs_.geometry, self.step.controller, self.table.arrays(), plant,
                  reference, logs, self.work, movers)  # fmt: skip
         while True:
             status, row = _loop.run_steps(*parts, q, dq, row, stop, resume)
