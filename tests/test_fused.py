@@ -288,6 +288,7 @@ def test_divergence_and_interrupt_keep_the_same_steps():
             None,
             "48 pairs only coal measures",
         ),
+        ({"scene": "pushed-away"}, None, "coal-only shapes in contact"),  # a box in contact: coal at every stage
     ],
 )
 def test_what_the_compiled_loop_does_not_cover_runs_per_step(overrides, strategy, reason):

@@ -54,29 +54,33 @@ def test_the_contact_kernel_is_the_numpy_law():
 
 
 def _planar_world_scene(**sim):
-    """contact-start (link 3 inside a ball) with compliant contact, self-collision, a ball moving down into link 6
-    and a floor (a half-space) under the arm."""
+    """contact-start (link 3 inside a ball) with compliant contact (k = 1e6 N/m^1.5), self-collision, a ball driven
+    into link 10 and a floor (a half-space) that the tip presses and slides on."""
     base = load_scenario("contact-start")
-    ball = {"name": "falling", "shape": "sphere", "position": [3.3, 2.6, 0.0], "radius": 0.15,
-            "motion": {"kind": "linear", "velocity": [0.0, -1.0, 0.0], "start": 0.0, "stop": 0.2}}  # fmt: skip
-    floor = {"name": "floor", "shape": "halfspace", "normal": [0.0, 1.0, 0.0], "offset": -1.3}
+    ball = {"name": "falling", "shape": "sphere", "position": [5.1, -0.6, 0.0], "radius": 0.15,
+            "motion": {"kind": "linear", "velocity": [-2.0, 0.0, 0.0], "start": 0.0, "stop": 0.15}}  # fmt: skip
+    floor = {"name": "floor", "shape": "halfspace", "normal": [0.0, 1.0, 0.0], "offset": -1.08}
     document = {**base.config, "obstacles": [*base.config["obstacles"], ball, floor],
                 "robot": {**base.config["robot"], "self_collision": True},
-                "sim": {**base.config["sim"], "contact": "compliant", "duration": 0.3, **sim}}  # fmt: skip
+                "sim": {**base.config["sim"], "contact": "compliant", "contact_stiffness": 1e6, "duration": 0.3,
+                        **sim}}  # fmt: skip
     return scenario_from_dict(document, base_dir=base.base_dir)
 
 
 def test_the_compiled_world_torque_is_the_per_step_worlds():
-    """At random states near contact-start's (a static ball in link 3, a moving ball, a floor, folds that press links
-    into each other): τ_c at a stage from the closed-form distances and the compiled kinematics is the per-step
-    plant's from coal's points and Pinocchio's Jacobians, and so are the normal forces and the penetration."""
+    """At random states near contact-start's and at random times (a static ball in link 3, the moving ball, the
+    floor, folds that press links into each other): τ_c at a stage from the closed-form distances and the compiled
+    kinematics is the per-step plant's from coal's points and Pinocchio's Jacobians, and so are the normal forces and
+    the penetration; two links crossing in the plane (coincident nearest points) are left to coal."""
     sim = build_simulation(_planar_world_scene(contact_stiffness=1e5))
     world, chain = sim.plant.world, sim.plant.dynamics
     compiled = CompiledWorld(world, "semi-implicit-euler", 1, sim.dt)
     rng = np.random.default_rng(3)
     n, pairs = sim.state.nv, world.n_pairs
     kinds = world.distances.kinds
-    touched = np.zeros(2, dtype=bool)
+    touched, moved = np.zeros(2, dtype=bool), False
+    falling = [i for i, (_, other) in enumerate(world.distances.pairs) if other == "falling"]
+    coincident = 0
     for trial in range(60):
         q = sim.q0 + rng.normal(scale=0.15 if trial % 2 else 0.6, size=n)
         dq = rng.normal(size=n)
@@ -85,15 +89,22 @@ def test_the_compiled_world_torque_is_the_per_step_worlds():
         tables = compiled.tables(np.array([t]), 0, 1, 1, rows)
         kin = (np.empty((n + 1, 3, 3)), np.empty((n + 1, 3)), np.empty((n + 1, 6)), np.empty((6, n)))
         tau = np.empty(n)
-        _contact.world_torque(chain.P, chain.T, q, dq, tables, 0, 0, True, kin, tau)
+        resolved = _contact.world_torque(chain.P, chain.T, q, dq, tables, 0, 0, True, kin, tau)
         expected = world.torque(q, dq, t)
+        if not resolved:  # two links crossing in the plane: coal's normal (the step's plant is then coal's)
+            coincident += 1
+            crossing = world.last_contacts.pair_index
+            assert np.any(np.abs(world.last_contacts.point_distances + 0.1) < 1e-12) and crossing.max() >= 30
+            continue
         scale = max(1.0, float(np.abs(expected).max()))
         np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9 * scale)
         np.testing.assert_allclose(rows["contact_force"][0], world.normal_forces, rtol=1e-9,
                                    atol=1e-9 * max(1.0, world.normal_forces.max()))  # fmt: skip
         assert rows["penetration"][0] == pytest.approx(world.penetration, rel=1e-9, abs=1e-12)
         touched |= [np.any((world.normal_forces > 0) & (kinds == k)) for k in (0, 1)]
-    assert touched.all()  # robot–obstacle and robot–robot contacts were among them
+        moved |= bool(np.any(world.normal_forces[falling] > 0.0))
+    assert touched.all() and moved  # robot–obstacle, robot–robot and moving-ball contacts were among them
+    assert 0 < coincident < 10
 
 
 def _compiled_and_reference(scenario, strategy=None):
@@ -121,7 +132,9 @@ def test_contact_scenes_run_compiled_as_the_pinocchio_reference(sim):
     """contact-start with compliant contact, self-collision, a moving ball and a floor, 0.3 s (rk4, and Euler with
     two substeps): the compiled loop's joints, contact forces, penetration and metrics are the reference's."""
     compiled, reference = _compiled_and_reference(_planar_world_scene(**sim))
-    assert compiled.metrics()["contact_steps"] > 100 and reference.metrics()["max_contact_force_N"] > 1.0
+    forces, pairs = reference.arrays["contact_force"], reference.meta["pairs"]
+    touched = {pairs[i][1] for i in np.flatnonzero((forces > 0.0).any(axis=0))}
+    assert touched == {"overlap", "falling", "floor"} and compiled.metrics()["contact_steps"] > 200
     _agree(compiled, reference, q_tol=1e-10, force_rel=1e-8)
 
 
@@ -163,3 +176,28 @@ def test_a_shape_only_coal_measures_in_contact_keeps_the_per_step_loop():
     assert loop is None and "coal-only shapes in contact" in why and "'pusher'" in why
     result = sim.run()
     assert result.meta["loop"] == "per-step" and result.meta["loop_reason"] == why
+
+
+def test_a_contact_without_a_normal_takes_coals_for_its_step(monkeypatch):
+    """A ball centred on link 3's axis: the nearest points coincide, so the normal is coal's choice; the compiled
+    loop hands that step's plant to Python (coal's contact, as the per-step plant's) and goes on compiled."""
+    import pinocchio as pin
+
+    from pinavoid.sim.fused import FusedLoop
+
+    base = load_scenario("contact-start")
+    model = build_simulation(base).state.robot.model
+    data = model.createData()
+    pin.forwardKinematics(model, data, np.asarray(base.config["robot"]["q0"], dtype=float))
+    centre = data.oMi[3].act(np.array([0.5, 0.0, 0.0]))  # mid-link, on its axis
+    ball = {**base.config["obstacles"][0], "position": centre.tolist()}
+    document = {**base.config, "obstacles": [ball],
+                "sim": {**base.config["sim"], "contact": "compliant", "duration": 0.002}}  # fmt: skip
+    handed = []
+    plant_step = FusedLoop._plant_step
+    monkeypatch.setattr(FusedLoop, "_plant_step", lambda self, *a: handed.append(a[2]) or plant_step(self, *a))
+    compiled, reference = _compiled_and_reference(scenario_from_dict(document, base_dir=base.base_dir))
+    assert handed == [0]
+    np.testing.assert_allclose(compiled.arrays["q"][1], reference.arrays["q"][1], rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(compiled.arrays["contact_force"][0], reference.arrays["contact_force"][0], rtol=1e-9)
+    assert compiled.arrays["contact_force"][0].max() > 1e4

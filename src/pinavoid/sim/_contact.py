@@ -29,11 +29,15 @@ import numpy as np
 from numba import njit
 
 from ..distance._kernels import point_jacobians, rigid_point_velocities
-from ..distance._pairs import HALF, RADIUS, pair_distance, place_all
+from ..distance._pairs import pair_distance, place_all
 from ..dynamics._kernels import _aba, _kinematics
 
 #: the integrators (``sim.integrator``; :mod:`pinavoid.sim._loop`'s)
 RK4, EULER = 0, 1
+#: :func:`pinavoid.sim._loop.run_steps`' status of a step whose plant the caller makes (with coal's contact): a pair
+#: in contact whose nearest points coincide (crossing axes, a sphere centred on a capsule's axis) has no normal but
+#: the one coal chooses
+PLANT_COAL = 12
 #: the contact law's parameters, in that order
 STIFFNESS, EXPONENT, DAMPING, FRICTION, SLIP_SPEED = 0, 1, 2, 3, 4
 
@@ -98,31 +102,12 @@ def _joint_jacobian(P: np.ndarray, S: np.ndarray, joint: int, out: np.ndarray) -
 
 
 @njit(cache=True, error_model="numpy")
-def _separation(ends: np.ndarray, G: np.ndarray, first: int, second: int, out: np.ndarray) -> None:
-    """Nearest points and normal (``out``) of two segments whose nearest points coincide (a sphere centred on a
-    capsule's axis, crossing axes): a normal perpendicular to the first's axis (or the second's, or x), chosen
-    here, where coal makes its own choice (the per-step plant's then differs)."""
-    d = ends[first, 1] if G[first, HALF] > 0.0 else ends[second, 1]
-    a0, a1, a2 = (1.0, 0.0, 0.0) if abs(d[0]) <= abs(d[1]) and abs(d[0]) <= abs(d[2]) else (
-        (0.0, 1.0, 0.0) if abs(d[1]) <= abs(d[2]) else (0.0, 0.0, 1.0))  # fmt: skip
-    n0, n1, n2 = d[1] * a2 - d[2] * a1, d[2] * a0 - d[0] * a2, d[0] * a1 - d[1] * a0  # d × a (a when d = 0)
-    length = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-    if not length > 0.0:
-        n0, n1, n2, length = a0, a1, a2, 1.0
-    normal = np.array((n0 / length, n1 / length, n2 / length))
-    r1, r2 = G[first, RADIUS], G[second, RADIUS]
-    for a in range(3):
-        out[0, a] = out[0, a] + r1 * normal[a]
-        out[1, a] = out[1, a] - r2 * normal[a]
-        out[2, a] = normal[a]
-
-
-@njit(cache=True, error_model="numpy")
 def world_torque(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, world: tuple, j: int, s: int,
-                 log: bool, kin: tuple, tau: np.ndarray) -> None:  # fmt: skip
+                 log: bool, kin: tuple, tau: np.ndarray) -> bool:  # fmt: skip
     """τ_c + τ_d [N m] at stage ``s`` of step ``j`` (q, q̇, the stage's time and the obstacles' poses then) into
     ``tau``; with ``log``, the pairs' normal forces and the deepest penetration into the step's log rows. A
-    non-finite stage gives NaN (the run stops as diverged, as the per-step plant's)."""
+    non-finite stage gives NaN (the run stops as diverged, as the per-step plant's). False (``tau`` not written): a
+    pair in contact has coincident nearest points, whose normal is coal's choice."""
     _, contact, pushes, stages, work, logs = world
     on, params, G, pairs, masks, other_masks, relative, moving, planes, pair_moving = contact
     table, push_joints, push_local = pushes
@@ -137,7 +122,7 @@ def world_torque(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, wo
     if not math.isfinite(total):
         for c in range(n):
             tau[c] = np.nan
-        return
+        return True
     _kinematics(P, T, q, oR, op, S)
     t = times[j, s]
     if on:
@@ -152,7 +137,7 @@ def world_torque(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, wo
             values[i] = d
             if d < 0.0:
                 if nearest[i, 2, 0] != nearest[i, 2, 0]:
-                    _separation(ends, G, first, second, nearest[i])
+                    return False
                 touching[k] = i
                 k += 1
                 deepest = max(deepest, -d)
@@ -192,15 +177,17 @@ def world_torque(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, wo
                             + oR[joint, a, 2] * push_local[d, 2])  # fmt: skip
             _joint_jacobian(P, S, joint, J_world)
             push_torque(J_world, point, table[d], tau)
+    return True
 
 
 @njit(cache=True, error_model="numpy")
 def world_step(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, friction: np.ndarray,
-               h: float, substeps: int, integrator: int, world: tuple, j: int, out: np.ndarray) -> None:  # fmt: skip
+               h: float, substeps: int, integrator: int, world: tuple, j: int, out: np.ndarray) -> bool:  # fmt: skip
     """The plant's step ``j`` in its world: ``substeps`` steps of length ``h`` of q̈ = ABA(q, q̇, τ − B_v q̇ + τ_w)
     with τ held and τ_w = :func:`world_torque` at every stage (``integrator``: :data:`RK4` or :data:`EULER`, the
     per-step plant's formulas, :meth:`pinavoid.sim.Plant.step`), the state after them into ``out`` rows 0 (q) and 1
-    (q̇); the contact at the first stage goes to the log."""
+    (q̇); the contact at the first stage goes to the log. False: a stage met a contact whose normal only coal gives
+    (:func:`world_torque`), ``out`` is not written and the caller makes the step (:data:`PLANT_COAL`)."""
     n, N = q.shape[0], P.shape[0]
     qc, vc = q.copy(), dq.copy()
     IA, oR, work = np.empty((N, 6, 6)), np.empty((N, 3, 3)), np.empty((9, N, 6))
@@ -212,25 +199,29 @@ def world_step(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, tau:
     s6 = h / 6.0
     for i in range(substeps):
         if integrator == RK4:
-            world_torque(P, T, qc, vc, world, j, 3 * i, i == 0, kin, f)
+            if not world_torque(P, T, qc, vc, world, j, 3 * i, i == 0, kin, f):
+                return False
             for c in range(n):
                 ts[c] = tau[c] - friction[c] * vc[c] + f[c]
             _aba(P, T, qc, vc, ts, a1, IA, oR, work)
             for c in range(n):
                 q2[c], v2[c] = qc[c] + half * vc[c], vc[c] + half * a1[c]
-            world_torque(P, T, q2, v2, world, j, 3 * i + 1, False, kin, f)
+            if not world_torque(P, T, q2, v2, world, j, 3 * i + 1, False, kin, f):
+                return False
             for c in range(n):
                 ts[c] = tau[c] - friction[c] * v2[c] + f[c]
             _aba(P, T, q2, v2, ts, a2, IA, oR, work)
             for c in range(n):
                 q3[c], v3[c] = qc[c] + half * v2[c], vc[c] + half * a2[c]
-            world_torque(P, T, q3, v3, world, j, 3 * i + 1, False, kin, f)
+            if not world_torque(P, T, q3, v3, world, j, 3 * i + 1, False, kin, f):
+                return False
             for c in range(n):
                 ts[c] = tau[c] - friction[c] * v3[c] + f[c]
             _aba(P, T, q3, v3, ts, a3, IA, oR, work)
             for c in range(n):
                 q4[c], v4[c] = qc[c] + h * v3[c], vc[c] + h * a3[c]
-            world_torque(P, T, q4, v4, world, j, 3 * i + 2, False, kin, f)
+            if not world_torque(P, T, q4, v4, world, j, 3 * i + 2, False, kin, f):
+                return False
             for c in range(n):
                 ts[c] = tau[c] - friction[c] * v4[c] + f[c]
             _aba(P, T, q4, v4, ts, a4, IA, oR, work)
@@ -238,7 +229,8 @@ def world_step(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, tau:
                 qc[c] = qc[c] + s6 * (vc[c] + 2.0 * v2[c] + 2.0 * v3[c] + v4[c])
                 vc[c] = vc[c] + s6 * (a1[c] + 2.0 * a2[c] + 2.0 * a3[c] + a4[c])
         else:
-            world_torque(P, T, qc, vc, world, j, i, i == 0, kin, f)
+            if not world_torque(P, T, qc, vc, world, j, i, i == 0, kin, f):
+                return False
             for c in range(n):
                 ts[c] = tau[c] - friction[c] * vc[c] + f[c]
             _aba(P, T, qc, vc, ts, a1, IA, oR, work)
@@ -248,6 +240,7 @@ def world_step(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, tau:
     for c in range(n):
         out[0, c] = qc[c]
         out[1, c] = vc[c]
+    return True
 
 
 def no_world(n: int) -> tuple:

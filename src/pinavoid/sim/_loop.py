@@ -56,7 +56,7 @@ from ..distance._pairs import (  # noqa: F401 (the geometry table's columns and 
     warm,
 )
 from ..dynamics._kernels import _state_terms, rk4, semi_implicit_euler
-from ._contact import world_step
+from ._contact import PLANT_COAL, world_step
 from ._kernels import saturate
 
 #: the integrators (``sim.integrator``)
@@ -78,7 +78,8 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
     ``plant``: (whether to integrate (0: the torques of one step only; ``q``, ``dq`` stay), the integrator, its
     substeps, its step h [s], the kinetic energy bound [J], its friction B_v, its effort limits τ_max (inf: none),
     its world: contact and pushes, :func:`pinavoid.sim._contact.world_step`'s tables, whose first entry says whether
-    there is one).
+    there is one; :data:`~pinavoid.sim._contact.PLANT_COAL`: the caller makes row ``j``'s plant step, the controller's
+    row written, ``q`` and ``dq`` those before it).
     ``reference``: the rows' x_d, ẋ_d, ẍ_d and R_d (rows, 3, 3; a pose task's). ``logs``: the simulator's arrays (q,
     q̇, x, the orientation error, φ̇, the critical pairs and distances, the scalars, the (6, n) terms) and each term's
     value by table row (T, rows, n).
@@ -120,7 +121,9 @@ def run_steps(models: tuple, geometry: tuple, controller: tuple, table: tuple, p
             continue
         saturate(logs[8][j, 0], effort, applied)
         if world[0]:  # contact and pushes at every stage (sim._contact), the contact's log row
-            world_step(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, integrator, world, j, state)
+            if not world_step(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, integrator, world, j,
+                              state):  # fmt: skip
+                return PLANT_COAL, j  # a contact only coal resolves: the caller makes this step's plant
         elif integrator == RK4:  # the plant's own model (a controller's model may be another's)
             rk4(plant_P, plant_T, q, dq, applied, plant_friction, h, substeps, state)
         else:

@@ -29,13 +29,13 @@ plant, the obstacles placed as sensed (:class:`pinavoid.control.compiled.Compile
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from ..control.compiled import CompiledStep, unsupported
 from . import _loop
-from ._contact import no_world
+from ._contact import PLANT_COAL, no_world
 from .contact import CompiledWorld
 from .plant import Plant
 
@@ -166,6 +166,12 @@ class FusedLoop:
                  reference, logs, self.work, movers)  # fmt: skip
         while True:
             status, row = _loop.run_steps(*parts, q, dq, row, stop, resume)
+            if status == PLANT_COAL:  # a contact whose normal only coal gives: this step's plant in Python, then on
+                status = self._plant_step(q, dq, row, arrays, terms)
+                if status != _loop.OK:
+                    break
+                row, resume = row + 1, False
+                continue
             if status != _loop.COAL_PAIRS:
                 break
             self.pairs_.coal()
@@ -175,6 +181,18 @@ class FusedLoop:
             if name in arrays:
                 arrays[name][start:end] = self._terms[t, start:end]
         return int(status), int(row)
+
+    def _plant_step(self, q: np.ndarray, dq: np.ndarray, j: int, arrays: dict[str, np.ndarray],
+                    terms: np.ndarray) -> int:  # fmt: skip
+        """Row ``j``'s plant step by :meth:`Plant.step` (its world's contact by coal), from (``q``, ``dq``), updated in
+        place, with the torque the kernel commanded; its contact to the log. The status: OK, or STATE for a
+        non-finite state."""
+        plant, dt = cast(Plant, self._plant[0]), self._plant[1]
+        q_next, dq_next = plant.step(q.copy(), dq.copy(), terms[j, 0], dt, float(arrays["t"][j]))
+        if plant.normal_forces.size and "contact_force" in arrays:
+            arrays["contact_force"][j], arrays["penetration"][j] = plant.normal_forces, plant.penetration
+        q[:], dq[:] = q_next, dq_next
+        return _loop.OK if np.isfinite(q_next.sum() + dq_next.sum()) else _loop.STATE
 
     def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
         """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the
