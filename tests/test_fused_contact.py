@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
-from pinavoid.sim import _contact
+from pinavoid.sim import _contact, _loop
 from pinavoid.sim.contact import CompiledWorld
 from pinavoid.sim.fused import fused_loop
 from tolerance import differences
@@ -164,6 +164,7 @@ def test_a_push_alone_runs_compiled_as_the_pinocchio_reference():
     compiled, reference = _compiled_and_reference(scenario)
     still = build_simulation(scenario_from_dict({**document, "disturbances": []}, base_dir=base.base_dir)).run()
     assert np.abs(still.arrays["q"] - compiled.arrays["q"]).max() > 1e-3  # the pushes acted
+    assert len(_loop.run_steps.signatures) == 1  # a plant with a world and one without: one compilation of the loop
     _agree(compiled, reference, q_tol=1e-11, force_rel=0.0)
 
 

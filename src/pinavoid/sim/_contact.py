@@ -28,6 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .._jit import warms_up
 from ..distance._kernels import point_jacobians, rigid_point_velocities
 from ..distance._pairs import pair_distance, place_all
 from ..dynamics._kernels import _aba, _kinematics
@@ -253,3 +254,15 @@ def no_world(n: int) -> tuple:
     work = (np.zeros((0, 2, 3)), np.zeros((0, 4, 3)), np.zeros((0, 3, 3)), np.zeros(0, dtype=f8))
     logs = (np.zeros((1, 0)), np.zeros(1))
     return (False, contact, pushes, stages, work, logs)
+
+
+@warms_up
+def _warm() -> None:
+    """Load (or compile) the law's kernels with the types both plants call them with, beside the second process that
+    compiles the dynamics on a cold cache; :func:`world_torque` and :func:`world_step` (which call the dynamics'
+    kernels) compile with the loop's step."""
+    z = np.zeros(2)
+    contact_torque(np.zeros((1, 3, 2)), np.zeros((1, 3)), np.zeros(1), z, np.zeros((1, 3)), np.zeros(5), np.zeros(1),
+                   np.zeros(2))  # fmt: skip
+    push_torque(np.zeros((6, 2)), np.zeros(3), np.zeros(8), np.zeros(2))
+    _joint_jacobian(np.zeros((2, 2), dtype=np.int64), np.zeros((2, 6)), np.int64(1), np.zeros((6, 1)))

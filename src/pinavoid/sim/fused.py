@@ -13,7 +13,8 @@ It covers the compiled dynamics (:class:`~pinavoid.dynamics.ChainDynamics`) in t
 own plant (saturated or not, ``rk4`` or ``semi-implicit-euler``), with its compliant contact and pushes evaluated
 at every integration stage (:mod:`pinavoid.sim._contact`: the law's kernels, which the per-step plant calls too, on
 the closed-form distances of the plant's own pairs, moving obstacles at their pose at each stage's time) where every
-contact pair is of spheres, capsules and half-spaces; a position or pose
+contact pair is of spheres, capsules and half-spaces (a step meeting a contact whose nearest points coincide, whose
+normal is coal's choice, has its plant stepped in Python, :meth:`Plant.step`); a position or pose
 task; every controller term with a kernel (its row of the term table, :mod:`pinavoid.control.step`): the
 manipulability criterion, posture, joint range, joint limits, the force strategy (Eq. 9, 16, with or without its
 damping K_d) and the velocity strategies (Eq. 5, 7, 14); obstacles of any shape (spheres, capsules and half-spaces
