@@ -202,3 +202,17 @@ def test_a_contact_without_a_normal_takes_coals_for_its_step(monkeypatch):
     np.testing.assert_allclose(compiled.arrays["q"][1], reference.arrays["q"][1], rtol=0.0, atol=1e-12)
     np.testing.assert_allclose(compiled.arrays["contact_force"][0], reference.arrays["contact_force"][0], rtol=1e-9)
     assert compiled.arrays["contact_force"][0].max() > 1e4
+
+
+def test_a_streamed_decimated_contact_run_has_the_same_metrics(tmp_path):
+    """The contact log rows the kernel writes go through the buffer's chunks to the metrics (every step) and the
+    log (every third): the same metrics as the run kept whole in memory, the log's rows every third of its."""
+    scenario = _planar_world_scene(duration=0.1)
+    whole = build_simulation(scenario).run()
+    sim = build_simulation(scenario.with_overrides(sim={"log_every": 3}))
+    sim.chunk_steps = 32
+    streamed = sim.run(log_dir=tmp_path / "log")
+    assert streamed.meta["loop"] == whole.meta["loop"] == "compiled"
+    assert differences(streamed.metrics(), whole.metrics()) == []
+    np.testing.assert_array_equal(streamed.arrays["contact_force"], whole.arrays["contact_force"][::3])
+    np.testing.assert_array_equal(streamed.arrays["penetration"], whole.arrays["penetration"][::3])
