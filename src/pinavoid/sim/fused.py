@@ -10,7 +10,11 @@ block), the errors, and coal's distances of the pairs the kernel has no closed f
 It is what ``sim.dynamics = "compiled"`` runs when the scene allows it (:func:`fused_loop`; the reason otherwise);
 the result is the per-step loop's to round-off (tests/test_fused.py compares whole runs: `paper-fig2` to 1e-11 rad).
 It covers the compiled dynamics (:class:`~pinavoid.dynamics.ChainDynamics`) in the plant and the state; pinavoid's
-own plant without contact or disturbances (saturated or not, ``rk4`` or ``semi-implicit-euler``); a position or pose
+own plant (saturated or not, ``rk4`` or ``semi-implicit-euler``), with its compliant contact and pushes evaluated
+at every integration stage (:mod:`pinavoid.sim._contact`: the law's kernels, which the per-step plant calls too, on
+the closed-form distances of the plant's own pairs, moving obstacles at their pose at each stage's time) where every
+contact pair is of spheres, capsules and half-spaces (a step meeting a contact whose nearest points coincide, whose
+normal is coal's choice, has its plant stepped in Python, :meth:`Plant.step`); a position or pose
 task; every controller term with a kernel (its row of the term table, :mod:`pinavoid.control.step`): the
 manipulability criterion, posture, joint range, joint limits, the force strategy (Eq. 9, 16, with or without its
 damping K_d) and the velocity strategies (Eq. 5, 7, 14); obstacles of any shape (spheres, capsules and half-spaces
@@ -20,21 +24,27 @@ static or moving (placed at each step by their motion, evaluated in Python for t
 obstacles (:class:`SensedLoop`: a sensor's rate, latency and noise; the controller's obstacles placed at each step
 as :meth:`Sensor.measure <pinavoid.distance.Sensor.measure>` gives them for the block ahead, the noise drawn in
 Python from the sensor's seeded generator as in the per-step loop, the log's distances those of the true world,
-:func:`pinavoid.sim._loop.true_rows`); the live viewer's frames between blocks. Anything else (a term without a
-kernel: a user's own, the tactile skin; point clouds, sensed or not, contact, MuJoCo, the safety filter) runs the
-per-step loop, and ``loop_reason`` says why. :class:`~pinavoid.control.AvoidanceController` steps the same
-controller step without the plant, the obstacles placed as sensed (:class:`pinavoid.control.compiled.CompiledStep`).
+:func:`pinavoid.sim._loop.true_rows`); the tactile skin (Eq. 5; its memory, the term's own array in the table,
+carried across blocks); compliant contact and pushes in the plant where every contact pair has a closed form
+(:mod:`pinavoid.sim._contact`, at every integration stage); the live viewer's frames between blocks. Anything else
+(a term without a kernel: a user's own; point clouds, sensed or not; contact with a shape only coal measures (a box,
+a cylinder, a convex hull or a mesh); MuJoCo; the safety filter, whose steps are then the compiled controller step,
+the filter and the plant, :mod:`pinavoid.sim.filtered`) runs the per-step loop, and ``loop_reason`` says why.
+:class:`~pinavoid.control.AvoidanceController` steps the same controller step without the plant, the obstacles
+placed as sensed (:class:`pinavoid.control.compiled.CompiledStep`).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from ..control.compiled import CompiledStep, unsupported
 from ..distance.compiled import CompiledPairs
 from . import _loop
+from ._contact import PLANT_COAL, no_world
+from .contact import CompiledWorld
 from .plant import Plant
 
 if TYPE_CHECKING:
@@ -58,12 +68,14 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = "the plant is not pinavoid's Plant (an external engine, a subclass or its step replaced)"
     elif plant.dynamics is None:
         why = "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
-    elif plant.world is not None:
-        why = "the plant has contact or disturbances"
+    elif plant.world is not None and plant.world.compiled_reason():
+        why = plant.world.compiled_reason()
     elif plant.dynamics.nv != sim.state.nv:
         why = "the plant's robot has another number of joints than the controller's"
     elif getattr(sim, "safety", None) is not None:
         why = "the safety filter runs per step"
+    elif any(getattr(term, "period", None) not in (None, sim.dt) for term in sim.controller.null_terms):
+        why = "a term that remembers over time (the tactile skin) has another control period than sim.dt"
     else:
         why = unsupported(sim.state, sim.controller, sim.distances)
     if why:
@@ -92,6 +104,11 @@ class FusedLoop:
         self.plant_friction = np.zeros(nv) if plant is None else plant.friction.astype(float)
         self.plant: tuple = ()
         self._plant = (plant, dt, max_kinetic_energy)
+        #: the plant's contact and pushes (None: none), their tables added to the plant's by each call of steps
+        self.world = None if plant is None or plant.world is None else CompiledWorld(
+            plant.world, plant.integrator, plant.substeps, dt
+        )  # fmt: skip
+        self._no_world = no_world(nv)
         self.read_gains()
         #: the simulator's log of each table row's term
         self.term_logs = self.table.names
@@ -131,7 +148,7 @@ class FusedLoop:
         integrator = _loop.RK4 if plant is None or plant.integrator == "rk4" else _loop.EULER
         substeps = 1 if plant is None else plant.substeps
         self.plant = (plant is not None, np.int64(integrator), np.int64(substeps), dt / substeps,
-                      float(max_kinetic_energy), self.plant_friction, self.effort)  # fmt: skip
+                      float(max_kinetic_energy), self.plant_friction, self.effort, self._no_world)  # fmt: skip
 
     def steps(self, q: np.ndarray, dq: np.ndarray, start: int, stop: int, xd: np.ndarray, xd_dot: np.ndarray,
               xd_ddot: np.ndarray, Rd: np.ndarray | None, arrays: dict[str, np.ndarray], scalars: np.ndarray,
@@ -153,10 +170,19 @@ class FusedLoop:
                 a("critical_pairs", np.empty((1, 1), dtype=np.int64)), a("critical_distances", spare), scalars, terms,
                 self._terms)  # fmt: skip
         row, resume = start, False
-        parts = (self._models, self.pairs_.geometry, self.step.controller, self.table.arrays(), self.plant,
+        plant = self.plant
+        if self.world is not None:  # the world's tables of these rows: the moving obstacles at every stage time
+            plant = (*plant[:-1], self.world.tables(a("t", spare[0]), start, stop, terms.shape[0], arrays))
+        parts = (self._models, self.pairs_.geometry, self.step.controller, self.table.arrays(), plant,
                  reference, logs, self.work, movers)  # fmt: skip
         while True:
             status, row = _loop.run_steps(*parts, q, dq, row, stop, resume)
+            if status == PLANT_COAL:  # a contact whose normal only coal gives: this step's plant in Python, then on
+                status = self._plant_step(q, dq, row, arrays, terms)
+                if status != _loop.OK:
+                    break
+                row, resume = row + 1, False
+                continue
             if status != _loop.COAL_PAIRS:
                 break
             self.pairs_.coal()
@@ -167,15 +193,28 @@ class FusedLoop:
                 arrays[name][start:end] = self._terms[t, start:end]
         return int(status), int(row)
 
+    def _plant_step(self, q: np.ndarray, dq: np.ndarray, j: int, arrays: dict[str, np.ndarray],
+                    terms: np.ndarray) -> int:  # fmt: skip
+        """Row ``j``'s plant step by :meth:`Plant.step` (its world's contact by coal), from (``q``, ``dq``), updated in
+        place, with the torque the kernel commanded; its contact to the log. The status: OK, or STATE for a
+        non-finite state."""
+        plant, dt = cast(Plant, self._plant[0]), self._plant[1]
+        q_next, dq_next = plant.step(q.copy(), dq.copy(), terms[j, 0], dt, float(arrays["t"][j]))
+        if plant.normal_forces.size and "contact_force" in arrays:
+            arrays["contact_force"][j], arrays["penetration"][j] = plant.normal_forces, plant.penetration
+        q[:], dq[:] = q_next, dq_next
+        return _loop.OK if np.isfinite(q_next.sum() + dq_next.sum()) else _loop.STATE
+
     def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
         """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the
         next calls (as ``Distances`` places a sensed or moving obstacle)."""
         self.pairs_.place_obstacle(index, rotation, position)
 
     def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
-                     states: dict[int, ObstacleState] | None = None) -> np.ndarray:  # fmt: skip
+                     states: dict[int, ObstacleState] | None = None, *,
+                     t: float | None = None) -> np.ndarray:  # fmt: skip
         """The controller's torques of one step, without the plant (:meth:`CompiledStep.control_step`)."""
-        return self.step.control_step(q, dq, target, states)
+        return self.step.control_step(q, dq, target, states, t=t)
 
 
 class SensedLoop(FusedLoop):
