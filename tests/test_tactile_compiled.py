@@ -282,3 +282,16 @@ def test_what_the_compiled_step_cannot_carry_runs_per_step_and_says_why():
     assert f"more than {MEMORIES} terms remember over time" in why and "third_skin" in why
     with pytest.raises(ConfigError, match=r"control\.dt"):
         TactileVelocity(SKIN, RATE, CAP, HOLD, DECAY, period=0.0)
+
+
+def test_a_skin_whose_period_is_not_the_runs_runs_per_step():
+    """The compiled loop advances a skin's time by its period: a simulation stepping at another dt (a hand-built one)
+    takes the per-step loop, which tells the terms each step's time, and says why."""
+    from pinavoid.sim.fused import fused_loop
+
+    sim = build_simulation(load_scenario("contact-start").with_overrides(sim={"duration": 0.01}), "tactile")
+    assert fused_loop(sim)[0] is not None
+    sim.dt *= 2.0
+    loop, why = fused_loop(sim)
+    assert loop is None and "another control period than sim.dt" in why
+    assert sim.run().meta["loop"] == "per-step"
