@@ -14,8 +14,13 @@ Tables (built by :class:`~pinavoid.distance.compiled.CompiledPairs`):
   n is in 1:4, a point of its plane's origin in 10:13 and its offset d in 13: the solid is (x − t)·n ≤ d;
   :data:`COAL` for a shape only coal computes, whose 13 and 14 are those of a capsule holding it, centred at 16:19
   along 20:23 in its frame), and a sphere holding it (centre 16:19 in its frame, radius 19).
-* ``pairs`` (pairs, 2): the geometries of every pair (robot–obstacle pairs first, then robot–robot), the first one
-  the robot's link (the normal points from it to the second, as coal's).
+  A point cloud is a row of its own (15: :data:`CLOUD`, fixed to the world, its pose in 1:13 placed as any
+  obstacle's); its points are in the shapes' cloud table (:func:`cloud_distance`).
+* ``pairs`` (pairs, 3): the geometries of every pair (robot–obstacle pairs first, then robot–robot), the first one
+  the robot's link (the normal points from it to the second, as coal's), and how it is computed (:data:`SEGMENT`:
+  closed form; :data:`COAL`: the compiled GJK or coal; :data:`CLOUD`: a capsule or sphere link against a point
+  cloud, its nearest point by :func:`pinavoid.distance._kernels.segments_cloud_nearest`, every step, as
+  :class:`~pinavoid.distance.Distances` computes it).
 """
 
 from __future__ import annotations
@@ -28,14 +33,16 @@ from numba import njit
 from ._gjk import gjk_distance_into
 from ._gjk import takes as gjk_takes
 from ._gjk import workspace as gjk_workspace
-from ._kernels import point_jacobians, rigid_point_velocities
+from ._kernels import point_jacobians, rigid_point_velocities, segments_cloud_nearest
 
 #: critical_points' statuses: the points are in; pairs for coal (``need``): to be resumed once their results are in;
 #: more critical points than the log's columns
 POINTS, COAL_PAIRS, WIDEN = 0, 6, 5
 #: columns of the geometry table G, and its kinds: a sphere or capsule, a half-space, a shape only coal computes
 JOINT, ROTATION, TRANSLATION, HALF, RADIUS, KIND, CENTRE, BOUND, AXIS = 0, 1, 10, 13, 14, 15, 16, 19, 20
-SEGMENT, HALFSPACE, COAL = 0, 1, 2
+SEGMENT, HALFSPACE, COAL, CLOUD = 0, 1, 2, 3
+#: the cloud table's columns of each cloud's ranges (:func:`cloud_distance`): its points, clusters and groups
+POINTS_FROM, POINTS_TO, CLUSTERS_FROM, CLUSTERS_TO, GROUPS_FROM, GROUPS_TO = 0, 1, 2, 3, 4, 5
 #: a capsule whose axis is within this of the plane of a half-space [-] (|n·z|) touches it with its centre (coal's
 #: support function: Eigen's dummy precision)
 _PARALLEL = 1e-12
@@ -223,8 +230,8 @@ def support_distance(shapes: tuple, G: np.ndarray, poses: np.ndarray, first: int
     agree to round-off), or the pair touching or overlapping.
 
     ``shapes``: (each geometry's GJK kind (−1: none), first vertex and vertex count, (g, 3); its parameters (g, 4);
-    every hull's vertices, in its frame (V, 3))."""
-    kinds, params, vertices = shapes
+    every hull's vertices, in its frame (V, 3); the point clouds' table, :func:`cloud_distance`'s)."""
+    kinds, params, vertices = shapes[0], shapes[1], shapes[2]
     k1, k2 = kinds[first, 0], kinds[second, 0]
     if not gjk_takes(k1, k2):  # (a sphere or capsule against a cylinder or cone: coal's, to its tolerance)
         return np.nan
@@ -235,6 +242,68 @@ def support_distance(shapes: tuple, G: np.ndarray, poses: np.ndarray, first: int
     v2 = vertices[kinds[second, 1] : kinds[second, 1] + kinds[second, 2]]
     return gjk_distance_into(k1, params[first], v1, R1, t1, k2, params[second], v2, poses[second, :3],
                              poses[second, 3], out, simplex)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def cloud_distance(ends: np.ndarray, poses: np.ndarray, G: np.ndarray, clouds: tuple, first: int, second: int,
+                   out: np.ndarray) -> float:  # fmt: skip
+    """The distance [m] of sphere or capsule ``first`` to its nearest point of cloud ``second`` (a :data:`CLOUD`
+    row, placed in ``poses``), its nearest points and the normal from the link to the point into ``out`` (3, 3), as
+    :class:`~pinavoid.distance.Distances` computes them (``_CloudPairs``): the link's axis segment in the cloud's
+    frame, the point nearest it by :func:`~pinavoid.distance._kernels.segments_cloud_nearest` in the cloud clustered
+    by :func:`~pinavoid.distance.proximity.cluster_points`, exact at any distance; the gap less both radii. A point
+    on the axis takes a direction across it (the axis × the world axis least along it).
+
+    ``clouds``: (each geometry's cloud (−1: none) (g,), each cloud's ranges (C, 6: :data:`POINTS_FROM` …), each
+    cloud's points' radius [m] (C,), then the clouds' clustered arrays one after the other: the points in their
+    cloud's frame (N, 3), the clusters' starts and ends (each cloud's own point indices), centres, radii, the groups'
+    first and last clusters (each cloud's own cluster indices), centres and radii)."""
+    c = clouds[0][second]
+    rng = clouds[1][c]
+    p0, p1, c0, c1, g0, g1 = rng[0], rng[1], rng[2], rng[3], rng[4], rng[5]
+    r = clouds[2][c]
+    A, B = np.empty((1, 3)), np.empty((1, 3))
+    a, d = ends[first, 0], ends[first, 1]
+    b = np.empty(3)
+    for k in range(3):
+        b[k] = a[k] + d[k]
+    R, t = poses[second, :3], poses[second, 3]
+    for col in range(3):  # (x − t) R: the ends in the cloud's frame
+        A[0, col] = (a[0] - t[0]) * R[0, col] + (a[1] - t[1]) * R[1, col] + (a[2] - t[2]) * R[2, col]
+        B[0, col] = (b[0] - t[0]) * R[0, col] + (b[1] - t[1]) * R[1, col] + (b[2] - t[2]) * R[2, col]
+    gaps, index, s = segments_cloud_nearest(A, B, clouds[3][p0:p1], clouds[4][c0:c1], clouds[5][c0:c1],
+                                            clouds[6][c0:c1], clouds[7][c0:c1], clouds[8][g0:g1], clouds[9][g0:g1],
+                                            clouds[10][g0:g1], clouds[11][g0:g1])  # fmt: skip
+    gap, point = gaps[0], clouds[3][p0 + index[0]]
+    closest, world, n = np.empty(3), np.empty(3), np.empty(3)
+    for k in range(3):
+        closest[k] = a[k] + s[0] * (b[k] - a[k])
+        world[k] = point[0] * R[k, 0] + point[1] * R[k, 1] + point[2] * R[k, 2] + t[k]
+    if gap < 1e-12:  # a point on the axis: any direction across it
+        axis = np.empty(3)
+        for k in range(3):
+            axis[k] = b[k] - a[k]
+        if axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2] > 0.0:
+            m = int(np.argmin(np.abs(axis)))
+            e = np.zeros(3)
+            e[m] = 1.0
+            n[0] = axis[1] * e[2] - axis[2] * e[1]
+            n[1] = axis[2] * e[0] - axis[0] * e[2]
+            n[2] = axis[0] * e[1] - axis[1] * e[0]
+            length = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+            for k in range(3):
+                n[k] = n[k] / length
+        else:
+            n[0], n[1], n[2] = 1.0, 0.0, 0.0
+    else:
+        for k in range(3):
+            n[k] = (world[k] - closest[k]) / max(gap, 1e-12)
+    radius = G[first, RADIUS]
+    for k in range(3):
+        out[0, k] = closest[k] + radius * n[k]
+        out[1, k] = world[k] - r * n[k]
+        out[2, k] = n[k]
+    return gap - radius - r
 
 
 @njit(cache=True, error_model="numpy")
@@ -283,10 +352,12 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
     if not resumed:
         for i in range(count):
             values[i] = np.nan
+            if pairs[i, 2] == CLOUD:  # a link and a point cloud: every step, exact (as Distances computes them)
+                values[i] = cloud_distance(ends, poses, G, shapes[3], pairs[i, 0], pairs[i, 1], nearest[i])
         for sweep in range(2):  # the closed-form pairs: those within K_prox, then those below their kind's nearest
             best_o, best_s = _nearest(values, n_obstacle_pairs)
             for i in range(count):
-                if pairs[i, 2] == COAL or (sweep == 1 and values[i] == values[i]):
+                if pairs[i, 2] != SEGMENT or (sweep == 1 and values[i] == values[i]):
                     continue
                 bound = _lower_bound(poses, G, pairs[i, 0], pairs[i, 1])
                 best = best_o if i < n_obstacle_pairs else best_s
@@ -381,6 +452,13 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
     return POINTS, best_o, best_s, (k, n_obs, distances, normals, jacobians, kp, others), critical
 
 
+def no_clouds(geometries: int) -> tuple:
+    """The cloud table of ``geometries`` geometries without a point cloud (:func:`cloud_distance`'s layout)."""
+    index, ranges = np.full(geometries, -1, dtype=np.int64), np.zeros((0, 6), dtype=np.int64)
+    ints, reals, points = np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 3))
+    return (index, ranges, reals, points, ints, ints, points, reals, ints, ints, points, reals)
+
+
 def warm() -> None:
     """Load (or compile) the pieces :func:`critical_points` calls, with the argument types it calls them with
     (C-contiguous float64 and int64 arrays, int64 indices), so its own compilation finds them ready (the warm-up
@@ -399,7 +477,7 @@ def warm() -> None:
     _nearest(np.zeros(2), one)
     # the step's two calls, with the tables' types (CompiledPairs'): a sphere on joint 1 and a static sphere
     pairs = np.array([[1, 0, SEGMENT]], dtype=np.int64)
-    shapes = (np.full((2, 3), -1, dtype=np.int64), np.zeros((2, 4)), np.zeros((0, 3)))
+    shapes = (np.full((2, 3), -1, dtype=np.int64), np.zeros((2, 4)), np.zeros((0, 3)), no_clouds(2))
     geometry = (G, pairs, np.full(1, 0.2), np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1, dtype=np.bool_), 1, shapes)
     movers = (np.zeros(0, dtype=np.int64), np.zeros((0, 4)), np.zeros((1, 0, 18)), np.full(1, -1, dtype=np.int64))
     work = (ends, poses, np.full(1, np.nan), np.zeros((1, 3, 3)), np.zeros(2, dtype=np.int64))

@@ -56,10 +56,23 @@ def coal_pair_count(distances: Distances) -> int:
                for p in distances.geometry_model.collisionPairs)  # fmt: skip
 
 
+#: why a scene with a point cloud against another shape than a capsule or a sphere takes the per-step loop
+CLOUD_LINKS = "a point cloud against a link that is not a capsule or sphere"
+#: why a point cloud sensed with noise takes the per-step loop (each sample perturbs every point and is clustered anew)
+SENSED_CLOUD = "a sensed point cloud"
+
+
 def unbounded(distances: Distances) -> str:
-    """Why the compiled distances cannot take these pairs ("" when they can)."""
-    if distances.pair_tables().clouds:
-        return "a point cloud"
+    """Why the compiled distances cannot take these pairs ("" when they can): a point cloud is taken where every
+    link that has a pair with it is a capsule or a sphere (its nearest point by the compiled search, as
+    :class:`Distances` finds it)."""
+    tables = distances.pair_tables()
+    if tables.clouds:
+        shapes = [go.geometry for go in distances.geometry_model.geometryObjects]
+        assert tables.pair_geometries is not None
+        links = {int(a) for a, b in tables.pair_geometries.tolist() if b < 0}
+        if any(not isinstance(shapes[g], SEGMENTS) for g in links):
+            return CLOUD_LINKS
     for go in distances.geometry_model.geometryObjects:
         shape = go.geometry
         bounded = isinstance(shape, (*SEGMENTS, coal.Halfspace, coal.Box, coal.Cylinder, coal.Cone))
@@ -69,6 +82,39 @@ def unbounded(distances: Distances) -> str:
     if any(isinstance(geoms[pair.first].geometry, coal.Halfspace) for pair in distances.geometry_model.collisionPairs):
         return "a robot geometry that is a half-space"
     return ""
+
+
+def unsensed(distances: Distances, sensor: Sensor | None) -> str:
+    """Why the compiled loop cannot sense these obstacles with ``sensor`` ("" when it can): a point cloud sensed with
+    noise (:data:`SENSED_CLOUD`: every sample perturbs each point and is clustered anew, in Python); a cloud sensed
+    at a rate or with a latency is a rigid pose, as any obstacle's."""
+    if sensor is not None and sensor.noise > 0.0 and distances.pair_tables().clouds:
+        return SENSED_CLOUD
+    return ""
+
+
+def cloud_table(geometries: int, rows: list[int], clusters: list[tuple[float, tuple[np.ndarray, ...]]]) -> tuple:
+    """The point clouds' table of :func:`pinavoid.distance._pairs.cloud_distance` for a geometry table of
+    ``geometries`` rows: the clouds at ``rows``, each (its points' radius [m], its clustered arrays:
+    :func:`pinavoid.distance.proximity.cluster_points`), their arrays one after the other."""
+    if not rows:
+        return _pairs.no_clouds(geometries)
+    index = np.full(geometries, -1, dtype=np.int64)
+    ranges = np.zeros((len(rows), 6), dtype=np.int64)
+    at = np.zeros(3, dtype=np.int64)  # the next point, cluster and group
+    for c, (g, (_, clustered)) in enumerate(zip(rows, clusters, strict=True)):
+        index[g] = c
+        sizes = (len(clustered[0]), len(clustered[1]), len(clustered[5]))
+        for k in range(3):
+            ranges[c, 2 * k], ranges[c, 2 * k + 1] = at[k], at[k] + sizes[k]
+            at[k] += sizes[k]
+    radius = np.array([r for r, _ in clusters], dtype=float)
+
+    def stacked(column: int, dtype: type) -> np.ndarray:
+        return np.ascontiguousarray(np.concatenate([np.asarray(c[column], dtype=dtype) for _, c in clusters]))
+
+    columns = [stacked(k, np.int64 if k in (1, 2, 5, 6) else float) for k in range(9)]
+    return (index, ranges, radius, *columns)
 
 
 def motion_row(row: np.ndarray, state: ObstacleState) -> None:
@@ -155,7 +201,11 @@ class CompiledPairs:
 
     def __init__(self, distances: Distances) -> None:
         gm = distances.geometry_model
-        self.G = G = np.zeros((len(gm.geometryObjects), 23))
+        tables = distances.pair_tables()
+        n_geometries, clusters = len(gm.geometryObjects), tables.cloud_clusters
+        #: each point cloud's row of G (after the geometry model's), by its obstacle index
+        self.cloud_rows = {j: n_geometries + c for c, (j, _, _) in enumerate(clusters)}
+        self.G = G = np.zeros((n_geometries + len(clusters), 23))
         poses = np.zeros((len(G), 4, 3))  # each geometry's world pose (the kernel's; a half-space's, for coal)
         for g, go in enumerate(gm.geometryObjects):
             shape, placement, row = go.geometry, go.placement, G[g]
@@ -178,23 +228,36 @@ class CompiledPairs:
                 half, radius, centre, axis = holding_capsule(shape)
                 row[_pairs.HALF], row[_pairs.RADIUS] = half, radius
                 row[_pairs.CENTRE : _pairs.CENTRE + 3], row[_pairs.AXIS : _pairs.AXIS + 3] = centre, axis
+        for j, g in self.cloud_rows.items():  # a cloud: fixed to the world at its pose, placed as any obstacle
+            placement = distances.obstacles[j].placement()
+            G[g, _pairs.KIND] = _pairs.CLOUD
+            G[g, _pairs.ROTATION : _pairs.ROTATION + 9] = placement.rotation.reshape(-1)
+            G[g, _pairs.TRANSLATION : _pairs.TRANSLATION + 3] = placement.translation
         kinds = G[:, _pairs.KIND]
-        # each pair's geometries and how it is computed (in closed form, or coal's: a COAL geometry in it)
-        how = [_pairs.COAL if _pairs.COAL in (kinds[cp.first], kinds[cp.second]) else _pairs.SEGMENT
-               for cp in gm.collisionPairs]  # fmt: skip
-        self.pairs = np.array([(cp.first, cp.second, k) for cp, k in zip(gm.collisionPairs, how, strict=True)],
-                              dtype=np.int64).reshape(-1, 3)  # fmt: skip
-        #: the coal pairs' shapes, requests (the distances' own: the same GJK start) and results
-        self._shapes = [g.geometry for g in gm.geometryObjects]
-        self._requests = list(distances.geometry_data.distanceRequests)
+        # each pair's geometries (Distances' order: coal's robot–obstacle pairs, the clouds', the robot–robot ones) and
+        # how it is computed (in closed form, coal's: a COAL geometry in it, or a cloud's)
+        assert tables.pair_geometries is not None
+        rows = []
+        for i, (first, second) in enumerate(tables.pair_geometries.tolist()):
+            if second < 0:
+                rows.append((first, self.cloud_rows[int(tables.pair_obstacle[i])], _pairs.CLOUD))
+            else:
+                coal_kind = _pairs.COAL in (kinds[first], kinds[second])
+                rows.append((first, second, _pairs.COAL if coal_kind else _pairs.SEGMENT))
+        self.pairs = np.array(rows, dtype=np.int64).reshape(-1, 3)
+        #: the coal pairs' shapes, requests (the distances' own: the same GJK start) and results, by pair (None: a
+        #: cloud's, which coal does not compute)
+        self._shapes = [g.geometry for g in gm.geometryObjects] + [None] * len(clusters)
+        coal_requests = iter(distances.geometry_data.distanceRequests)  # (the collision pairs: all but the clouds')
+        self._requests = [None if kind == _pairs.CLOUD else next(coal_requests) for kind in self.pairs[:, 2].tolist()]
         self._results = [coal.DistanceResult() for _ in self._requests]
-        tables = distances.pair_tables()
-        #: each obstacle's geometry (None: a point cloud) and a half-space's normal and offset in its own frame
-        self.obstacle_geometry = list(tables.obstacle_geometries)
+        #: each obstacle's geometry (a point cloud's: its row) and a half-space's normal and offset in its own frame
+        self.obstacle_geometry = [self.cloud_rows.get(j, g) for j, g in enumerate(tables.obstacle_geometries)]
         planes = [g for g in self.obstacle_geometry if g is not None and isinstance(self._shapes[g], coal.Halfspace)]
         self._planes = {g: (np.array(self._shapes[g].n, dtype=float), float(self._shapes[g].d)) for g in planes}
         #: the obstacles that move (their index, their geometry), placed by the kernel from `motion` at each step
-        self.movers_of_run = list(tables.moving)
+        self.movers_of_run = sorted([*tables.moving, *((j, g) for j, g in self.cloud_rows.items()
+                                                       if distances.obstacles[j].motion is not None)])  # fmt: skip
         self._obstacles = distances.obstacles
         #: the sensor whose measurements place the obstacles (:meth:`sense`; None: their true motion)
         self._sensor: Sensor | None = None
@@ -213,7 +276,8 @@ class CompiledPairs:
                          np.ascontiguousarray(tables.masks, dtype=float),
                          np.ascontiguousarray(tables.other_masks, dtype=float),
                          np.ascontiguousarray(tables.relative, dtype=np.bool_), distances.n_obstacle_pairs,
-                         support_shapes(self._shapes))  # fmt: skip
+                         (*support_shapes(self._shapes),
+                          cloud_table(len(G), list(self.cloud_rows.values()), [(r, c) for _, r, c in clusters])))  # fmt: skip
         count = len(self.pairs)
         self.work = (np.zeros((len(G), 2, 3)), poses, np.full(count, np.nan), np.zeros((count, 3, 3)),
                      np.zeros(count + 1, dtype=np.int64))  # fmt: skip

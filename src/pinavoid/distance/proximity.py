@@ -211,6 +211,10 @@ class PairTables(NamedTuple):
         obstacle_geometries: each obstacle's geometry in the geometry model (None: a point cloud).
         moving: the obstacles that move, as (index in :attr:`Distances.obstacles`, geometry).
         clouds: whether a point cloud is among the obstacles.
+        pair_geometries: each pair's first geometry (a link's) and second (an obstacle's or a link's; −1: a point
+            cloud) in the geometry model, shape (n_pairs, 2).
+        cloud_clusters: each point cloud as (its index in :attr:`Distances.obstacles`, its points' radius [m], the
+            cloud clustered in its own frame by :func:`cluster_points`), the arrays the per-step path searches.
     """
 
     kprox: np.ndarray
@@ -221,6 +225,8 @@ class PairTables(NamedTuple):
     obstacle_geometries: tuple[int | None, ...]
     moving: tuple[tuple[int, int], ...]
     clouds: bool
+    pair_geometries: np.ndarray | None = None
+    cloud_clusters: tuple[tuple[int, float, tuple[np.ndarray, ...]], ...] = ()
 
 
 class Distances:
@@ -330,6 +336,10 @@ class Distances:
         joint_of = [int(go.parentJoint) for go in gm.geometryObjects]
         self._pair_joints = np.array([(joint_of[a], -1 if b is None else joint_of[b]) for a, b in bodies],
                                      dtype=np.int64).reshape(len(pairs), 2)  # fmt: skip
+        cloud_pairs = range(self._n_coal, self.n_obstacle_pairs)  # (their second geometry: −1, not the obstacle's)
+        self._pair_geometries = np.array([(a, -1 if i in cloud_pairs else (obstacle_ids[pair_obstacles[i]]
+                                           if b is None else b)) for i, (a, b) in enumerate(bodies)],
+                                         dtype=np.int64).reshape(len(pairs), 2)  # fmt: skip
         self._pair_obstacle = np.array(pair_obstacles + [-1] * len(self_pairs), dtype=np.int64)
         self._obstacle_of = self._pair_obstacle.tolist()
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
@@ -491,9 +501,13 @@ class Distances:
 
     def pair_tables(self) -> PairTables:
         """The pairs as a compiled loop reads them (copies: :class:`PairTables`)."""
+        clouds = self._clouds
+        clusters = () if clouds is None else tuple(
+            (j, r, clustered) for (j, _), r, clustered in zip(clouds.clouds, clouds.radii, clouds.clustered, strict=True)
+        )
         return PairTables(self._kprox.copy(), self._masks.copy(), self._other_masks.copy(), self._relative.copy(),
                           self._pair_obstacle.copy(), tuple(self._obstacle_ids), tuple(self._moving),
-                          self._clouds is not None)  # fmt: skip
+                          clouds is not None, self._pair_geometries.copy(), clusters)  # fmt: skip
 
     def obstacle_states(self, t: float) -> list[ObstacleState]:
         """Pose and twist of every obstacle at time ``t`` [s], in :attr:`obstacles` order."""

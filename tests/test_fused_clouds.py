@@ -1,0 +1,180 @@
+"""Point clouds on the compiled loop and in the compiled controller step (issue 17, item 5): a capsule or sphere
+link's nearest cloud point by the compiled search (:func:`pinavoid.distance._pairs.cloud_distance`, calling
+``segments_cloud_nearest`` as :class:`~pinavoid.distance.Distances` does), as the per-step loop's; another link
+shape against a cloud, or a cloud sensed with noise, stays per-step and says why."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pinavoid import build_simulation, load_scenario, scenario_from_dict
+from pinavoid.distance import Sensor
+from pinavoid.distance import compiled as compiled_tables
+from pinavoid.distance._pairs import CLOUD, cloud_distance
+from pinavoid.sim.fused import FusedLoop, SensedLoop, fused_loop
+from test_fused import _compare, _noop
+
+#: the point-cloud scene's cloud (paper-fig2's first ball as 3657 points), nearer the arm's links 3-4 at q0
+CLOUD_NEAR = {"name": "o1", "shape": "points", "file": "clouds/ball.npy", "position": [1.7, 1.55, 0.0],
+              "radius": 0.01}  # fmt: skip
+#: the same cloud coming down on the arm and turning (a linear and an angular velocity)
+CLOUD_MOVING = {**CLOUD_NEAR, "position": [2.0, 2.2, 0.0],
+                "motion": {"kind": "linear", "velocity": [0.0, -1.5, 0.0], "start": 0.0, "stop": 2.0}}  # fmt: skip
+
+
+def _scenario(cloud: dict, duration: float = 0.3, dynamics: str = "compiled", **sections):
+    base = load_scenario("point-cloud")
+    document = {**base.config, "obstacles": [cloud, *base.config["obstacles"][1:]],
+                "sim": {**base.config["sim"], "dynamics": dynamics, "duration": duration}, **sections}  # fmt: skip
+    return scenario_from_dict(document, base_dir=base.base_dir)
+
+
+def _cloud_pairs(result, name: str = "o1") -> list[int]:
+    return [i for i, (_, other) in enumerate(result.meta["pairs"]) if other == name]
+
+
+@pytest.mark.parametrize("strategy", ["force", "velocity-mk"])
+def test_the_point_cloud_scene_runs_compiled_as_the_per_step_loop(strategy):
+    """The built-in `point-cloud` scene (capsule links of the 10-R arm, a 3657-point cloud and two spheres), 0.3 s:
+    compiled, and every logged array and metric the per-step loop's to round-off (the joints to 1e-11 rad); the
+    cloud's pairs among the critical ones."""
+    sim = build_simulation(load_scenario("point-cloud").with_overrides(sim={"dynamics": "compiled", "duration": 0.3}),
+                           strategy)  # fmt: skip
+    loop, why = fused_loop(sim)
+    assert isinstance(loop, FusedLoop) and why == ""
+    assert (loop.pairs[:, 2] == CLOUD).sum() == 10  # each link × the cloud
+    fused, per_step = sim.run(), sim.run(observe=_noop)
+    assert fused.meta["loop_reason"] == ""
+    _compare(fused, per_step)
+
+
+@pytest.mark.parametrize(("strategy", "cloud"), [("force", CLOUD_NEAR), ("velocity-pinv", CLOUD_NEAR),
+                                                 ("force", CLOUD_MOVING), ("velocity-mk", CLOUD_MOVING)])  # fmt: skip
+def test_a_cloud_within_kprox_static_or_moving_runs_compiled_as_the_per_step_loop(strategy, cloud):
+    """The cloud within K_prox of several links from the start, at rest or coming down on the arm (the force
+    strategy damped on its approach speed, K_d,o > 0; velocity-mk with its velocity): the compiled loop's log the
+    per-step loop's, the cloud's points critical."""
+    control = {**load_scenario("point-cloud").config["control"], "Kd_o": 500.0, "obstacle_velocity": True}
+    sim = build_simulation(_scenario(cloud, control=control), strategy)
+    assert fused_loop(sim)[1] == ""
+    fused, per_step = sim.run(), sim.run(observe=_noop)
+    _compare(fused, per_step)
+    assert np.isin(fused.arrays["critical_pairs"], _cloud_pairs(fused)).sum() >= 20
+
+
+@pytest.mark.parametrize("sensor", [{"rate": 50.0}, {"latency": 0.03}])
+def test_a_cloud_sensed_at_a_rate_or_late_runs_compiled_as_the_per_step_loop(sensor):
+    """A moving cloud sensed at 50 Hz or 30 ms late (its pose a rigid sample, as any obstacle's): the sensed
+    compiled loop (:class:`SensedLoop`), the log the per-step loop's; the controller's clearance is not the true."""
+    control = {**load_scenario("point-cloud").config["control"], "Kd_o": 500.0}
+    sim = build_simulation(_scenario(CLOUD_MOVING, control=control, sensor=sensor), "force")
+    loop, why = fused_loop(sim)
+    assert isinstance(loop, SensedLoop) and why == ""
+    fused, per_step = sim.run(), sim.run(observe=_noop)
+    _compare(fused, per_step)
+    assert np.nanmax(np.abs(fused.arrays["clearance"] - fused.arrays["sensed_clearance"])) > 1e-6
+
+
+def test_a_cloud_sensed_with_noise_is_named_for_the_per_step_loop():
+    """Noise perturbs each point and the cloud is clustered anew at each sample: :func:`unsensed` names it (the
+    gate sim/fused.fused_loop calls); without noise, or without a cloud, nothing is named."""
+    sim = build_simulation(_scenario(CLOUD_NEAR, sensor={"noise": 0.002, "seed": 3}), "force")
+    assert compiled_tables.unsensed(sim.distances, sim.sensor) == compiled_tables.SENSED_CLOUD == "a sensed point cloud"
+    assert compiled_tables.unsensed(sim.distances, Sensor(sim.distances.obstacles, rate=50.0)) == ""
+    assert compiled_tables.unsensed(sim.distances, None) == ""
+    spheres = build_simulation(load_scenario("moving-obstacle"))
+    assert compiled_tables.unsensed(spheres.distances, Sensor(spheres.distances.obstacles, noise=0.01)) == ""
+
+
+@pytest.mark.xfail(strict=True, reason="sim/fused.fused_loop does not call distance.compiled.unsensed yet (the lead's "
+                   "edit: `why = unsupported(...) or unsensed(sim.distances, sim.sensor)`)")  # fmt: skip
+def test_a_cloud_sensed_with_noise_runs_per_step():
+    sim = build_simulation(_scenario(CLOUD_NEAR, sensor={"noise": 0.002, "seed": 3}, duration=0.01), "force")
+    loop, why = fused_loop(sim)
+    assert loop is None and why == "a sensed point cloud"
+
+
+def test_a_hull_link_against_a_cloud_runs_per_step_and_says_why():
+    """The Panda's convex-hull links against a cloud: the hulls' distances to the points are coal's (culled by a
+    k-d tree), which the compiled loop has not: the per-step loop, with its reason; with capsule links it is
+    compiled."""
+    base = load_scenario("panda-pose-ball")
+    cloud = {"name": "ball", "shape": "points", "file": str(load_scenario("point-cloud").base_dir / "clouds/ball.npy"),
+             "position": [0.45, 0.2, 0.55], "radius": 0.01}  # fmt: skip
+    document = {**base.config, "obstacles": [cloud], "sim": {**base.config["sim"], "dynamics": "compiled",
+                                                             "duration": 0.01}}  # fmt: skip
+    sim = build_simulation(scenario_from_dict(document, base_dir=base.base_dir))
+    loop, why = fused_loop(sim)
+    assert loop is None and why == compiled_tables.CLOUD_LINKS
+    result = sim.run()
+    assert result.meta["loop"] == "per-step" and result.meta["loop_reason"] == compiled_tables.CLOUD_LINKS
+    document["robot"] = {**base.config["robot"], "collision": "capsules"}
+    assert fused_loop(build_simulation(scenario_from_dict(document, base_dir=base.base_dir)))[1] == ""
+
+
+def test_cloud_distance_is_the_per_step_search():
+    """The kernel against the per-step path's arithmetic (Distances' own, a capsule and a sphere link at random
+    poses around a turned cloud, some through it): distance, both nearest points and the normal to 1e-12 m."""
+    sim = build_simulation(_scenario(CLOUD_NEAR, duration=0.01))
+    d = sim.distances
+    rng = np.random.default_rng(11)
+    tables = compiled_tables.CompiledPairs(d)
+    G, pairs, shapes = tables.G, tables.pairs, tables.geometry[7]
+    row = tables.cloud_rows[0]
+    cloud = d.obstacles[0]
+    for trial in range(30):
+        R, p = pin.exp3(rng.normal(0.0, 1.0, 3)), rng.normal(0.0, 0.3, 3) + np.array([1.7, 1.55, 0.0])
+        tables.place_obstacle(0, R, p)
+        q = rng.uniform(-1.5, 1.5, sim.state.nv)
+        sim.state.update(q, np.zeros(sim.state.nv))
+        proximity = d.compute(sim.state.data, 0.0, [cloud.state(0.0)._replace(rotation=R, position=p),
+                                                    *(o.state(0.0) for o in d.obstacles[1:])])  # fmt: skip
+        poses, ends = tables.poses, tables.work[0]
+        for g, go in enumerate(d.geometry_model.geometryObjects):  # the kernel's placement from coal's
+            M = sim.distances.geometry_data.oMg[g]
+            poses[g, :3], poses[g, 3] = M.rotation, M.translation
+            half = getattr(go.geometry, "halfLength", 0.0)
+            ends[g, 0], ends[g, 1] = M.act(np.array([0.0, 0.0, -half])), 2.0 * half * M.rotation[:, 2]
+        poses[row, :3], poses[row, 3] = R, p
+        out = np.zeros((3, 3))
+        for i in np.flatnonzero(pairs[:, 2] == CLOUD):
+            value = cloud_distance(ends, poses, G, shapes[3], pairs[i, 0], pairs[i, 1], out)
+            assert value == pytest.approx(proximity.distances[i], rel=0.0, abs=1e-12)
+            k = np.flatnonzero(proximity.pair_index == i)
+            if k.size:
+                for got, want in zip(out, (proximity.p_robot[k[0]], proximity.p_other[k[0]], proximity.normals[k[0]]),
+                                     strict=True):  # fmt: skip
+                    np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-12)
+
+
+def test_the_compiled_controller_step_with_a_cloud_is_the_per_step_one():
+    """AvoidanceController.step on the compiled kernel with a cloud (placed by the scenario, then as sensed: moved
+    and turned, with a twist), the force strategy damped: the torques of the per-step path to round-off, the same
+    critical pairs."""
+    from pinavoid.control import AvoidanceController
+
+    control = {**load_scenario("point-cloud").config["control"], "Kd_o": 300.0}
+    scenario = _scenario(CLOUD_NEAR, control=control)
+    fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
+    plain = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "pinocchio"}))
+    assert fast.compiled and not plain.compiled
+    rng = np.random.default_rng(3)
+    q0 = build_simulation(scenario).q0
+    counts = []
+    for k in range(30):
+        t = 0.01 * k
+        q, dq = q0 + rng.normal(0.0, 0.1, q0.size), rng.normal(0.0, 0.5, q0.size)
+        sensed = None
+        if k % 2 == 1:
+            sensed = [o.state(t) for o in fast.distances.obstacles]
+            sensed[0] = sensed[0]._replace(position=sensed[0].position + rng.normal(0.0, 0.05, 3),
+                                           rotation=pin.exp3(rng.normal(0.0, 0.3, 3)),
+                                           velocity=rng.normal(0.0, 0.5, 3),
+                                           angular_velocity=rng.normal(0.0, 2.0, 3))  # fmt: skip
+        tau_fast, tau_plain = fast.step(t, q, dq, sensed), plain.step(t, q, dq, sensed)
+        assert fast.n_critical == plain.n_critical
+        counts.append(fast.n_critical)
+        np.testing.assert_allclose(tau_fast, tau_plain, rtol=0, atol=1e-9 * max(1.0, np.abs(tau_plain).max()))
+    assert max(counts) >= 3
