@@ -5,6 +5,8 @@ every pair computed, tests/test_culling.py)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -334,6 +336,58 @@ def segments_cloud_nearest(
     return gaps, indices, params
 
 
+@njit(cache=True)
+def segments_cloud_points(A: np.ndarray, B: np.ndarray, R: np.ndarray, p: np.ndarray, radii: np.ndarray, r: float,
+                          cloud: tuple, out: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The distance [m] of each sphere or capsule (its axis segment A[i]–B[i], world frame (L, 3) each, radius
+    ``radii[i]``) to its nearest ball of a cloud (``cloud``: its points in its own frame at (``R``, ``p``) and their
+    clusters, as :func:`~pinavoid.distance.proximity.cluster_points` gives them; each ball of radius ``r``), and into
+    ``out`` (L, 3, 3) the nearest point on the link, the one on the ball and the unit normal from the link to the
+    point, world frame. The point nearest each segment is :func:`segments_cloud_nearest`'s (exact at any distance);
+    a point on the axis takes a direction across it (the axis × the world axis least along it; [1, 0, 0] for a
+    sphere). Both loops call this (the per-step ``Distances`` and the compiled
+    :func:`pinavoid.distance._pairs.cloud_distance`)."""
+    count = A.shape[0]
+    local_a, local_b = np.empty((count, 3)), np.empty((count, 3))
+    for i in range(count):  # (x − p) R: the ends in the cloud's frame
+        for c in range(3):
+            local_a[i, c] = (A[i, 0] - p[0]) * R[0, c] + (A[i, 1] - p[1]) * R[1, c] + (A[i, 2] - p[2]) * R[2, c]
+            local_b[i, c] = (B[i, 0] - p[0]) * R[0, c] + (B[i, 1] - p[1]) * R[1, c] + (B[i, 2] - p[2]) * R[2, c]
+    points = cloud[0]
+    gaps, index, s = segments_cloud_nearest(local_a, local_b, points, cloud[1], cloud[2], cloud[3], cloud[4], cloud[5],
+                                            cloud[6], cloud[7], cloud[8])  # fmt: skip
+    values = np.empty(count)
+    closest, world, n, axis = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for i in range(count):
+        gap, k = gaps[i], index[i]
+        for c in range(3):
+            closest[c] = A[i, c] + s[i] * (B[i, c] - A[i, c])
+            world[c] = points[k, 0] * R[c, 0] + points[k, 1] * R[c, 1] + points[k, 2] * R[c, 2] + p[c]
+            axis[c] = B[i, c] - A[i, c]
+        if gap < 1e-12:  # a point on the axis: any direction across it
+            if axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2] > 0.0:
+                m = 0
+                for c in range(1, 3):
+                    if abs(axis[c]) < abs(axis[m]):
+                        m = c
+                e0, e1, e2 = 1.0 if m == 0 else 0.0, 1.0 if m == 1 else 0.0, 1.0 if m == 2 else 0.0
+                n[0], n[1], n[2] = axis[1] * e2 - axis[2] * e1, axis[2] * e0 - axis[0] * e2, axis[0] * e1 - axis[1] * e0
+                length = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+                for c in range(3):
+                    n[c] /= length
+            else:
+                n[0], n[1], n[2] = 1.0, 0.0, 0.0
+        else:
+            for c in range(3):
+                n[c] = (world[c] - closest[c]) / gap
+        for c in range(3):
+            out[i, 0, c] = closest[c] + radii[i] * n[c]
+            out[i, 1, c] = world[c] - r * n[c]
+            out[i, 2, c] = n[c]
+        values[i] = gap - radii[i] - r
+    return values
+
+
 @warms_up
 def _warm() -> None:
     n = 3
@@ -349,8 +403,10 @@ def _warm() -> None:
 
 
 def warm_cloud_search() -> None:
-    """Load (or compile) :func:`segments_cloud_nearest`: only scenes with a point cloud need it, so it is not in the
+    """Load (or compile) :func:`segments_cloud_nearest` and :func:`segments_cloud_points`: only scenes with a point cloud need it, so it is not in the
     warm-up registry (its compilation is ~1.4 s of a cold start)."""
     cloud, one = np.zeros((2, 3)), np.zeros(1, dtype=np.int64)
-    segments_cloud_nearest(np.zeros((1, 3)), np.ones((1, 3)), cloud, one, one + 2, cloud[:1], np.zeros(1), one,
-                           one + 1, cloud[:1], np.zeros(1))  # fmt: skip
+    clustered = (cloud, one, one + 2, cloud[:1], np.zeros(1), one, one + 1, cloud[:1], np.zeros(1))
+    segments_cloud_nearest(np.zeros((1, 3)), np.ones((1, 3)), *clustered)
+    segments_cloud_points(np.zeros((1, 3)), np.ones((1, 3)), np.eye(3), np.zeros(3), np.ones(1), 0.01, clustered,
+                          np.empty((1, 3, 3)))

@@ -33,7 +33,7 @@ from numba import njit
 from ._gjk import gjk_distance_into
 from ._gjk import takes as gjk_takes
 from ._gjk import workspace as gjk_workspace
-from ._kernels import point_jacobians, rigid_point_velocities, segments_cloud_nearest
+from ._kernels import point_jacobians, rigid_point_velocities, segments_cloud_points
 
 #: critical_points' statuses: the points are in; pairs for coal (``need``): to be resumed once their results are in;
 #: more critical points than the log's columns
@@ -247,12 +247,10 @@ def support_distance(shapes: tuple, G: np.ndarray, poses: np.ndarray, first: int
 @njit(cache=True, error_model="numpy")
 def cloud_distance(ends: np.ndarray, poses: np.ndarray, G: np.ndarray, clouds: tuple, first: int, second: int,
                    out: np.ndarray) -> float:  # fmt: skip
-    """The distance [m] of sphere or capsule ``first`` to its nearest point of cloud ``second`` (a :data:`CLOUD`
-    row, placed in ``poses``), its nearest points and the normal from the link to the point into ``out`` (3, 3), as
-    :class:`~pinavoid.distance.Distances` computes them (``_CloudPairs``): the link's axis segment in the cloud's
-    frame, the point nearest it by :func:`~pinavoid.distance._kernels.segments_cloud_nearest` in the cloud clustered
-    by :func:`~pinavoid.distance.proximity.cluster_points`, exact at any distance; the gap less both radii. A point
-    on the axis takes a direction across it (the axis × the world axis least along it).
+    """The distance [m] of sphere or capsule ``first`` to its nearest ball of cloud ``second`` (a :data:`CLOUD`
+    row, placed in ``poses``), its nearest points and the normal from the link to the point into ``out`` (3, 3), by
+    :func:`~pinavoid.distance._kernels.segments_cloud_points`, the kernel :class:`~pinavoid.distance.Distances`
+    calls (its axis segment c ∓ h z, as Pinocchio places its ends; exact at any distance).
 
     ``clouds``: (each geometry's cloud (−1: none) (g,), each cloud's ranges (C, 6: :data:`POINTS_FROM` …), each
     cloud's points' radius [m] (C,), then the clouds' clustered arrays one after the other: the points in their
@@ -261,49 +259,20 @@ def cloud_distance(ends: np.ndarray, poses: np.ndarray, G: np.ndarray, clouds: t
     c = clouds[0][second]
     rng = clouds[1][c]
     p0, p1, c0, c1, g0, g1 = rng[0], rng[1], rng[2], rng[3], rng[4], rng[5]
-    r = clouds[2][c]
-    A, B = np.empty((1, 3)), np.empty((1, 3))
-    a, d = ends[first, 0], ends[first, 1]
-    b = np.empty(3)
-    for k in range(3):
-        b[k] = a[k] + d[k]
-    R, t = poses[second, :3], poses[second, 3]
-    for col in range(3):  # (x − t) R: the ends in the cloud's frame
-        A[0, col] = (a[0] - t[0]) * R[0, col] + (a[1] - t[1]) * R[1, col] + (a[2] - t[2]) * R[2, col]
-        B[0, col] = (b[0] - t[0]) * R[0, col] + (b[1] - t[1]) * R[1, col] + (b[2] - t[2]) * R[2, col]
-    gaps, index, s = segments_cloud_nearest(A, B, clouds[3][p0:p1], clouds[4][c0:c1], clouds[5][c0:c1],
-                                            clouds[6][c0:c1], clouds[7][c0:c1], clouds[8][g0:g1], clouds[9][g0:g1],
-                                            clouds[10][g0:g1], clouds[11][g0:g1])  # fmt: skip
-    gap, point = gaps[0], clouds[3][p0 + index[0]]
-    closest, world, n = np.empty(3), np.empty(3), np.empty(3)
-    for k in range(3):
-        closest[k] = a[k] + s[0] * (b[k] - a[k])
-        world[k] = point[0] * R[k, 0] + point[1] * R[k, 1] + point[2] * R[k, 2] + t[k]
-    if gap < 1e-12:  # a point on the axis: any direction across it
-        axis = np.empty(3)
-        for k in range(3):
-            axis[k] = b[k] - a[k]
-        if axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2] > 0.0:
-            m = int(np.argmin(np.abs(axis)))
-            e = np.zeros(3)
-            e[m] = 1.0
-            n[0] = axis[1] * e[2] - axis[2] * e[1]
-            n[1] = axis[2] * e[0] - axis[0] * e[2]
-            n[2] = axis[0] * e[1] - axis[1] * e[0]
-            length = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
-            for k in range(3):
-                n[k] = n[k] / length
-        else:
-            n[0], n[1], n[2] = 1.0, 0.0, 0.0
-    else:
-        for k in range(3):
-            n[k] = (world[k] - closest[k]) / max(gap, 1e-12)
-    radius = G[first, RADIUS]
-    for k in range(3):
-        out[0, k] = closest[k] + radius * n[k]
-        out[1, k] = world[k] - r * n[k]
-        out[2, k] = n[k]
-    return gap - radius - r
+    A, B, radii = np.empty((1, 3)), np.empty((1, 3)), np.empty(1)
+    half = G[first, HALF]
+    for k in range(3):  # Pinocchio's placement.act((0, 0, ∓h)): R (0, 0, ∓h) + t
+        A[0, k] = poses[first, k, 2] * -half + poses[first, 3, k]
+        B[0, k] = poses[first, k, 2] * half + poses[first, 3, k]
+    radii[0] = G[first, RADIUS]
+    cloud = (clouds[3][p0:p1], clouds[4][c0:c1], clouds[5][c0:c1], clouds[6][c0:c1], clouds[7][c0:c1],
+             clouds[8][g0:g1], clouds[9][g0:g1], clouds[10][g0:g1], clouds[11][g0:g1])  # fmt: skip
+    found = np.empty((1, 3, 3))
+    value = segments_cloud_points(A, B, poses[second, :3], poses[second, 3], radii, clouds[2][c], cloud, found)[0]
+    for a in range(3):
+        for b in range(3):
+            out[a, b] = found[0, a, b]
+    return value
 
 
 @njit(cache=True, error_model="numpy")

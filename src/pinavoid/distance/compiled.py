@@ -3,6 +3,13 @@ Python side of them: placing a sensed obstacle, the moving obstacles' motion row
 measures it, :meth:`CompiledPairs.sense`), and coal's distance of the pairs the kernel has no closed form for
 (between two of its calls).
 
+What they cover: spheres, capsules and half-spaces in closed form; two polytopes (hulls, boxes), or a sphere or
+capsule against one, by the compiled GJK; the other coal shapes by coal between two calls; point clouds against
+capsule and sphere links (a cloud is a :data:`~pinavoid.distance._pairs.CLOUD` row of the geometry table, its
+clustered points in the shapes' cloud table, :func:`cloud_table`), static, moving or sensed as a rigid pose. Not
+covered (:func:`unbounded`, :func:`unsensed` give the reason): a cloud against any other link shape, a cloud sensed
+with noise, a robot geometry that is a half-space, a shape the loop cannot bound.
+
 Used by the compiled controller step of one's own loop (:mod:`pinavoid.control.compiled`) and by the simulator's
 compiled loop (:mod:`pinavoid.sim.fused`).
 """
@@ -18,7 +25,8 @@ import numpy as np
 
 from ..model.geometry import bounding_capsule
 from . import _gjk, _pairs
-from .proximity import Distances, _bounding_sphere
+from ..errors import ConfigError
+from .proximity import Distances, _bounding_sphere, cluster_points
 
 if TYPE_CHECKING:
     from .motion import ObstacleState
@@ -233,6 +241,11 @@ class CompiledPairs:
             G[g, _pairs.KIND] = _pairs.CLOUD
             G[g, _pairs.ROTATION : _pairs.ROTATION + 9] = placement.rotation.reshape(-1)
             G[g, _pairs.TRANSLATION : _pairs.TRANSLATION + 3] = placement.translation
+        #: each cloud's points' radius [m] and its clustered points (the scenario's, or the last sensed ones), and
+        #: the last sensed array of each (:meth:`place_points`)
+        self._clusters = [(r, clustered) for _, r, clustered in clusters]
+        self._scenario_clusters = list(self._clusters)
+        self._sensed_points: dict[int, np.ndarray] = {}
         kinds = G[:, _pairs.KIND]
         # each pair's geometries (Distances' order: coal's robot–obstacle pairs, the clouds', the robot–robot ones) and
         # how it is computed (in closed form, coal's: a COAL geometry in it, or a cloud's)
@@ -276,11 +289,36 @@ class CompiledPairs:
                          np.ascontiguousarray(tables.masks, dtype=float),
                          np.ascontiguousarray(tables.other_masks, dtype=float),
                          np.ascontiguousarray(tables.relative, dtype=np.bool_), distances.n_obstacle_pairs,
-                         (*support_shapes(self._shapes),
-                          cloud_table(len(G), list(self.cloud_rows.values()), [(r, c) for _, r, c in clusters])))  # fmt: skip
+                         (*support_shapes(self._shapes), self._cloud_table()))  # fmt: skip
         count = len(self.pairs)
         self.work = (np.zeros((len(G), 2, 3)), poses, np.full(count, np.nan), np.zeros((count, 3, 3)),
                      np.zeros(count + 1, dtype=np.int64))  # fmt: skip
+
+    def _cloud_table(self) -> tuple:
+        """The clouds' table of the kernel (:func:`cloud_table`) from their clusters as they are now."""
+        return cloud_table(len(self.G), list(self.cloud_rows.values()), self._clusters)
+
+    def place_points(self, index: int, points: np.ndarray) -> None:
+        """Put point cloud ``index`` (of the distances' obstacles) as sensed: its points ``points`` (N, 3) [m], world
+        frame, clustered anew when a new array arrives (kept while the same array object comes again, as
+        :class:`Distances` does), its pose the identity, for the next calls.
+
+        Raises:
+            ConfigError: ``index`` is no point cloud, or ``points`` is not a finite N×3 array (N ≥ 1).
+        """
+        row = self.cloud_rows.get(index)
+        if row is None:
+            raise ConfigError("obstacles", f"obstacle {index} is not a point cloud: it has no sensed points")
+        if self._sensed_points.get(index) is not points:
+            array = np.asarray(points, dtype=float)
+            if array.ndim != 2 or array.shape[1] != 3 or len(array) == 0 or not np.all(np.isfinite(array)):
+                raise ConfigError("obstacles", f"sensed points must be a finite N×3 array (N ≥ 1), got shape "
+                                  f"{array.shape}")  # fmt: skip
+            c = list(self.cloud_rows).index(index)
+            self._clusters[c] = (self._clusters[c][0], cluster_points(array))
+            self._sensed_points[index] = points
+            self.geometry = (*self.geometry[:7], (*self.geometry[7][:3], self._cloud_table()))
+        self._place(index, np.eye(3), np.zeros(3))
 
     @property
     def poses(self) -> np.ndarray:
@@ -327,7 +365,16 @@ class CompiledPairs:
 
     def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
         """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the
-        next calls (as ``Distances`` places a sensed or moving obstacle)."""
+        next calls (as ``Distances`` places a sensed or moving obstacle; a cloud last placed as sensed points,
+        :meth:`place_points`, gets back its own)."""
+        if self._sensed_points.pop(index, None) is not None:
+            c = list(self.cloud_rows).index(index)
+            self._clusters[c] = self._scenario_clusters[c]
+            self.geometry = (*self.geometry[:7], (*self.geometry[7][:3], self._cloud_table()))
+        self._place(index, rotation, position)
+
+    def _place(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
+        """:meth:`place_obstacle`'s pose."""
         g = self.obstacle_geometry[index]
         if g is None:
             return

@@ -44,7 +44,7 @@ from ._kernels import (
     cull_commit,
     cull_select,
     rigid_point_velocities,
-    segments_cloud_nearest,
+    segments_cloud_points,
     warm_cloud_search,
 )
 from ._kernels import point_jacobians as _point_jacobians
@@ -847,18 +847,13 @@ class _CloudPairs:
                 tree, clustered = self._sensed(j, pose.points)
             R, p = pose.rotation, pose.position
             found: dict[int, tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-            if axial:  # exact at any distance, all in one compiled call
-                gaps, index, s = segments_cloud_nearest((ends_a - p) @ R, (ends_b - p) @ R, *clustered)
-                closest = ends_a + s[:, None] * (ends_b - ends_a)
-                world = clustered[0][index] @ R.T + p
-                n = (world - closest) / np.maximum(gaps, 1e-12)[:, None]  # from the link to the point
-                for flat in np.flatnonzero(gaps < 1e-12).tolist():  # a point on the axis: any direction across it
-                    axis = ends_b[flat] - ends_a[flat]
-                    across = np.cross(axis, np.eye(3)[int(np.argmin(np.abs(axis)))]) if axis @ axis > 0.0 else None
-                    n[flat] = [1.0, 0.0, 0.0] if across is None else across / np.linalg.norm(across)
-                on_link, on_point = closest + self._axis_radius[:, None] * n, world - r * n
-                for i, (g, value) in enumerate(zip(axial, (gaps - self._axis_radius - r).tolist(), strict=True)):
-                    found[g] = (value, (on_link[i], on_point[i], n[i]))
+            if axial:  # exact at any distance, all in one compiled call (the compiled loop's kernel)
+                nearest = np.empty((len(axial), 3, 3))
+                gaps = segments_cloud_points(ends_a, ends_b, np.ascontiguousarray(R, dtype=float),
+                                             np.ascontiguousarray(p, dtype=float), self._axis_radius, float(r),
+                                             tuple(clustered), nearest)  # fmt: skip
+                for i, (g, value) in enumerate(zip(axial, gaps.tolist(), strict=True)):
+                    found[g] = (value, (nearest[i, 0], nearest[i, 1], nearest[i, 2]))
             if others:  # one batched query: the point nearest each other link's centre, in the cloud's frame
                 near, _ = tree.query((centres - p) @ R)
                 for g, bound in zip(others, (near - self._other_bounds - r).tolist(), strict=True):
