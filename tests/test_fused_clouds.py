@@ -172,7 +172,7 @@ def _same_cloud_pairs(tables, sim, proximity, R, p) -> int:
 
 def test_cloud_distance_is_the_per_step_search():
     """The kernel against the per-step path (Distances' own, the 10-R arm's capsules at random configurations around
-    a turned cloud, some through it; then the cloud as sensed points, :meth:`CompiledPairs.place_points`, and back):
+    a turned cloud, some through it; then the cloud as sensed points, :meth:`CompiledPairs.place_state`, and back):
     distance, both nearest points and the normal to 1e-12 m."""
     sim = build_simulation(_scenario(CLOUD_NEAR, duration=0.01))
     d = sim.distances
@@ -186,12 +186,12 @@ def test_cloud_distance_is_the_per_step_search():
         sim.state.update(rng.uniform(-0.3, 0.3, sim.state.nv) + sim.q0, np.zeros(sim.state.nv))
         if trial % 3 == 2:  # as sensed: its points in the world frame, noisy
             world = cloud.points @ R.T + p + rng.normal(0.0, 0.002, cloud.points.shape)
-            tables.place_points(0, world)
-            proximity = d.compute(sim.state.data, 0.0, [cloud.state(0.0)._replace(
-                rotation=np.eye(3), position=np.zeros(3), points=world), *others])  # fmt: skip
+            sensed = cloud.state(0.0)._replace(rotation=np.eye(3), position=np.zeros(3), points=world)
+            tables.place_state(0, sensed)  # (its points: place_points)
+            proximity = d.compute(sim.state.data, 0.0, [sensed, *others])
             checked += _same_cloud_pairs(tables, sim, proximity, np.eye(3), np.zeros(3))
             continue
-        tables.place_obstacle(0, R, p)  # (back to its own points)
+        tables.place_state(0, cloud.state(0.0)._replace(rotation=R, position=p))  # (back to its own points)
         for a, b in zip(tables.geometry[7][3][3:], own, strict=True):
             np.testing.assert_array_equal(a, b)
         proximity = d.compute(sim.state.data, 0.0, [cloud.state(0.0)._replace(rotation=R, position=p), *others])

@@ -298,6 +298,14 @@ class CompiledPairs:
         """The clouds' table of the kernel (:func:`cloud_table`) from their clusters as they are now."""
         return cloud_table(len(self.G), list(self.cloud_rows.values()), self._clusters)
 
+    def place_state(self, index: int, state: ObstacleState) -> None:
+        """Put obstacle ``index`` where ``state`` has it: a point cloud given as its sensed points
+        (``state.points``, world frame: :meth:`place_points`), any other at its pose (:meth:`place_obstacle`)."""
+        if state.points is not None:
+            self.place_points(index, state.points)
+        else:
+            self.place_obstacle(index, state.rotation, state.position)
+
     def place_points(self, index: int, points: np.ndarray) -> None:
         """Put point cloud ``index`` (of the distances' obstacles) as sensed: its points ``points`` (N, 3) [m], world
         frame, clustered anew when a new array arrives (kept while the same array object comes again, as
