@@ -11,9 +11,9 @@ import pytest
 
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
 from pinavoid.distance import Sensor
-from pinavoid.errors import ConfigError
 from pinavoid.distance import compiled as compiled_tables
 from pinavoid.distance._pairs import CLOUD, cloud_distance
+from pinavoid.errors import ConfigError
 from pinavoid.sim.fused import FusedLoop, SensedLoop, fused_loop
 from test_fused import _compare, _noop
 
@@ -160,7 +160,8 @@ def _same_cloud_pairs(tables, sim, proximity, R, p) -> int:
     poses[row, :3], poses[row, 3] = R, p
     out, checked = np.zeros((3, 3)), 0
     for i in np.flatnonzero(tables.pairs[:, 2] == CLOUD):
-        value = cloud_distance(ends, poses, tables.G, tables.geometry[7][3], tables.pairs[i, 0], tables.pairs[i, 1], out)
+        first, second = tables.pairs[i, 0], tables.pairs[i, 1]
+        value = cloud_distance(ends, poses, tables.G, tables.geometry[7][3], first, second, out)
         assert value == pytest.approx(proximity.distances[i], rel=0.0, abs=1e-12)
         k = np.flatnonzero(proximity.pair_index == i)
         if k.size:

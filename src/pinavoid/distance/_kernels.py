@@ -403,10 +403,10 @@ def _warm() -> None:
 
 
 def warm_cloud_search() -> None:
-    """Load (or compile) :func:`segments_cloud_nearest` and :func:`segments_cloud_points`: only scenes with a point cloud need it, so it is not in the
-    warm-up registry (its compilation is ~1.4 s of a cold start)."""
+    """Load (or compile) :func:`segments_cloud_nearest` and :func:`segments_cloud_points`: only scenes with a point
+    cloud need them, so they are not in the warm-up registry (their compilation is ~1.4 s of a cold start)."""
     cloud, one = np.zeros((2, 3)), np.zeros(1, dtype=np.int64)
     clustered = (cloud, one, one + 2, cloud[:1], np.zeros(1), one, one + 1, cloud[:1], np.zeros(1))
     segments_cloud_nearest(np.zeros((1, 3)), np.ones((1, 3)), *clustered)
     segments_cloud_points(np.zeros((1, 3)), np.ones((1, 3)), np.eye(3), np.zeros(3), np.ones(1), 0.01, clustered,
-                          np.empty((1, 3, 3)))
+                          np.empty((1, 3, 3)))  # fmt: skip

@@ -23,9 +23,9 @@ from typing import TYPE_CHECKING, Any
 import coal
 import numpy as np
 
+from ..errors import ConfigError
 from ..model.geometry import bounding_capsule
 from . import _gjk, _pairs
-from ..errors import ConfigError
 from .proximity import Distances, _bounding_sphere, cluster_points
 
 if TYPE_CHECKING:

@@ -502,9 +502,10 @@ class Distances:
     def pair_tables(self) -> PairTables:
         """The pairs as a compiled loop reads them (copies: :class:`PairTables`)."""
         clouds = self._clouds
-        clusters = () if clouds is None else tuple(
-            (j, r, clustered) for (j, _), r, clustered in zip(clouds.clouds, clouds.radii, clouds.clustered, strict=True)
-        )
+        clusters: tuple[tuple[int, float, tuple[np.ndarray, ...]], ...] = ()
+        if clouds is not None:
+            each = zip(clouds.clouds, clouds.radii, clouds.clustered, strict=True)
+            clusters = tuple((j, r, clustered) for (j, _), r, clustered in each)
         return PairTables(self._kprox.copy(), self._masks.copy(), self._other_masks.copy(), self._relative.copy(),
                           self._pair_obstacle.copy(), tuple(self._obstacle_ids), tuple(self._moving),
                           clouds is not None, self._pair_geometries.copy(), clusters)  # fmt: skip
