@@ -205,13 +205,13 @@ def test_cloud_distance_is_the_per_step_search():
 
 
 def test_the_compiled_controller_step_with_a_cloud_is_the_per_step_one():
-    """AvoidanceController.step on the compiled kernel with a cloud (placed by the scenario, then as sensed: moved
-    and turned, with a twist), the force strategy damped: the torques of the per-step path to round-off, the same
-    critical pairs."""
+    """AvoidanceController.step on the compiled kernel with a moving cloud (where its motion puts it, obstacles=None;
+    then as sensed: moved and turned, with a twist), the force strategy damped: the torques of the per-step path to
+    round-off, the same critical pairs."""
     from pinavoid.control import AvoidanceController
 
     control = {**load_scenario("point-cloud").config["control"], "Kd_o": 300.0}
-    scenario = _scenario(CLOUD_NEAR, control=control)
+    scenario = _scenario(CLOUD_MOVING, control=control)
     fast = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "compiled"}))
     plain = AvoidanceController.from_scenario(scenario.with_overrides(sim={"dynamics": "pinocchio"}))
     assert fast.compiled and not plain.compiled

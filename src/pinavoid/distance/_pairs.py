@@ -1,6 +1,8 @@
 """Compiled distances of the robot's pairs, one control step at a time: the sphere, capsule and half-space pairs in
 closed form (coal's, tests/test_fused.py), pairs of two polytopes (convex hulls, boxes) by the compiled GJK
-(:mod:`._gjk`), the other pairs listed for coal (the caller's, between two calls), the critical points with their
+(:mod:`._gjk`), a capsule or sphere link against a point cloud by the compiled nearest-point search (the kernel
+the per-step ``Distances`` calls, :func:`cloud_distance`), the other pairs listed for coal (the caller's, between
+two calls), the critical points with their
 Jacobians J_F and their obstacles' velocities v₂. The compiled loop
 (:mod:`pinavoid.sim._loop`) and the compiled controller step of one's own loop
 (:class:`~pinavoid.control.AvoidanceController`) call :func:`critical_points` after :func:`place`; the tables come

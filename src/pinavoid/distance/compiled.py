@@ -205,6 +205,8 @@ class CompiledPairs:
             GJK: :func:`support_shapes`), the kernel's.
         work: (ends, poses, values, nearest, need), the kernel's workspace.
         moving, planes, pair_moving: the moving obstacles' geometries, planes and each pair's index among them.
+        cloud_rows: each point cloud's row of G (its obstacle index → row; its clustered points are the shapes'
+            cloud table, :func:`cloud_table`).
     """
 
     def __init__(self, distances: Distances) -> None:

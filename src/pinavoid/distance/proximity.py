@@ -315,6 +315,9 @@ class Distances:
         #: obstacles that move: (index in :attr:`obstacles`, geometry id)
         self._moving = [(j, oi) for j, (oi, o) in enumerate(zip(obstacle_ids, self.obstacles, strict=True))
                         if o.motion is not None and oi is not None]  # fmt: skip
+        #: the obstacles whose state a query at t takes from their motion: those in _moving and the moving clouds
+        self._movers = [j for j, o in enumerate(self.obstacles) if o.motion is not None
+                        and (obstacle_ids[j] is not None or isinstance(o, Points))]  # fmt: skip
         self.n_obstacle_pairs = len(pairs)
         for a, b in self_pairs:
             gm.addCollisionPair(pin.CollisionPair(link_ids[a], link_ids[b]))
@@ -586,7 +589,8 @@ class Distances:
     def query_states(self, t: float = 0.0, sensed: Sequence[ObstacleState] | None = None, *,
                      every: bool = False) -> dict[int, ObstacleState]:  # fmt: skip
         """Where the obstacles are for a query at time ``t`` [s], by their index in :attr:`obstacles`: each one as
-        ``sensed`` (given: one state per obstacle), else each moving one by its motion at ``t`` (with ``every``, each
+        ``sensed`` (given: one state per obstacle), else each moving one (a moving point cloud too) by its motion
+        at ``t`` (with ``every``, each
         obstacle: the others where the scenario puts them, e.g. to put back obstacles last placed as sensed).
 
         Raises:
@@ -599,7 +603,7 @@ class Distances:
         wide = self.safety_range > 0.0  # the safety filter's barriers feed the obstacles' accelerations forward
         if every:
             return {j: obstacle.state(t, wide) for j, obstacle in enumerate(self.obstacles)}
-        return {j: self.obstacles[j].state(t, wide) for j, _ in self._moving}
+        return {j: self.obstacles[j].state(t, wide) for j in self._movers}
 
     def _point_velocities(self, states: dict[int, ObstacleState], near: list[int], p_other: np.ndarray) -> np.ndarray:
         """The velocity v + ω × (p − c) of each critical point on an obstacle that moves (its state's twist is not
