@@ -287,6 +287,22 @@ def test_divergence_and_interrupt_keep_the_same_steps():
             None,
             "48 pairs only coal measures",
         ),
+        (
+            {
+                "scene": "panda-pose-ball",
+                "obstacles": [  # the Panda's convex hulls against a cloud: coal's, culled by a k-d tree
+                    {
+                        "name": "cloud",
+                        "shape": "points",
+                        "file": "clouds/ball.npy",
+                        "position": [0.45, 0.2, 0.55],
+                        "radius": 0.01,
+                    }
+                ],
+            },
+            None,
+            "a point cloud against a link that is not a capsule or sphere",
+        ),
     ],
 )
 def test_what_the_compiled_loop_does_not_cover_runs_per_step(overrides, strategy, reason):

@@ -62,6 +62,14 @@ def _compare_to_sensitivity(sim, fused, per_step) -> None:
             scale = max(1.0, float(np.abs(b[finite]).max()))
             sensitivity = float(np.abs(c[finite] - b[finite]).max())
             assert float(np.abs(a[finite] - b[finite]).max()) <= max(1e-10 * scale, 10.0 * sensitivity), name
+    m1, m2, m3 = fused.metrics(), per_step.metrics(), moved.metrics()
+    for key, value in m2.items():
+        if key in ("wall_time_s", "realtime_factor"):
+            continue
+        if isinstance(value, float) and np.isfinite(value):
+            assert abs(m1[key] - value) <= max(1e-9 * abs(value), 1e-12, 10.0 * abs(m3[key] - value)), key
+        elif not isinstance(value, float):
+            assert m1[key] == value, key
 
 
 def _cloud_pairs(result, name: str = "o1") -> list[int]:
