@@ -189,7 +189,7 @@ class AvoidanceController:
         assert fused is not None
         states = self.distances.query_states(t, sensed, every=self._displaced)  # (as Distances.compute takes them)
         for j, state in states.items():  # placed before anything may raise, as Distances.compute places them
-            fused.place_obstacle(j, state.rotation, state.position)
+            fused.pairs.place_state(j, state)
         self._displaced = sensed is not None
         if target is None:
             if self.controller.reference is None:

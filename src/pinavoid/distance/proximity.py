@@ -44,7 +44,7 @@ from ._kernels import (
     cull_commit,
     cull_select,
     rigid_point_velocities,
-    segments_cloud_nearest,
+    segments_cloud_points,
     warm_cloud_search,
 )
 from ._kernels import point_jacobians as _point_jacobians
@@ -211,6 +211,10 @@ class PairTables(NamedTuple):
         obstacle_geometries: each obstacle's geometry in the geometry model (None: a point cloud).
         moving: the obstacles that move, as (index in :attr:`Distances.obstacles`, geometry).
         clouds: whether a point cloud is among the obstacles.
+        pair_geometries: each pair's first geometry (a link's) and second (an obstacle's or a link's; −1: a point
+            cloud) in the geometry model, shape (n_pairs, 2).
+        cloud_clusters: each point cloud as (its index in :attr:`Distances.obstacles`, its points' radius [m], the
+            cloud clustered in its own frame by :func:`cluster_points`), the arrays the per-step path searches.
     """
 
     kprox: np.ndarray
@@ -221,6 +225,8 @@ class PairTables(NamedTuple):
     obstacle_geometries: tuple[int | None, ...]
     moving: tuple[tuple[int, int], ...]
     clouds: bool
+    pair_geometries: np.ndarray | None = None
+    cloud_clusters: tuple[tuple[int, float, tuple[np.ndarray, ...]], ...] = ()
 
 
 class Distances:
@@ -309,6 +315,9 @@ class Distances:
         #: obstacles that move: (index in :attr:`obstacles`, geometry id)
         self._moving = [(j, oi) for j, (oi, o) in enumerate(zip(obstacle_ids, self.obstacles, strict=True))
                         if o.motion is not None and oi is not None]  # fmt: skip
+        #: the obstacles whose state a query at t takes from their motion: those in _moving and the moving clouds
+        self._movers = [j for j, o in enumerate(self.obstacles) if o.motion is not None
+                        and (obstacle_ids[j] is not None or isinstance(o, Points))]  # fmt: skip
         self.n_obstacle_pairs = len(pairs)
         for a, b in self_pairs:
             gm.addCollisionPair(pin.CollisionPair(link_ids[a], link_ids[b]))
@@ -330,6 +339,10 @@ class Distances:
         joint_of = [int(go.parentJoint) for go in gm.geometryObjects]
         self._pair_joints = np.array([(joint_of[a], -1 if b is None else joint_of[b]) for a, b in bodies],
                                      dtype=np.int64).reshape(len(pairs), 2)  # fmt: skip
+        cloud_pairs = range(self._n_coal, self.n_obstacle_pairs)  # (their second geometry: −1, not the obstacle's)
+        self._pair_geometries = np.array([(a, -1 if i in cloud_pairs else (obstacle_ids[pair_obstacles[i]]
+                                           if b is None else b)) for i, (a, b) in enumerate(bodies)],
+                                         dtype=np.int64).reshape(len(pairs), 2)  # fmt: skip
         self._pair_obstacle = np.array(pair_obstacles + [-1] * len(self_pairs), dtype=np.int64)
         self._obstacle_of = self._pair_obstacle.tolist()
         self._kprox = np.array([self.Kprox] * self.n_obstacle_pairs + [self.Kprox_self] * len(self_pairs))
@@ -491,9 +504,14 @@ class Distances:
 
     def pair_tables(self) -> PairTables:
         """The pairs as a compiled loop reads them (copies: :class:`PairTables`)."""
+        clouds = self._clouds
+        clusters: tuple[tuple[int, float, tuple[np.ndarray, ...]], ...] = ()
+        if clouds is not None:
+            each = zip(clouds.clouds, clouds.radii, clouds.clustered, strict=True)
+            clusters = tuple((j, r, clustered) for (j, _), r, clustered in each)
         return PairTables(self._kprox.copy(), self._masks.copy(), self._other_masks.copy(), self._relative.copy(),
                           self._pair_obstacle.copy(), tuple(self._obstacle_ids), tuple(self._moving),
-                          self._clouds is not None)  # fmt: skip
+                          clouds is not None, self._pair_geometries.copy(), clusters)  # fmt: skip
 
     def obstacle_states(self, t: float) -> list[ObstacleState]:
         """Pose and twist of every obstacle at time ``t`` [s], in :attr:`obstacles` order."""
@@ -571,7 +589,8 @@ class Distances:
     def query_states(self, t: float = 0.0, sensed: Sequence[ObstacleState] | None = None, *,
                      every: bool = False) -> dict[int, ObstacleState]:  # fmt: skip
         """Where the obstacles are for a query at time ``t`` [s], by their index in :attr:`obstacles`: each one as
-        ``sensed`` (given: one state per obstacle), else each moving one by its motion at ``t`` (with ``every``, each
+        ``sensed`` (given: one state per obstacle), else each moving one (a moving point cloud too) by its motion
+        at ``t`` (with ``every``, each
         obstacle: the others where the scenario puts them, e.g. to put back obstacles last placed as sensed).
 
         Raises:
@@ -584,7 +603,7 @@ class Distances:
         wide = self.safety_range > 0.0  # the safety filter's barriers feed the obstacles' accelerations forward
         if every:
             return {j: obstacle.state(t, wide) for j, obstacle in enumerate(self.obstacles)}
-        return {j: self.obstacles[j].state(t, wide) for j, _ in self._moving}
+        return {j: self.obstacles[j].state(t, wide) for j in self._movers}
 
     def _point_velocities(self, states: dict[int, ObstacleState], near: list[int], p_other: np.ndarray) -> np.ndarray:
         """The velocity v + ω × (p − c) of each critical point on an obstacle that moves (its state's twist is not
@@ -833,18 +852,13 @@ class _CloudPairs:
                 tree, clustered = self._sensed(j, pose.points)
             R, p = pose.rotation, pose.position
             found: dict[int, tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-            if axial:  # exact at any distance, all in one compiled call
-                gaps, index, s = segments_cloud_nearest((ends_a - p) @ R, (ends_b - p) @ R, *clustered)
-                closest = ends_a + s[:, None] * (ends_b - ends_a)
-                world = clustered[0][index] @ R.T + p
-                n = (world - closest) / np.maximum(gaps, 1e-12)[:, None]  # from the link to the point
-                for flat in np.flatnonzero(gaps < 1e-12).tolist():  # a point on the axis: any direction across it
-                    axis = ends_b[flat] - ends_a[flat]
-                    across = np.cross(axis, np.eye(3)[int(np.argmin(np.abs(axis)))]) if axis @ axis > 0.0 else None
-                    n[flat] = [1.0, 0.0, 0.0] if across is None else across / np.linalg.norm(across)
-                on_link, on_point = closest + self._axis_radius[:, None] * n, world - r * n
-                for i, (g, value) in enumerate(zip(axial, (gaps - self._axis_radius - r).tolist(), strict=True)):
-                    found[g] = (value, (on_link[i], on_point[i], n[i]))
+            if axial:  # exact at any distance, all in one compiled call (the compiled loop's kernel)
+                nearest = np.empty((len(axial), 3, 3))
+                gaps = segments_cloud_points(ends_a, ends_b, np.ascontiguousarray(R, dtype=float),
+                                             np.ascontiguousarray(p, dtype=float), self._axis_radius, float(r),
+                                             tuple(clustered), nearest)  # fmt: skip
+                for i, (g, value) in enumerate(zip(axial, gaps.tolist(), strict=True)):
+                    found[g] = (value, (nearest[i, 0], nearest[i, 1], nearest[i, 2]))
             if others:  # one batched query: the point nearest each other link's centre, in the cloud's frame
                 near, _ = tree.query((centres - p) @ R)
                 for g, bound in zip(others, (near - self._other_bounds - r).tolist(), strict=True):

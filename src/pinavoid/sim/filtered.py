@@ -65,7 +65,7 @@ class FilteredStep:
         step = self.step
         states = self.distances.query_states(t)  # the moving obstacles (their accelerations too: the filter's range)
         for index, state in states.items():
-            step.place_obstacle(index, state.rotation, state.position)
+            step.pairs.place_state(index, state)
         tau = step.control_step(q, dq, target, states, t=t)
         row, row_scalars, row_terms = step.row  # type: ignore[misc]
         wide, points = step.range_points(self.safety.range, states)

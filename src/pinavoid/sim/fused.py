@@ -27,8 +27,9 @@ Python from the sensor's seeded generator as in the per-step loop, the log's dis
 :func:`pinavoid.sim._loop.true_rows`); the tactile skin (Eq. 5; its memory, the term's own array in the table,
 carried across blocks); compliant contact and pushes in the plant where every contact pair has a closed form
 (:mod:`pinavoid.sim._contact`, at every integration stage); the live viewer's frames between blocks. Anything else
-(a term without a kernel: a user's own; point clouds, sensed or not; contact with a shape only coal measures (a box,
-a cylinder, a convex hull or a mesh); MuJoCo; the safety filter, whose steps are then the compiled controller step,
+(a term without a kernel: a user's own; a point cloud sensed with noise, or against a link that is not a capsule or
+sphere; contact with a shape only coal measures (a box, a cylinder, a convex hull or a mesh); MuJoCo; the safety
+filter, whose steps are then the compiled controller step,
 the filter and the plant, :mod:`pinavoid.sim.filtered`) runs the per-step loop, and ``loop_reason`` says why.
 :class:`~pinavoid.control.AvoidanceController` steps the same controller step without the plant, the obstacles
 placed as sensed (:class:`pinavoid.control.compiled.CompiledStep`).
@@ -41,7 +42,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from ..control.compiled import CompiledStep, unsupported
-from ..distance.compiled import CompiledPairs
+from ..distance.compiled import CompiledPairs, unsensed
 from . import _loop
 from ._contact import PLANT_COAL, no_world
 from .contact import CompiledWorld
@@ -77,7 +78,7 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
     elif any(getattr(term, "period", None) not in (None, sim.dt) for term in sim.controller.null_terms):
         why = "a term that remembers over time (the tactile skin) has another control period than sim.dt"
     else:
-        why = unsupported(sim.state, sim.controller, sim.distances)
+        why = unsupported(sim.state, sim.controller, sim.distances) or unsensed(sim.distances, sim.sensor)
     if why:
         return None, why
     if sim.sensor is not None and sim.true_distances is not None:
