@@ -4,7 +4,7 @@ issue 17's targets.
     .venv/bin/python benchmarks/loops.py [--repeat 3] [--calls 20000] [--skip-cli]
 
 1. Every built-in scene but those that need MuJoCo, each strategy with a kernel (force, velocity-mk, velocity-pinv,
-   none) for ``--duration`` simulated seconds: the wall time of ``Simulation.run`` as shipped (the compiled default;
+   none, tactile) for ``--duration`` simulated seconds: the wall time of ``Simulation.run`` as shipped (the compiled default;
    ``loop`` says which loop ran) and with ``sim.dynamics = "pinocchio"``, interleaved, the best of ``--repeat``
    (targets: ≥ 4× where every pair has a closed form, ≥ 2× where coal must measure).
 2. ``pinavoid run paper-fig2`` (warm cache; a process each, plots included) on the default and with
@@ -36,8 +36,8 @@ from pinavoid.control import AvoidanceController
 from pinavoid.distance.compiled import coal_pair_count
 from pinavoid.scenarios import builtin_scenarios
 
-STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none")
-PANDA_SCENES = ("panda-pole", "panda-pose-ball", "panda-fold")
+STRATEGIES = ("force", "velocity-mk", "velocity-pinv", "none", "tactile")
+PANDA_SCENES = ("panda-pole", "panda-pose-ball", "panda-fold", "panda-fast-ball", "panda-fold-fast")
 
 
 def coal_pairs(sim) -> int:

@@ -138,6 +138,19 @@ def test_orientation_path_rates_are_consistent():
         np.testing.assert_allclose(dw_t[0], (wp - wm) / (2 * h), atol=1e-6)
 
 
+def test_orientation_path_at_one_time_is_the_stacked_evaluation():
+    """A controller's step evaluates one time (floats, math's functions); a run's buffer many (NumPy): the same
+    target to round-off, near θ = 0 (the series), across 0.1 rad and beyond."""
+    start = pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
+    rotations = np.array([pin.rpy.rpyToMatrix(np.pi, 0.05, 0.02), pin.rpy.rpyToMatrix(2.5, -0.3, 1.6)])
+    path = OrientationPath(start, rotations, duration=3.0)
+    times = np.linspace(0.0, 3.2, 65)
+    stacked = path.evaluate(times)
+    for i, t in enumerate(times):
+        for one, many in zip(path.evaluate(np.array([t])), stacked, strict=True):
+            np.testing.assert_allclose(one[0], many[i], rtol=1e-13, atol=1e-14)
+
+
 def test_relative_jacobian_matches_the_signed_distance_rate(rng):
     panda = load_example_robot("panda", collision="capsules")
     geoms = panda.collision_model.geometryObjects

@@ -357,8 +357,8 @@ def test_panda_pose_task_self_collision_and_half_space_run_as_the_per_step_loop(
 def test_shapes_only_coal_computes_go_to_coal_between_kernel_calls():
     """The arm3d benchmark's scene: the Panda as capsules with a hanging cylinder and a box beside its sphere, capsule
     and half-space, self-collision on. The cylinder pairs go to coal (the same calls as the per-step loop's, at poses
-    equal to round-off; the box's, against capsules, are the compiled GJK's); GJK's tolerance turns that round-off into up to ~1e-8 m, so the runs agree to
-    5e-8 rad and the critical pairs step for step."""
+    equal to round-off; the box's, against capsules, are the compiled GJK's); GJK's tolerance turns that round-off
+    into up to ~1e-8 m, so the runs agree to 5e-8 rad and the critical pairs step for step."""
     base = load_scenario("panda-pole")
     extra = [{"name": "ball", "shape": "sphere", "position": [0.45, -0.30, 0.55], "radius": 0.06},
              {"name": "crate", "shape": "box", "position": [0.55, 0.45, 0.15], "size": [0.2, 0.2, 0.3]},

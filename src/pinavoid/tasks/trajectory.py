@@ -13,6 +13,8 @@ After ``duration`` each holds its last value with zero velocity and acceleration
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from scipy.interpolate import CubicSpline
@@ -112,8 +114,34 @@ def _left_jacobian_coefficients(theta: np.ndarray) -> tuple[np.ndarray, ...]:
     return a, b, da, db
 
 
+def _coefficients(theta: float) -> tuple[float, float, float, float]:
+    """:func:`_left_jacobian_coefficients` of one angle θ [rad] (floats: a controller step's one time)."""
+    t2 = theta * theta
+    if theta < 0.1:
+        return (1 / 2 - t2 / 24 + t2**2 / 720 - t2**3 / 40320, 1 / 6 - t2 / 120 + t2**2 / 5040 - t2**3 / 362880,
+                -1 / 12 + t2 / 180 - t2**2 / 6720 + t2**3 / 453600,
+                -1 / 60 + t2 / 1260 - t2**2 / 60480 + t2**3 / 4989600)  # fmt: skip
+    c, s = math.cos(theta), math.sin(theta)
+    return ((1 - c) / theta**2, (theta - s) / theta**3, (theta * s - 2 * (1 - c)) / theta**4,
+            (1 - c) / theta**4 - 3 * (theta - s) / theta**5)  # fmt: skip
+
+
+def _left_jacobian_and_rate_at(phi: np.ndarray, dphi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`left_jacobian_and_rate` at one φ, φ̇ (3,), shaped (1, 3, 3) each."""
+    (x, y, z), (u, v, w) = phi.tolist(), dphi.tolist()
+    a, b, da, db = _coefficients(math.sqrt(x * x + y * y + z * z))
+    S = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    dS = np.array([[0.0, -w, v], [w, 0.0, -u], [-v, u, 0.0]])
+    S2, rate = S @ S, x * u + y * v + z * w
+    Jl = np.eye(3) + a * S + b * S2
+    dJl = (da * rate) * S + a * dS + (db * rate) * S2 + b * (dS @ S + S @ dS)
+    return Jl[None], dJl[None]
+
+
 def left_jacobian_and_rate(phi: np.ndarray, dphi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """J_l(φ) = I + a[φ]× + b[φ]×² and its time derivative along φ̇, for stacked φ, φ̇ of shape (n, 3)."""
+    if phi.shape[0] == 1:  # one time (a controller's step): floats and 3 × 3 products, ~5× faster
+        return _left_jacobian_and_rate_at(phi[0], dphi[0])
     theta = np.linalg.norm(phi, axis=-1)
     a, b, da, db = _left_jacobian_coefficients(theta)
     S, dS = _skew(phi), _skew(dphi)
