@@ -4,9 +4,9 @@ issue 17's targets.
     .venv/bin/python benchmarks/loops.py [--repeat 3] [--calls 20000] [--skip-cli]
 
 1. Every built-in scene but those that need MuJoCo, each strategy with a kernel (force, velocity-mk, velocity-pinv,
-   none, tactile) for ``--duration`` simulated seconds: the wall time of ``Simulation.run`` as shipped (the compiled default;
-   ``loop`` says which loop ran) and with ``sim.dynamics = "pinocchio"``, interleaved, the best of ``--repeat``
-   (targets: ≥ 4× where every pair has a closed form, ≥ 2× where coal must measure).
+   none, tactile) for ``--duration`` simulated seconds: the wall time of ``Simulation.run`` as shipped (the
+   compiled default; ``loop`` says which loop ran) and with ``sim.dynamics = "pinocchio"``, interleaved, the best
+   of ``--repeat`` (targets: ≥ 4× where every pair has a closed form, ≥ 2× where coal must measure).
 2. ``pinavoid run paper-fig2`` (warm cache; a process each, plots included) on the default and with
    ``--dynamics pinocchio``: wall time and the realtime factor it reports (target: ≥ 30× real time, warm run ≤ 3.5 s);
    ``pinavoid compare paper-fig2`` (five strategies, plots included) both ways (target: ≤ ⅓ of 22.3 s).
