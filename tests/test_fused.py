@@ -60,6 +60,17 @@ def _compare(fused, per_step, q_tol: float = 1e-11, loops: tuple[str, str] = ("c
             assert m1[key] == value, key
 
 
+def _diverge_both(sim) -> list[SimulationDiverged]:
+    """The errors of a run that diverges, on the compiled loop and on the per-step loop (an observer of every
+    step)."""
+    errors = []
+    for observe in (None, _noop):
+        with pytest.raises(SimulationDiverged) as info:
+            sim.run(observe=observe)
+        errors.append(info.value)
+    return errors
+
+
 def _both(scenario, strategy: str | None = None, **run):
     sim = build_simulation(scenario, strategy)
     return sim.run(**run), sim.run(observe=_noop, **run)
@@ -241,12 +252,7 @@ def test_divergence_and_interrupt_keep_the_same_steps():
     rows; an interrupt from the progress callback keeps the steps done before it."""
     scenario = load_scenario().with_overrides(sim={"dynamics": "compiled", "duration": 2.0,
                                                    "max_kinetic_energy": 12.0})  # fmt: skip
-    sim = build_simulation(scenario)
-    errors = []
-    for observe in (None, _noop):
-        with pytest.raises(SimulationDiverged) as info:
-            sim.run(observe=observe)
-        errors.append(info.value)
+    errors = _diverge_both(build_simulation(scenario))
     assert str(errors[0]) == str(errors[1]) and errors[0].step == errors[1].step > 0
     _compare(errors[0].result, errors[1].result)
 

@@ -9,7 +9,7 @@ import pytest
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
 from pinavoid.distance import compiled as compiled_tables
 from pinavoid.sim.fused import SensedLoop, fused_loop
-from test_fused import _compare, _noop
+from test_fused import _compare, _diverge_both, _noop
 
 #: the sensors of the tests: each of rate [Hz], latency [s] and noise [m] alone, then all three
 SENSORS = {
@@ -179,14 +179,7 @@ def test_a_sensed_panda_with_a_table_and_self_collision_runs_as_the_per_step_loo
 def test_a_sensed_run_that_diverges_stops_both_loops_alike():
     """A kinetic-energy bound the arm exceeds some 30 steps in: the same error at the same step, the same completed
     rows (their true world included) on both loops."""
-    from pinavoid import SimulationDiverged
-
     scenario = _scenario(SENSORS["all"]).with_overrides(sim={"max_kinetic_energy": 15.3})
-    sim = build_simulation(scenario)
-    errors = []
-    for observe in (None, _noop):
-        with pytest.raises(SimulationDiverged) as info:
-            sim.run(observe=observe)
-        errors.append(info.value)
+    errors = _diverge_both(build_simulation(scenario))
     assert str(errors[0]) == str(errors[1]) and errors[0].step == errors[1].step > 20
     _compare(errors[0].result, errors[1].result)
