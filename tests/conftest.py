@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -19,6 +25,27 @@ GROUPS = {
     "test_regression": "planar-runs", "test_scenes": "planar-runs", "test_sim": "planar-runs",
     "test_sweep": "dask", "test_sweep_faults": "dask",
 }  # fmt: skip
+
+
+def _kernels_cached() -> bool:
+    """Whether numba's cache holds the compiled loop's kernel (its index file: where ``NUMBA_CACHE_DIR`` points, else
+    beside the sources); a stale one (a kernel edited since) recompiles in the tests that reach it, as without this."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        roots = [Path(os.environ["NUMBA_CACHE_DIR"])]
+    else:
+        spec = importlib.util.find_spec("pinavoid")
+        roots = [Path(folder) / "sim" / "__pycache__" for folder in (spec.submodule_search_locations or [])]
+    return any(root.is_dir() and any(root.rglob("_loop.run_steps-*.nbi")) for root in roots)
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """On a cold kernel cache (a fresh clone), compile every kernel once before the tests start (``pinavoid warm-up``,
+    two processes), rather than in each pytest-xdist worker's first tests, each on its own; the controller runs it
+    before it starts the workers. tests/test_warm_up.py tests the warm-up itself, on a cache of its own."""
+    if hasattr(session.config, "workerinput") or _kernels_cached():
+        return
+    # (a failure: the tests that need the kernels say what)
+    subprocess.run([sys.executable, "-m", "pinavoid", "warm-up"], check=False, stdout=subprocess.DEVNULL)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

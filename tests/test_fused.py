@@ -639,11 +639,13 @@ from numba import njit
 from numba.core.registry import CPUDispatcher
 from pinavoid import build_simulation, load_scenario, scenario_from_dict
 from pinavoid.distance import _pairs
-from pinavoid.sim import _loop
+from pinavoid.sim import _contact, _loop
 
 _loop.warm()
+_contact.warm_world()
 pieces = {name: f for name, f in vars(_pairs).items()
           if isinstance(f, CPUDispatcher) and f.__module__ == _pairs.__name__}
+pieces.update(world_step=_contact.world_step, world_torque=_contact.world_torque)
 warmed = {name: [str(s) for s in f.signatures] for name, f in pieces.items()}
 _loop.run_steps = njit(error_model="numpy")(_loop.run_steps.py_func)  # compiled here, not loaded from the cache
 base = load_scenario("paper-fig2")  # (the kernel's argument types are the same for any scene)
@@ -656,9 +658,9 @@ print(json.dumps({"loop": result.meta["loop"], "compiled": len(_loop.run_steps.s
 
 
 def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with():
-    """`_loop.warm` (run by the warm-up beside the dynamics' compilation) must compile the signatures `run_steps`
-    uses, else the step compiles its pieces a second time: in a fresh process (its pieces only warmed up), a fresh
-    `run_steps` (not from the cache) compiled on a real scene adds no signature to any of them."""
+    """`_loop.warm` and `_contact.warm_world` (run by the warm-up's second process on a cold cache) must compile the
+    signatures `run_steps` uses, else the step compiles its pieces a second time: in a fresh process (its pieces only
+    warmed up), a fresh `run_steps` (not from the cache) compiled on a real scene adds no signature to any of them."""
     import json
     import subprocess
     import sys
@@ -667,15 +669,15 @@ def test_the_loop_pieces_are_warmed_up_with_the_types_run_steps_calls_them_with(
     found = json.loads(out.stdout.strip().splitlines()[-1])
     assert found["loop"] == "compiled" and found["compiled"] == 1
     warmed = found["warmed"]
-    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound", "critical_points"))
+    assert all(warmed[name] for name in ("place", "pair_distance", "_lower_bound", "critical_points", "world_step"))
     assert found["after"] == warmed
 
 
 def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process(monkeypatch):
-    """On a cold cache, `warm_up(dynamics=True)` hands the tasks' and the dynamics' kernels to a second process and
-    then loads them (once a process; a helper that fails costs only time); none on a warm cache or with
-    PINAVOID_COMPILE_PROCESS=0; the warm-up that process runs includes the dynamics' kernels. (`_jit.warm_up`, which
-    the simulator and the compiled dynamics call, runs `pinavoid.warmup`'s.)"""
+    """On a cold cache, `warm_up(dynamics=True)` hands the distances' kernels, the closed-form pairs' and the plant's
+    in its world to a second process and then loads them (once a process; a helper that fails costs only time); none
+    on a warm cache or with PINAVOID_COMPILE_PROCESS=0; the named warm-ups that process runs are called.
+    (`_jit.warm_up`, which the simulator and the compiled dynamics call, runs `pinavoid.warmup`'s.)"""
     import os
     import subprocess
     import sys
@@ -685,7 +687,7 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
 
     real_popen, env = subprocess.Popen, dict(os.environ)
     started, code = [], [0]
-    warmup.warm_modules((*warmup.MODULES, "dynamics"))  # loaded here (compiled, if this test runs first on a new clone)
+    warmup.warm_modules((*warmup.MODULES, "pairs", "world"))  # loaded here (or compiled: a new clone)
 
     class Helper:
         def __init__(self, argv, **kwargs):
@@ -714,7 +716,7 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
     monkeypatch.delenv("PINAVOID_COMPILE_PROCESS")
     code[0] = 3  # the helper fails: this process loads (or compiles) its share itself
     _jit.warm_up(dynamics=True)
-    assert len(started) == 1 and started[0].endswith("warm_modules(('tasks', 'dynamics'))")
+    assert len(started) == 1 and started[0].endswith("warm_modules(('distance', 'pairs', 'world'))")
     _jit.warm_up(dynamics=True)  # once a process
     assert len(started) == 1
     # the helper's program runs (here on a warm cache) on the kernel modules alone: no Pinocchio, no coal
@@ -723,9 +725,9 @@ def test_a_cold_start_on_the_compiled_dynamics_compiles_them_in_a_second_process
     done = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
     warmed = []
-    monkeypatch.setattr(_kernels, "warm", lambda: warmed.append("dynamics"))
-    warmup.warm_modules(("tasks", "dynamics"))
-    assert warmed == ["dynamics"]
+    monkeypatch.setitem(warmup._EXTRAS, "world", lambda: warmed.append("world"))
+    warmup.warm_modules(("tasks", "world"))
+    assert warmed == ["world"]
 
 
 def test_a_compiled_step_that_raises_leaves_the_obstacles_as_the_per_step_path_does():

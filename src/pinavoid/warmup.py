@@ -20,9 +20,13 @@ from . import _jit
 
 #: the kernel modules whose warm-ups :func:`warm_up` runs (``pinavoid.<name>._kernels``)
 MODULES = ("tasks", "control", "distance", "sim", "strategies", "limits")
-#: the kernel modules a second process compiles on a cold cache (the rest: this one); with the compiled dynamics
-#: (``dynamics``: :func:`pinavoid.dynamics._kernels.warm`) it takes those too, and this one the compiled loop's own
-_HELPER_MODULES = {False: ("tasks", "control"), True: ("tasks", "dynamics")}
+#: what a second process compiles on a cold cache meanwhile (this one: the rest, then it loads these): kernel modules
+#: (their registered warm-ups) and named warm-ups (``pairs``: the closed-form distances' pieces,
+#: :func:`pinavoid.distance._pairs.warm`; ``world``: the plant's integrators in its world,
+#: :func:`pinavoid.sim._contact.warm_world`, which compiles the dynamics' pieces they call; ``safety``: the filter's,
+#: :func:`warm_safety`), by whether the compiled dynamics is asked for; chosen so that the two take about as long
+#: and this process needs none of the other's kernels before it waits for them
+_HELPER_MODULES = {False: ("distance", "tasks"), True: ("distance", "pairs", "world")}
 #: whether this process already had kernels compiled by a second process (once a process at most)
 _COMPILE_PROCESS_TRIED = False
 
@@ -34,19 +38,20 @@ def _import_kernels(names: tuple[str, ...] = MODULES) -> None:
 
 
 @_jit.installs_warm_up
-def warm_up(dynamics: bool = False) -> None:
+def warm_up(dynamics: bool = False, safety: bool = False) -> None:
     """Load (or compile) every registered kernel now; with ``dynamics``, also the compiled dynamics' kernels
-    (``sim.dynamics = "compiled"``) and the compiled loop's (:mod:`pinavoid.sim._loop`, but for its step itself).
+    (``sim.dynamics = "compiled"``) and the compiled loop's pieces (:mod:`pinavoid.sim._loop`, but for its step
+    itself); with ``safety``, the safety filter's (:func:`warm_safety`).
 
-    On a cold cache (a new machine: the first kernel loaded misses numba's cache) the ``tasks`` and ``control``
-    kernels, or with ``dynamics`` the ``tasks`` and the dynamics' kernels, are compiled by a second Python process
-    meanwhile (it imports the kernel modules alone and writes the same cache; on two cores a cold start is then ~3 s
-    shorter, ~7 s with ``dynamics``); this process then loads them. ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
+    On a cold cache (a new machine: the first kernel loaded misses numba's cache) a second Python process compiles
+    part of them meanwhile (:data:`_HELPER_MODULES`: the distances' kernels, and with ``dynamics`` the closed-form
+    pairs' and the plant's in its world; it imports the kernel modules alone and writes the same cache); this process
+    compiles the rest, then loads that part. On two cores the cold warm-up takes about half as long.
+    ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
     """
     global _COMPILE_PROCESS_TRIED
     _import_kernels()
     from .dynamics import _kernels as dynamics_kernels
-    from .sim import _loop
     from .sim._kernels import _warm as warm_sim
     from .sim._kernels import rk4_start
     from .tasks._kernels import manipulability_terms
@@ -59,44 +64,52 @@ def warm_up(dynamics: bool = False) -> None:
         cold = cold or (dynamics and misses is not None and not _cached(dynamics_kernels.rk4))
     else:
         cold = False
-    names = _HELPER_MODULES[dynamics]
+    names = _HELPER_MODULES[dynamics] + (("safety",) if safety else ())
     if cold:
         _COMPILE_PROCESS_TRIED = True  # once a process: its own compilations fill the cache for the next runs
-        # the kernel modules alone: empty packages stand for pinavoid's (whose imports are Pinocchio, coal, SciPy)
-        package = os.path.dirname(os.path.abspath(__file__))
-        code = (f"import sys, types; pkg = {package!r}\n"
-                f"for name in {('', *MODULES, 'dynamics')!r}:\n"
-                f"    module = types.ModuleType('pinavoid' + ('.' + name if name else ''))\n"
-                f"    module.__path__ = [pkg + ('/' + name if name else '')]\n"
-                f"    sys.modules[module.__name__] = module\n"
-                f"from pinavoid.warmup import warm_modules; warm_modules({names!r})")  # fmt: skip
-        # the same pinavoid as this process's, whatever the working folder
-        root = os.path.dirname(package)
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
-        try:
-            helper = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL, env=env)  # fmt: skip
-        except OSError:
-            helper = None
-    helped = [f for f in _jit._WARM_UPS if cold and _module_of(f) in names]
+        helper = _start_helper(names)
+    extras: tuple[str, ...] = ("pairs", "world") if dynamics else ()
+    extras += ("safety",) if safety else ()
+    helped = [name for name in (*MODULES, *extras) if cold and name in names]
     try:
         for function in list(_jit._WARM_UPS):
-            if function not in helped:
+            if _module_of(function) not in helped:
                 function()
         if dynamics:
-            _loop.warm()  # its pieces here meanwhile (they call no dynamics kernel)
+            dynamics_kernels.warm()  # (here meanwhile: the world's pieces compile theirs, beside)
+        for name in extras:
+            if name not in helped:
+                _EXTRAS[name]()
         if helper is not None:
-            helper.wait(timeout=120)
+            helper.wait(timeout=300)
     except BaseException:  # a hung helper, or an interrupt meanwhile: no orphan
         if helper is not None:
             helper.kill()
             helper.wait()
         if not isinstance(sys.exc_info()[1], subprocess.TimeoutExpired):
             raise
-    for function in helped:  # loaded from the cache the other process wrote (or compiled here if it failed)
-        function()
-    if dynamics:
-        dynamics_kernels.warm()
+    # what the other process compiled: loaded from the cache it wrote (or compiled here if it failed)
+    warm_modules(tuple(helped))
+
+
+def _start_helper(names: tuple[str, ...]) -> subprocess.Popen | None:
+    """A second Python process running :func:`warm_modules` (``names``) on the kernel modules alone: empty packages
+    stand for pinavoid's (whose imports are Pinocchio, coal, SciPy), the same pinavoid as this process's, whatever
+    the working folder. None if it cannot start."""
+    package = os.path.dirname(os.path.abspath(__file__))
+    code = (f"import sys, types; pkg = {package!r}\n"
+            f"for name in {('', *MODULES, 'dynamics', 'safety')!r}:\n"
+            f"    module = types.ModuleType('pinavoid' + ('.' + name if name else ''))\n"
+            f"    module.__path__ = [pkg + ('/' + name if name else '')]\n"
+            f"    sys.modules[module.__name__] = module\n"
+            f"from pinavoid.warmup import warm_modules; warm_modules({names!r})")  # fmt: skip
+    root = os.path.dirname(package)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
+    try:
+        return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                env=env)  # fmt: skip
+    except OSError:
+        return None
 
 
 def warm_safety() -> None:
@@ -108,18 +121,34 @@ def warm_safety() -> None:
     _kernels.warm()
 
 
-def warm_modules(names: tuple[str, ...]) -> None:
-    """Load (or compile) the warm-ups of the kernel modules ``names`` (e.g. ``("tasks",)``; the shared helpers
-    they call are compiled with them); ``dynamics``: the compiled dynamics' kernels
-    (:func:`pinavoid.dynamics._kernels.warm`)."""
-    _import_kernels(tuple(name for name in names if name != "dynamics"))
-    for function in list(_jit._WARM_UPS):
-        if _module_of(function) in names:
-            function()
-    if "dynamics" in names:
-        from .dynamics._kernels import warm
+def _warm_pairs() -> None:
+    from .distance import _pairs
 
-        warm()
+    _pairs.warm()
+
+
+def _warm_world() -> None:
+    from .sim import _contact
+
+    _contact.warm_world()
+
+
+#: the named warm-ups beside the kernel modules' registered ones (see :data:`_HELPER_MODULES`)
+_EXTRAS: dict[str, Callable[[], None]] = {"pairs": _warm_pairs, "world": _warm_world, "safety": warm_safety}
+
+
+def warm_modules(names: tuple[str, ...]) -> None:
+    """Load (or compile) the warm-ups ``names``, in this order: kernel modules' (e.g. ``"tasks"``: the registered
+    warm-ups of ``pinavoid.tasks._kernels``; the shared helpers they call are compiled with them), then the named
+    ones of :data:`_EXTRAS` (``pairs``, ``world``, ``safety``)."""
+    modules = tuple(name for name in names if name in MODULES)
+    _import_kernels(modules)
+    for function in list(_jit._WARM_UPS):
+        if _module_of(function) in modules:
+            function()
+    for name in names:
+        if name in _EXTRAS:
+            _EXTRAS[name]()
 
 
 def _cached(kernel: object) -> bool:

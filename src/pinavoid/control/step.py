@@ -486,12 +486,13 @@ def control_once(models: tuple, controller: tuple, table: tuple, reference: tupl
     distances. ``dynamics_work``: (H, H⁻¹, C, h stacked, oR, op, S, v, Ṡ, Y: the state's terms and kinematics)."""
     P, T = models
     st, oR, op, S, v, Sd, Y = dynamics_work
+    row: int = np.int64(0)  # type: ignore[assignment]  # (an int64 as run_steps' j: a literal would compile again)
     if not resume:
         logs[7][0, KINETIC_ENERGY] = _state_terms(P, T, q, dq, st, oR, op, S, v, Sd, Y)
-        place_all(geometry[0], oR, op, pair_work[0], pair_work[1], movers, 0)
+        place_all(geometry[0], oR, op, pair_work[0], pair_work[1], movers, row)
     work = workspace(q.shape[0], controller[2].shape[0])
     return control_row(controller, table, (P, st, oR, op, S, v, Sd, q, dq), reference, geometry, pair_work, movers,
-                       0, resume, logs, work)  # fmt: skip
+                       row, resume, logs, work)  # fmt: skip
 
 
 @njit(cache=True)

@@ -386,7 +386,8 @@ def critical_points(geometry: tuple, work: tuple, movers: tuple, S: np.ndarray, 
                 best_s = min(best_s, d)
     if wanted:
         need[need.shape[0] - 1] = wanted
-        return COAL_PAIRS, best_o, best_s, _no_points(0, n), near[:0]
+        none: int = np.int64(0)  # type: ignore[assignment]  # (an int64, as below: not a literal's own compile)
+        return COAL_PAIRS, best_o, best_s, _no_points(none, n), near[:0]
     best_o, best_s = _nearest(values, n_obstacle_pairs)
     k = 0
     for i in range(count):

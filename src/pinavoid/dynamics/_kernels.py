@@ -441,16 +441,23 @@ def _spd_inverse(A: np.ndarray, inv: np.ndarray) -> bool:
     return True
 
 
-def warm() -> None:
-    """Load (or compile: ~5–6 s on a new machine) the kernels the plant and the state use (:func:`aba` alone, for
-    ``ChainDynamics.acceleration``, compiles on its first call). Not in :func:`pinavoid._jit.warm_up`'s registry: only
-    a run on the compiled dynamics pays it (:class:`~pinavoid.dynamics.ChainDynamics` calls ``warm_up(dynamics=True)``,
-    which runs it in a second process on a new machine)."""
+def warm_model() -> tuple[np.ndarray, np.ndarray]:
+    """The tables (P, T) of a two-joint chain (a revolute and a prismatic joint, unit masses and inertias) that the
+    warm-ups call the kernels on."""
     P = np.array([[0, 0], [0, REVOLUTE], [1, PRISMATIC]], dtype=np.int64)
     T = np.zeros((3, 29))
     T[1:, AXIS + 2] = 1.0
     T[1:, ROTATION] = T[1:, ROTATION + 4] = T[1:, ROTATION + 8] = T[1:, MASS] = 1.0
     T[1:, INERTIA] = T[1:, INERTIA + 4] = T[1:, INERTIA + 8] = 1.0
+    return P, T
+
+
+def warm() -> None:
+    """Load (or compile: ~5–6 s on a new machine) the kernels the plant and the state use (:func:`aba` alone, for
+    ``ChainDynamics.acceleration``, compiles on its first call). Not in :func:`pinavoid._jit.warm_up`'s registry: only
+    a run on the compiled dynamics pays it (:class:`~pinavoid.dynamics.ChainDynamics` calls ``warm_up(dynamics=True)``,
+    which runs it in a second process on a new machine)."""
+    P, T = warm_model()
     z = np.zeros(2)
     out = np.zeros((7, 2))
     rk4(P, T, z, z, z, z, 0.1, 1, out)

@@ -52,8 +52,7 @@ def cache_folder() -> str:
 def warm_up_all() -> WarmUp:
     """Load or compile every kernel pinavoid's runs use (see the module); closes the compile notice's line."""
     start, before = time.perf_counter(), _jit.NOTICE.compilations
-    warmup.warm_up(dynamics=True)
-    warmup.warm_safety()  # (one notice line: before a run closes it)
+    warmup.warm_up(dynamics=True, safety=True)  # (the filter's too: one notice line, before a run closes it)
     # the compiled controller step of one's own loop, before a run closes the line (an AvoidanceController would too)
     name, strategy = SCENES[-1]
     scene = build_simulation(load_scenario(name).with_overrides(sim={"dynamics": "compiled"}), strategy)

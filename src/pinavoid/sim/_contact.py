@@ -31,7 +31,7 @@ from numba import njit
 from .._jit import warms_up
 from ..distance._kernels import point_jacobians, rigid_point_velocities
 from ..distance._pairs import pair_distance, place_all
-from ..dynamics._kernels import _aba, _kinematics
+from ..dynamics._kernels import _aba, _kinematics, warm_model
 
 #: the integrators (``sim.integrator``; :mod:`pinavoid.sim._loop`'s)
 RK4, EULER = 0, 1
@@ -194,54 +194,44 @@ def world_step(P: np.ndarray, T: np.ndarray, q: np.ndarray, dq: np.ndarray, tau:
     IA, oR, work = np.empty((N, 6, 6)), np.empty((N, 3, 3)), np.empty((9, N, 6))
     kin = (np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6)), np.empty((6, n)))
     f, ts = np.empty(n), np.empty(n)
-    a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    q2, v2, q3, v3, q4, v4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    half = 0.5 * h
+    qs, vs, a = np.empty((4, n)), np.empty((4, n)), np.empty((4, n))  # the stages' states and accelerations
+    rk4 = integrator == RK4
+    stages = 4 if rk4 else 1
     s6 = h / 6.0
     for i in range(substeps):
-        if integrator == RK4:
-            if not world_torque(P, T, qc, vc, world, j, 3 * i, i == 0, kin, f):
+        for k in range(stages):  # RK4's stage k from stage k − 1 (its offset 0, h/2, h/2, h), or Euler's one
+            offset = 0.0 if k == 0 else (0.5 * h if k < 3 else h)
+            for c in range(n):
+                qs[k, c] = qc[c] + offset * vs[k - 1, c] if k else qc[c]
+                vs[k, c] = vc[c] + offset * a[k - 1, c] if k else vc[c]
+            sample = 3 * i + (k + 1) // 2 if rk4 else i  # the world's samples: the step's start, middle, end
+            if not world_torque(P, T, qs[k], vs[k], world, j, sample, i == 0 and k == 0, kin, f):
                 return False
             for c in range(n):
-                ts[c] = tau[c] - friction[c] * vc[c] + f[c]
-            _aba(P, T, qc, vc, ts, a1, IA, oR, work)
-            for c in range(n):
-                q2[c], v2[c] = qc[c] + half * vc[c], vc[c] + half * a1[c]
-            if not world_torque(P, T, q2, v2, world, j, 3 * i + 1, False, kin, f):
-                return False
-            for c in range(n):
-                ts[c] = tau[c] - friction[c] * v2[c] + f[c]
-            _aba(P, T, q2, v2, ts, a2, IA, oR, work)
-            for c in range(n):
-                q3[c], v3[c] = qc[c] + half * v2[c], vc[c] + half * a2[c]
-            if not world_torque(P, T, q3, v3, world, j, 3 * i + 1, False, kin, f):
-                return False
-            for c in range(n):
-                ts[c] = tau[c] - friction[c] * v3[c] + f[c]
-            _aba(P, T, q3, v3, ts, a3, IA, oR, work)
-            for c in range(n):
-                q4[c], v4[c] = qc[c] + h * v3[c], vc[c] + h * a3[c]
-            if not world_torque(P, T, q4, v4, world, j, 3 * i + 2, False, kin, f):
-                return False
-            for c in range(n):
-                ts[c] = tau[c] - friction[c] * v4[c] + f[c]
-            _aba(P, T, q4, v4, ts, a4, IA, oR, work)
-            for c in range(n):
-                qc[c] = qc[c] + s6 * (vc[c] + 2.0 * v2[c] + 2.0 * v3[c] + v4[c])
-                vc[c] = vc[c] + s6 * (a1[c] + 2.0 * a2[c] + 2.0 * a3[c] + a4[c])
-        else:
-            if not world_torque(P, T, qc, vc, world, j, i, i == 0, kin, f):
-                return False
-            for c in range(n):
-                ts[c] = tau[c] - friction[c] * vc[c] + f[c]
-            _aba(P, T, qc, vc, ts, a1, IA, oR, work)
-            for c in range(n):
-                vc[c] = vc[c] + h * a1[c]
+                ts[c] = tau[c] - friction[c] * vs[k, c] + f[c]
+            _aba(P, T, qs[k], vs[k], ts, a[k], IA, oR, work)
+        for c in range(n):
+            if rk4:
+                qc[c] = qc[c] + s6 * (vs[0, c] + 2.0 * vs[1, c] + 2.0 * vs[2, c] + vs[3, c])
+                vc[c] = vc[c] + s6 * (a[0, c] + 2.0 * a[1, c] + 2.0 * a[2, c] + a[3, c])
+            else:
+                vc[c] = vc[c] + h * a[0, c]
                 qc[c] = qc[c] + h * vc[c]
     for c in range(n):
         out[0, c] = qc[c]
         out[1, c] = vc[c]
     return True
+
+
+def warm_world() -> None:
+    """Load (or compile) :func:`world_torque` and :func:`world_step` with the types the compiled loop calls them with
+    (a world without contact: :func:`no_world`'s tables have the types of one with contact), on a two-joint chain
+    with three stage times (RK4's); on a cold cache the warm-up's second process runs it (:mod:`pinavoid.warmup`)."""
+    P, T = warm_model()
+    world = no_world(2)
+    world = (*world[:3], (np.zeros((1, 3, 0, 18)), np.zeros((1, 3))), *world[4:])
+    z = np.zeros(2)
+    world_step(P, T, z, z, z, z, 0.1, 1, RK4, world, 0, np.zeros((2, 2)))
 
 
 def no_world(n: int) -> tuple:
