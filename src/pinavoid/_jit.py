@@ -40,8 +40,8 @@ _WarmAll = TypeVar("_WarmAll", bound=Callable[[bool], None])
 
 #: the usual wall time of a first run's compilation on the CI kind of machine (2 cores) [s], as measured by
 #: ``benchmarks/cold_start.py`` (the compiled default: the dynamics, the tasks, the controller and the loop's step):
-#: 21–23 s on a quiet day, 80 s on a slow and shared one
-USUAL_COMPILE_S = (20, 90)
+#: a cold ``pinavoid run`` 109 s, ``pinavoid warm-up`` 114 s (docs/speed.md, "Cold start")
+USUAL_COMPILE_S = (60, 150)
 
 
 class CompileNotice(numba_event.Listener):
