@@ -584,8 +584,8 @@ def test_a_long_block_keeps_its_steps_on_ctrl_c():
 
 
 def test_the_compiled_controller_step_uses_the_gains_as_they_are_now():
-    """Gains retuned in place (the task's Kp, the forces' K_s, the posture's K) act at the next compiled step, as in
-    the per-step path; a target of the wrong size is refused."""
+    """Gains retuned in place (the task's Kp, the forces' K_s, the posture's K, K_s back as it was) act at the next
+    compiled step, as in the per-step path; a target of the wrong size is refused."""
     from pinavoid import ConfigError
     from pinavoid.control import AvoidanceController
     from pinavoid.tasks import Target
@@ -604,6 +604,20 @@ def test_the_compiled_controller_step_uses_the_gains_as_they_are_now():
     after, expected = fast.step(0.1, q, dq), plain.step(0.1, q, dq)
     assert np.abs(after - before).max() > 1.0
     np.testing.assert_allclose(after, expected, atol=1e-9 * np.abs(expected).max())
+    # then a per-joint gain (a row's vectors), and a scalar back as it was (the table rewrites a row that changed)
+    for controller in (fast, plain):
+        posture = next(term for term in controller.controller.null_terms if term.name == "posture")
+        posture.K = 4.0 * np.asarray(posture.K) + 1.0
+    moved, expected = fast.step(0.1, q, dq), plain.step(0.1, q, dq)
+    assert np.abs(moved - after).max() > 1e-3
+    np.testing.assert_allclose(moved, expected, atol=1e-9 * np.abs(expected).max())
+    for controller in (fast, plain):
+        for term in controller.controller.torque_terms:
+            if hasattr(term, "Ks"):
+                term.Ks = base.config["control"]["Ks"]
+    back, expected = fast.step(0.1, q, dq), plain.step(0.1, q, dq)
+    assert np.abs(back - moved).max() > 1e-3
+    np.testing.assert_allclose(back, expected, atol=1e-9 * np.abs(expected).max())
     target = fast.controller.reference(0.1)
     with pytest.raises(ConfigError, match="target"):
         fast.step(0.1, q, dq, target=Target(target.x[:2], target.dx, target.ddx, target.R))

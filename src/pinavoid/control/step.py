@@ -97,6 +97,8 @@ class TermTable(NamedTuple):
         terms: the term objects, in the table's order.
         memories: the memories of the terms that remember over time (:attr:`pinavoid.terms.PackedTerm.memory`, the
             terms' own arrays), :data:`pinavoid.terms.MEMORIES` entries (an unused one: an empty memory).
+        written: what each row holds now beside its vectors: (code, ints, reals, how many vectors), as packed (what
+            :meth:`read` compares a term's new pack with).
     """
 
     codes: np.ndarray
@@ -106,6 +108,7 @@ class TermTable(NamedTuple):
     names: tuple[str, ...]
     terms: tuple[Term, ...]
     memories: list[np.ndarray]
+    written: list[tuple]
 
     def arrays(self) -> tuple:
         """(codes, ints, reals, vectors, memories): what the kernels take."""
@@ -114,9 +117,19 @@ class TermTable(NamedTuple):
     def read(self) -> None:
         """Pack the terms again, in place: a step uses their parameters as they are now (a user who retunes a gain
         between two steps of :class:`~pinavoid.control.AvoidanceController`); a memory stays as it is (the terms'
-        own arrays: reading the table again keeps what they remember)."""
+        own arrays: reading the table again keeps what they remember). A row whose code, ints and reals are as
+        written gets only its vectors again (a step of one's own 1 kHz loop reads every term: a whole row costs
+        ~10 µs)."""
         for t, term in enumerate(self.terms):
-            _fill(self, t, term.pack())  # type: ignore[arg-type]
+            row = term.pack()
+            assert row is not None  # (a table holds packable terms only)
+            if (row.code, row.ints, row.reals, len(row.vectors)) != self.written[t]:
+                _fill(self, t, row)
+                continue
+            for i, vector in enumerate(row.vectors):
+                self.vectors[t, i] = vector
+            if row.memory is not None:
+                self.memories[int(self.ints[t, TABLE_WIDTH - 1])] = row.memory
 
 
 def _defines(cls: type, name: str) -> type | None:
@@ -158,7 +171,7 @@ def term_table(controller: PriorityController) -> TermTable | None:
                       np.zeros((T, TABLE_WIDTH)), np.zeros((T, TABLE_WIDTH, nv)),
                       tuple(f"{'phi_dot' if i < len(controller.null_terms) else 'tau_o'}_{term.name}"
                             for i, term in enumerate(terms)), terms,
-                      [np.zeros((1, MEMORY_WIDTH)) for _ in range(MEMORIES)])  # fmt: skip
+                      [np.zeros((1, MEMORY_WIDTH)) for _ in range(MEMORIES)], [()] * T)  # fmt: skip
     memories = [t for t, row in enumerate(packed) if row.memory is not None]
     table.ints[memories, TABLE_WIDTH - 1] = np.arange(len(memories))
     for t, row in enumerate(packed):
@@ -180,6 +193,7 @@ def _fill(table: TermTable, t: int, row: PackedTerm) -> None:
         table.vectors[t, i] = vector
     if row.memory is not None:
         table.memories[index] = row.memory
+    table.written[t] = (code, ints, reals, len(vectors))
 
 
 @njit(cache=True, error_model="numpy")
