@@ -1,7 +1,7 @@
 """The compiled default against the per-step reference path (``sim.dynamics = "pinocchio"``), side by side in one run:
 issue 17's targets.
 
-    .venv/bin/python benchmarks/loops.py [--repeat 3] [--calls 20000] [--skip-cli]
+    .venv/bin/python benchmarks/loops.py [--repeat 3] [--calls 20000] [--skip-cli] [--part 1 --part 3 ...]
 
 1. Every built-in scene but those that need MuJoCo, each strategy with a kernel (force, velocity-mk, velocity-pinv,
    none, tactile) for ``--duration`` simulated seconds: the wall time of ``Simulation.run`` as shipped (the
@@ -153,11 +153,15 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds of each run of part 1")
     parser.add_argument("--calls", type=int, default=20000)
     parser.add_argument("--skip-cli", action="store_true", help="leave out part 2 (its processes take minutes)")
+    parser.add_argument("--part", type=int, action="append", choices=(1, 2, 3), help="only these parts (default: all)")
     args = parser.parse_args()
-    scenes_table(args.repeat, args.duration)
-    if not args.skip_cli:
+    parts = set(args.part or (1, 2, 3))
+    if 1 in parts:
+        scenes_table(args.repeat, args.duration)
+    if 2 in parts and not args.skip_cli:
         cli_table(args.repeat)
-    step_table(args.calls)
+    if 3 in parts:
+        step_table(args.calls)
 
 
 if __name__ == "__main__":
