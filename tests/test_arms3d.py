@@ -139,16 +139,19 @@ def test_orientation_path_rates_are_consistent():
 
 
 def test_orientation_path_at_one_time_is_the_stacked_evaluation():
-    """A controller's step evaluates one time (floats, math's functions); a run's buffer many (NumPy): the same
-    target to round-off, near θ = 0 (the series), across 0.1 rad and beyond."""
+    """A controller's step evaluates one time (`at`: the power basis by hand, floats, math's functions); a run's
+    buffer many (NumPy, scipy's spline): the same target to round-off, near θ = 0 (the series), across 0.1 rad and
+    beyond, before the start, at the knots and held after the end."""
     start = pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
     rotations = np.array([pin.rpy.rpyToMatrix(np.pi, 0.05, 0.02), pin.rpy.rpyToMatrix(2.5, -0.3, 1.6)])
     path = OrientationPath(start, rotations, duration=3.0)
-    times = np.linspace(0.0, 3.2, 65)
+    times = np.concatenate([np.linspace(-0.1, 3.2, 67), path.knots])  # (before the start, at each knot, held)
     stacked = path.evaluate(times)
     for i, t in enumerate(times):
-        for one, many in zip(path.evaluate(np.array([t])), stacked, strict=True):
+        for one, at, many in zip(path.evaluate(np.array([t])), path.at(float(t)), stacked, strict=True):
             np.testing.assert_allclose(one[0], many[i], rtol=1e-13, atol=1e-14)
+            # the power basis by hand (PoseTrajectory's call): the spline's to round-off at its own scale
+            np.testing.assert_allclose(at, many[i], rtol=1e-12, atol=1e-13)
 
 
 def test_relative_jacobian_matches_the_signed_distance_rate(rng):

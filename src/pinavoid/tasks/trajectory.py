@@ -49,17 +49,8 @@ class SplinePath:
         self.duration = float(duration)
         self.knots = np.linspace(0.0, self.duration, len(self.points))
         self._spline = CubicSpline(self.knots, self.points, bc_type="clamped", axis=0)
-        # per-segment power-basis coefficients c[i, s] of (t - t_s)^(3 - i): evaluated by hand in __call__,
-        # a few µs cheaper per control step than three scipy calls
-        c = self._spline.c  # (4, segments, m), coefficient i of (t - t_s)^(3 - i)
-        m = c.shape[2]
-        # rows: x (m), ẋ (m), ẍ (m); columns: τ³, τ², τ, 1
-        poly = np.zeros((c.shape[1], 3 * m, 4))
-        poly[:, :m, :] = c.transpose(1, 2, 0)
-        poly[:, m : 2 * m, 1:] = (c[:3] * np.array([3.0, 2.0, 1.0])[:, None, None]).transpose(1, 2, 0)
-        poly[:, 2 * m :, 2:] = (c[:2] * np.array([6.0, 2.0])[:, None, None]).transpose(1, 2, 0)
-        self._poly = poly
-        self._m = m
+        self._poly = _power_basis(self._spline)
+        self._m = self.points.shape[1]
         self._segment = self.duration / (len(self.points) - 1)
         self._end = self.points[-1].copy()
         self._zero = np.zeros_like(self._end)
@@ -68,10 +59,7 @@ class SplinePath:
         """(x_d [m], ẋ_d [m/s], ẍ_d [m/s²]) at time ``t`` [s]."""
         if t >= self.duration:
             return Target(self._end, self._zero, self._zero)
-        t = max(t, 0.0)
-        s = min(int(t / self._segment), self._poly.shape[0] - 1)
-        tau = t - s * self._segment
-        out = self._poly[s] @ np.array([tau * tau * tau, tau * tau, tau, 1.0])
+        out = _power_basis_at(self._poly, self._segment, t)
         m = self._m
         return Target(out[:m], out[m : 2 * m], out[2 * m :])
 
@@ -90,6 +78,28 @@ class SplinePath:
         """Positions x_d at times ``t`` [s], shape (len(t), m)."""
         t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
         return self._spline(t)
+
+
+def _power_basis(spline: CubicSpline) -> np.ndarray:
+    """A cubic spline's segments in the power basis, shape (segments, 3m, 4): rows x (m), ẋ (m), ẍ (m), columns the
+    coefficients of τ³, τ², τ, 1 (τ = t − t_s): evaluated by hand at one time (:func:`_power_basis_at`), a few µs
+    cheaper per control step than three scipy calls."""
+    c = spline.c  # (4, segments, m), coefficient i of (t - t_s)^(3 - i)
+    m = c.shape[2]
+    poly = np.zeros((c.shape[1], 3 * m, 4))
+    poly[:, :m, :] = c.transpose(1, 2, 0)
+    poly[:, m : 2 * m, 1:] = (c[:3] * np.array([3.0, 2.0, 1.0])[:, None, None]).transpose(1, 2, 0)
+    poly[:, 2 * m :, 2:] = (c[:2] * np.array([6.0, 2.0])[:, None, None]).transpose(1, 2, 0)
+    return poly
+
+
+def _power_basis_at(poly: np.ndarray, segment: float, t: float) -> np.ndarray:
+    """(x, ẋ, ẍ) stacked (3m,) at time ``t`` [s] before the end (from 0 when earlier), uniform knots ``segment``
+    [s] apart."""
+    t = max(t, 0.0)
+    s = min(int(t / segment), poly.shape[0] - 1)
+    tau = t - s * segment
+    return poly[s] @ np.array([tau * tau * tau, tau * tau, tau, 1.0])
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -187,6 +197,19 @@ class OrientationPath:
         self.phis = np.array(phis)
         self._spline = CubicSpline(self.knots, self.phis, bc_type="clamped", axis=0)
         self.end = self.start @ pin.exp3(self.phis[-1])
+        self._poly = _power_basis(self._spline)
+        self._segment = self.duration / (len(phis) - 1)
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`evaluate` at one time ``t`` [s] (floats and 3 × 3 products, what a controller's step asks for):
+        R_d (3, 3), ω_d [rad/s] (3,), ω̇_d [rad/s²] (3,), world frame; held at the end after ``duration``."""
+        if t >= self.duration:
+            return self.end.copy(), np.zeros(3), np.zeros(3)
+        out = _power_basis_at(self._poly, self._segment, t)
+        phi, dphi, ddphi = out[:3], out[3:6], out[6:]
+        Jl, dJl = _left_jacobian_and_rate_at(phi, dphi)
+        return (self.start @ pin.exp3(phi), self.start @ (Jl[0] @ dphi),
+                self.start @ (dJl[0] @ dphi + Jl[0] @ ddphi))  # fmt: skip
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(R_d (n, 3, 3), ω_d [rad/s] (n, 3), ω̇_d [rad/s²] (n, 3)) at every time of ``t`` [s], world frame."""
@@ -215,8 +238,8 @@ class PoseTrajectory:
     def __call__(self, t: float) -> Target:
         """The target at time ``t`` [s]: x_d [m] (3,), (ẋ_d, ω_d) (6,), (ẍ_d, ω̇_d) (6,) and R_d (3, 3)."""
         p = self.position(t)
-        R, w, dw = self.orientation.evaluate(np.array([t]))
-        return Target(p.x, np.concatenate([p.dx, w[0]]), np.concatenate([p.ddx, dw[0]]), R[0])
+        R, w, dw = self.orientation.at(t)
+        return Target(p.x, np.concatenate([p.dx, w]), np.concatenate([p.ddx, dw]), R)
 
     def evaluate(self, t: np.ndarray) -> Target:
         """The target at every time of ``t``: fields of shape (n, 3), (n, 6), (n, 6) and (n, 3, 3)."""
