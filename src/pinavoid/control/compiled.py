@@ -149,16 +149,11 @@ class CompiledStep:
         codes, ints, reals = self.table.codes, self.table.ints, self.table.reals
         return bool(np.any(((codes == FORCES) & (reals[:, 2] > 0.0)) | ((codes == VELOCITY) & (ints[:, 3] != 0))))
 
-    def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
-        """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the
-        next calls (as ``Distances`` places a sensed or moving obstacle)."""
-        self.pairs.place_obstacle(index, rotation, position)
-
     def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
                      states: dict[int, ObstacleState] | None = None, *,
                      t: float | None = None) -> np.ndarray:  # fmt: skip
         """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles where last
-        placed (:meth:`place_obstacle`), those in ``states`` (by index, as :meth:`Distances.query_states` gives
+        placed (``pairs.place_state``), those in ``states`` (by index, as :meth:`Distances.query_states` gives
         them) moving with their states' twists (the damped forces' K_d, a velocity strategy's approach speed). The
         step's row (its critical points, scalars, terms) stays in :attr:`row`. ``t`` [s]: the step's time, for the
         terms that remember over time (the tactile skin; None: one control period after their last step, as the

@@ -51,9 +51,7 @@ from .plant import Plant
 if TYPE_CHECKING:
     from ..control import PriorityController
     from ..distance import Distances, Sensor
-    from ..distance.motion import ObstacleState
     from ..state import RobotState
-    from ..tasks import Target
     from .simulator import Simulation
 
 __all__ = ["FusedLoop", "SensedLoop", "fused_loop", "unsupported"]
@@ -69,8 +67,8 @@ def fused_loop(sim: Simulation) -> tuple[FusedLoop | None, str]:
         why = "the plant is not pinavoid's Plant (an external engine, a subclass or its step replaced)"
     elif plant.dynamics is None:
         why = "the dynamics are Pinocchio's (sim.dynamics = 'pinocchio', or a robot with other joints)"
-    elif plant.world is not None and plant.world.compiled_reason():
-        why = plant.world.compiled_reason()
+    elif plant.world is not None and (world_why := plant.world.compiled_reason()):
+        why = world_why
     elif plant.dynamics.nv != sim.state.nv:
         why = "the plant's robot has another number of joints than the controller's"
     elif getattr(sim, "safety", None) is not None:
@@ -205,17 +203,6 @@ class FusedLoop:
             arrays["contact_force"][j], arrays["penetration"][j] = plant.normal_forces, plant.penetration
         q[:], dq[:] = q_next, dq_next
         return _loop.OK if np.isfinite(q_next.sum() + dq_next.sum()) else _loop.STATE
-
-    def place_obstacle(self, index: int, rotation: np.ndarray, position: np.ndarray) -> None:
-        """Put obstacle ``index`` (of the distances' obstacles) at (``rotation``, ``position``), world frame, for the
-        next calls (as ``Distances`` places a sensed or moving obstacle)."""
-        self.pairs_.place_obstacle(index, rotation, position)
-
-    def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
-                     states: dict[int, ObstacleState] | None = None, *,
-                     t: float | None = None) -> np.ndarray:  # fmt: skip
-        """The controller's torques of one step, without the plant (:meth:`CompiledStep.control_step`)."""
-        return self.step.control_step(q, dq, target, states, t=t)
 
 
 class SensedLoop(FusedLoop):
