@@ -7,7 +7,7 @@ import pytest
 from conftest import random_state, task_terms
 from pinavoid.control import consistent_inverse, consistent_inverse_rate
 from pinavoid.distance import point_jacobians
-from pinavoid.linalg import small_inverse
+from pinavoid.linalg import ClampedCubic, small_inverse
 from pinavoid.state import read_kinematic_hessian
 from pinavoid.tasks import Manipulability, PositionTask
 
@@ -120,3 +120,33 @@ def test_small_inverse(rng, m):
     assert det == pytest.approx(np.linalg.det(A))
     with pytest.raises(np.linalg.LinAlgError):
         small_inverse(np.zeros((m, m)))
+
+
+@pytest.mark.parametrize("points", [2, 3, 4, 9])
+@pytest.mark.parametrize("shape", [(), (3,)])
+def test_clamped_cubic_is_scipys_clamped_spline(rng, points, shape):
+    """ClampedCubic (the paths' and waypoints' splines, so a run need not import SciPy's interpolate) against SciPy's
+    CubicSpline(bc_type="clamped"): coefficients, each derivative inside, at the knots and extended beyond the ends,
+    and the output shapes of a scalar and an array time; zero slope at both ends, C² at the inner knots."""
+    from scipy.interpolate import CubicSpline
+
+    knots = np.concatenate([[0.0], np.cumsum(rng.uniform(0.2, 2.0, points - 1))])
+    values = rng.normal(size=(points, *shape))
+    ours, theirs = ClampedCubic(knots, values), CubicSpline(knots, values, bc_type="clamped", axis=0)
+    scale = float(np.max(np.abs(theirs.c)))
+    np.testing.assert_allclose(ours.c, theirs.c, rtol=1e-10, atol=1e-12 * scale)
+    t = np.concatenate([np.linspace(-0.3, knots[-1] + 0.3, 41), knots])
+    for nu in range(4):
+        np.testing.assert_allclose(ours(t, nu), theirs(t, nu), rtol=1e-10, atol=1e-10 * scale)
+        assert np.shape(ours(0.7, nu)) == np.shape(theirs(0.7, nu)) == shape
+        assert ours(t, nu).shape == theirs(t, nu).shape
+    np.testing.assert_allclose(ours(knots), values, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(ours(knots[[0, -1]], 1), 0.0, atol=1e-12 * scale)
+    if points > 2:
+        inner, eps = knots[1:-1], 1e-7
+        for nu in (0, 1, 2):
+            np.testing.assert_allclose(ours(inner - eps, nu), ours(inner + eps, nu), rtol=0, atol=1e-5 * scale)
+    with pytest.raises(ValueError, match="increasing knots"):
+        ClampedCubic([0.0, 0.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="derivative order"):
+        ours(0.5, 4)

@@ -38,10 +38,12 @@ def _import_kernels(names: tuple[str, ...] = MODULES) -> None:
 
 
 @_jit.installs_warm_up
-def warm_up(dynamics: bool = False, safety: bool = False) -> None:
+def warm_up(dynamics: bool = False, safety: bool = False, lazy: bool = False) -> None:
     """Load (or compile) every registered kernel now; with ``dynamics``, also the compiled dynamics' kernels
     (``sim.dynamics = "compiled"``) and the compiled loop's pieces (:mod:`pinavoid.sim._loop`, but for its step
-    itself); with ``safety``, the safety filter's (:func:`warm_safety`).
+    itself); with ``safety``, the safety filter's (:func:`warm_safety`). With ``lazy``, only on a cold cache
+    (:func:`cache_cold`); on a warm one nothing: each kernel loads at its first call, and a run that takes the compiled
+    loop loads a few of the ~40 (~1 s less for a warm ``pinavoid run``).
 
     On a cold cache (a new machine: the first kernel loaded misses numba's cache) a second Python process compiles
     part of them meanwhile (:data:`_HELPER_MODULES`: the distances' kernels, and with ``dynamics`` the closed-form
@@ -50,6 +52,8 @@ def warm_up(dynamics: bool = False, safety: bool = False) -> None:
     ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
     """
     global _COMPILE_PROCESS_TRIED
+    if lazy and not cache_cold(dynamics):
+        return
     _import_kernels()
     from .dynamics import _kernels as dynamics_kernels
     from .sim._kernels import _warm as warm_sim
@@ -151,13 +155,38 @@ def warm_modules(names: tuple[str, ...]) -> None:
             _EXTRAS[name]()
 
 
+def cache_cold(dynamics: bool = False) -> bool:
+    """Whether numba's cache lacks what a run compiles first, from its index files alone (nothing loaded): the
+    compiled loop's kernel (``sim._loop.run_steps``), the plant's step (``sim._kernels.rk4_start``) and, with
+    ``dynamics``, the compiled dynamics' (``dynamics._kernels.rk4``). True on a new machine or CPU, a new clone, a new
+    ``NUMBA_CACHE_DIR`` or new sources (an upgrade); a kernel edited since in another module is not seen (numba does
+    not see it either: its cache keys on its own module's sources)."""
+    from .dynamics import _kernels as dynamics_kernels
+    from .sim import _loop
+    from .sim._kernels import rk4_start
+
+    kernels = (_loop.run_steps, rk4_start, *((dynamics_kernels.rk4,) if dynamics else ()))
+    return not all(_cached(kernel) for kernel in kernels)
+
+
 def _cached(kernel: object) -> bool:
-    """Whether numba's cache has an index for ``kernel`` (a dispatcher): loaded or compiled by a run before (True
-    when numba does not say where its index is: no second process then)."""
+    """Whether numba's cache holds ``kernel`` (a dispatcher) for this CPU and these sources: loaded already, or its
+    index on disk is fresh (the sources' stamp) and has an entry for this CPU's model and features. True when numba
+    does not say (no cache, or its internals moved): no second process then."""
     if getattr(kernel, "overloads", None):
         return True
-    path = getattr(getattr(getattr(kernel, "_cache", None), "_cache_file", None), "_index_path", None)
-    return not isinstance(path, str) or os.path.exists(path)
+    cache_file = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
+    path = getattr(cache_file, "_index_path", None)
+    if not isinstance(path, str):
+        return True
+    if not os.path.exists(path):
+        return False
+    try:  # (numba's own reading: an empty index when it is stale)
+        index = cache_file._load_index()  # type: ignore[union-attr]
+        magic = kernel.targetctx.codegen().magic_tuple()  # type: ignore[attr-defined]
+    except Exception:  # a numba whose cache is laid out otherwise
+        return True
+    return any(isinstance(key, tuple) and len(key) > 1 and key[1] == magic for key in index)
 
 
 def _module_of(warm: Callable[[], None]) -> str:

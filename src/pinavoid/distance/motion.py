@@ -20,9 +20,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
-from scipy.interpolate import CubicSpline
 
 from ..errors import ConfigError
+from ..linalg import ClampedCubic
 
 
 class ObstacleState(NamedTuple):
@@ -157,7 +157,7 @@ class Waypoints(Motion):
             raise ConfigError("motion.points", f"the first point is where the obstacle starts: its position "
                               f"{self.origin.tolist()}, got {points[0].tolist()}")  # fmt: skip
         self.end = float(times[-1])
-        self._spline = CubicSpline(times, points - points[0], bc_type="clamped", axis=0)
+        self._spline = ClampedCubic(times, points - points[0])
 
     def displacement(self, tau: float) -> tuple[np.ndarray, np.ndarray]:
         tau = min(tau, self.end)

@@ -15,6 +15,7 @@ import json
 import math
 import shutil
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -79,16 +80,24 @@ def write_run(result: Result, out_dir: str | Path, *, scene: Any = None, plots: 
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
         (staging / "metrics.json").write_text(json.dumps(json_safe(result.metrics()), indent=2) + "\n")
-        if source is None:
-            result.save_npz(staging / "trajectory.npz")
-        elif log_size(source) <= PACK_BYTES:
-            pack_log(source, staging / "trajectory.npz")
-        elif not in_place:
-            _copy_log(source, staging / "trajectory")
-        if plots:
+
+        def write_log() -> None:
+            if source is None:
+                result.save_npz(staging / "trajectory.npz")
+            elif log_size(source) <= PACK_BYTES:
+                pack_log(source, staging / "trajectory.npz")
+            elif not in_place:
+                _copy_log(source, staging / "trajectory")
+
+        if plots:  # the log compressed on a thread meanwhile (zlib lets go of the GIL): ~0.5 s of a 9,000-step run
             from .plots import save_plots
 
-            save_plots(drawable(result), staging, scene=scene)
+            with ThreadPoolExecutor(1) as pool:
+                pending = pool.submit(write_log)
+                save_plots(drawable(result), staging, scene=scene)
+                pending.result()
+        else:
+            write_log()
         out_dir.mkdir(exist_ok=True)
         written = []
         for path in sorted(staging.iterdir()):

@@ -23,6 +23,8 @@ from ..sim import Result
 #: the projections of a 3-D configuration plot: world axes (horizontal, vertical) of x–y, x–z and y–z
 PLANES: tuple[tuple[int, int], ...] = ((0, 1), (0, 2), (1, 2))
 _AXIS = "xyz"
+#: the columns a time series is thinned to before it is drawn (:func:`thin`): more than a plot's width in pixels
+COLUMNS = 1000
 OBSTACLE_FACE, OBSTACLE_EDGE = "#c0392b", "#7b241c"
 
 
@@ -236,21 +238,56 @@ def plot_configurations(result: Result, scene: Any, path: Path, instants: int = 
     configuration_figure(result, scene, instants).savefig(path, dpi=110)
 
 
+#: a time-series figure's margins [in]: left (tick labels and the y label), right, bottom (the time axis), top (the
+#: title) and between two panels; fixed, as matplotlib's tight layout draws the figure once more (~40 % of its time)
+SERIES_MARGINS = (1.0, 0.2, 0.55, 0.35, 0.3)
+
+
+def _series_figure(height: float, rows: int = 1) -> tuple[Figure, Any]:
+    """A 7.5 in wide figure of ``rows`` time-series panels, one above the other sharing the time axis, laid out by
+    :data:`SERIES_MARGINS`; the figure and its axes (one, or an array of ``rows``)."""
+    width = 7.5
+    fig = Figure(figsize=(width, height))
+    left, right, bottom, top, gap = SERIES_MARGINS
+    panel = (height - bottom - top - gap * (rows - 1)) / rows
+    fig.subplots_adjust(left=left / width, right=1.0 - right / width, bottom=bottom / height, top=1.0 - top / height,
+                        hspace=gap / panel)  # fmt: skip
+    return fig, (fig.subplots() if rows == 1 else fig.subplots(rows, 1, sharex=True))
+
+
 def plot_series(path: Path, curves: list[tuple[np.ndarray, np.ndarray, str]], ylabel: str, title: str,
                 hlines: tuple[tuple[float, str], ...] = ()) -> None:  # fmt: skip
     """Curves ``(t [s], y, label)`` against time with optional horizontal reference lines, written to ``path``."""
-    fig = Figure(figsize=(7.5, 3.8))
-    ax = fig.subplots()
+    fig, ax = _series_figure(3.8)
     _draw_series(ax, curves, ylabel, hlines)
     ax.set_title(title)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+def thin(t: np.ndarray, y: np.ndarray, columns: int = COLUMNS) -> tuple[np.ndarray, np.ndarray]:
+    """A long time series as it draws at ``columns`` pixel columns: of each of ``columns`` runs of consecutive
+    samples its smallest and largest, in their order (an envelope: every peak stays), NaN samples left out (a run of
+    NaN only stays NaN, so a gap stays a gap); the series unchanged when it has at most 4 × ``columns`` samples.
+    Drawing and placing a legend cost in the samples drawn: a 9,000-step run's 10 torques draw ~2× faster."""
+    n = t.size
+    if n <= 4 * columns:
+        return t, y
+    k = -(-n // columns)  # samples a run
+    whole = n // k * k
+    Y = y[:whole].reshape(-1, k)
+    nan = np.isnan(Y)
+    low = np.argmin(np.where(nan, np.inf, Y), axis=1)
+    high = np.argmax(np.where(nan, -np.inf, Y), axis=1)
+    base = np.arange(0, whole, k)
+    index = np.stack([base + np.minimum(low, high), base + np.maximum(low, high)], axis=1).reshape(-1)
+    index = np.concatenate([index, np.arange(whole, n)])
+    return t[index], y[index]
 
 
 def _draw_series(ax: Any, curves: list[tuple[np.ndarray, np.ndarray, str]], ylabel: str,
                  hlines: tuple[tuple[float, str], ...] = (), linewidth: float = 1.0) -> None:  # fmt: skip
     for t, y, label in curves:
-        ax.plot(t, y, linewidth=linewidth, label=label)
+        ax.plot(*thin(t, y), linewidth=linewidth, label=label)
     for (value, label), style in zip(hlines, ("--", ":", "-."), strict=False):
         ax.axhline(value, color="k", linestyle=style, linewidth=0.8, label=label)
     ax.set_xlabel("time [s]")
@@ -289,14 +326,12 @@ def plot_self_clearance(result: Result, path: Path, kprox_self: float | None = N
             first, second = names[i]
             curves.append((t, series[i], f"{first} – {second}"))
     references = ((kprox_self, "K_prox,self"), (0.0, "contact")) if kprox_self else ((0.0, "contact"),)
-    fig = Figure(figsize=(7.5, 3.8))
-    ax = fig.subplots()
+    fig, ax = _series_figure(3.8)
     _draw_series(ax, curves[:1], "self-clearance [m]", references, linewidth=1.6)
     for t_, y, label in curves[1:]:
-        ax.plot(t_, y, linewidth=0.7, alpha=0.8, label=label)
+        ax.plot(*thin(t_, y), linewidth=0.7, alpha=0.8, label=label)
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(f"Self-clearance — {_name(result)}")
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
 
 
@@ -326,8 +361,7 @@ def plot_joint_limits(result: Result, path: Path) -> None:
     t = result.arrays["t"]
     margin, effort = joint_limit_ratios(result)
     names = list(result.meta.get("joint_names") or [f"q{i + 1}" for i in range(result.arrays["q"].shape[1])])
-    fig = Figure(figsize=(7.5, 6.4))
-    top, bottom = fig.subplots(2, 1, sharex=True)
+    fig, (top, bottom) = _series_figure(6.4, rows=2)
     for ax, values, label, hlines in ((top, margin, "margin to limit / range [-]", ((0.0, "limit"),)),
                                       (bottom, effort, "|τ| / τ_max [-]", ((1.0, "effort limit"),))):  # fmt: skip
         if values is None:
@@ -336,7 +370,6 @@ def plot_joint_limits(result: Result, path: Path) -> None:
         _draw_series(ax, [(t, values[:, i], names[i]) for i in range(values.shape[1])], label, hlines)
     top.set_xlabel("")
     top.set_title(f"Joint limits — {_name(result)}")
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
 
 
@@ -390,11 +423,9 @@ def save_plots(result: Result, folder: str | Path, scene: Any = None) -> list[Pa
 def plot_contact(result: Result, path: Path) -> None:
     """The plant's contact: the total normal force [N] and the deepest penetration [mm] against time."""
     a, t = result.arrays, result.arrays["t"]
-    fig = Figure(figsize=(7.5, 5.2))
-    top, bottom = fig.subplots(2, 1, sharex=True)
+    fig, (top, bottom) = _series_figure(5.2, rows=2)
     _draw_series(top, [(t, a["contact_force"].sum(axis=1), "Σ f_n")], "normal force [N]")
     _draw_series(bottom, [(t, a["penetration"] * 1e3, "deepest penetration")], "penetration [mm]")
     bottom.set_xlabel("time [s]")
     top.set_title(f"Contact in the plant — {_name(result)}")
-    fig.tight_layout()
     fig.savefig(path, dpi=110)

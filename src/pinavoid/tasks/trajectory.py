@@ -17,9 +17,9 @@ import math
 
 import numpy as np
 import pinocchio as pin
-from scipy.interpolate import CubicSpline
 
 from ..errors import ConfigError
+from ..linalg import ClampedCubic
 from .base import Target
 
 
@@ -48,7 +48,7 @@ class SplinePath:
         self.points = np.vstack([start, waypoints])
         self.duration = float(duration)
         self.knots = np.linspace(0.0, self.duration, len(self.points))
-        self._spline = CubicSpline(self.knots, self.points, bc_type="clamped", axis=0)
+        self._spline = ClampedCubic(self.knots, self.points)
         self._poly = _power_basis(self._spline)
         self._m = self.points.shape[1]
         self._segment = self.duration / (len(self.points) - 1)
@@ -80,10 +80,10 @@ class SplinePath:
         return self._spline(t)
 
 
-def _power_basis(spline: CubicSpline) -> np.ndarray:
+def _power_basis(spline: ClampedCubic) -> np.ndarray:
     """A cubic spline's segments in the power basis, shape (segments, 3m, 4): rows x (m), ẋ (m), ẍ (m), columns the
     coefficients of τ³, τ², τ, 1 (τ = t − t_s): evaluated by hand at one time (:func:`_power_basis_at`), a few µs
-    cheaper per control step than three scipy calls."""
+    cheaper per control step than three spline calls."""
     c = spline.c  # (4, segments, m), coefficient i of (t - t_s)^(3 - i)
     m = c.shape[2]
     poly = np.zeros((c.shape[1], 3 * m, 4))
@@ -195,7 +195,7 @@ class OrientationPath:
         self.duration = float(duration)
         self.knots = np.linspace(0.0, self.duration, len(phis))
         self.phis = np.array(phis)
-        self._spline = CubicSpline(self.knots, self.phis, bc_type="clamped", axis=0)
+        self._spline = ClampedCubic(self.knots, self.phis)
         self.end = self.start @ pin.exp3(self.phis[-1])
         self._poly = _power_basis(self._spline)
         self._segment = self.duration / (len(phis) - 1)
