@@ -178,6 +178,26 @@ def test_every_obstacle_shape_is_outlined(every_shape):
         xy = drawn[plane]["floor"].get_xy()
         assert xy[:, 1].max() == pytest.approx(-0.02) and xy[:, 1].min() == pytest.approx(bounds[0][1])
         assert polygon_area(xy) == pytest.approx((bounds[1][0] - bounds[0][0]) * (-0.02 - bounds[0][1]))
+    # each K_prox band: the outline grown by K_prox (every vertex K_prox from the outline, the area of the Minkowski
+    # sum with a disc, area + perimeter K_prox + π K_prox², to the polygon's chords)
+    kprox = sim.distances.Kprox
+    for name in ("ball", "crate", "rock"):
+        outline = drawn[(a, b)][name].get_xy()[:-1]
+        band = next(p for p in axes[0].patches if p.get_gid() == f"kprox:{name}").get_xy()[:-1]
+        np.testing.assert_allclose([distance_to_polygon(v, outline) for v in band], kprox, rtol=1e-9)
+        perimeter = float(np.sum(np.linalg.norm(np.roll(outline, -1, axis=0) - outline, axis=1)))
+        grown = polygon_area(outline) + perimeter * kprox + np.pi * kprox**2
+        assert polygon_area(band) == pytest.approx(grown, rel=3e-3)
+
+
+def distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
+    """The distance from ``point`` to the boundary of ``polygon`` (its vertices in order)."""
+    best = np.inf
+    for start, end in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        edge = end - start
+        s = np.clip(np.dot(point - start, edge) / max(np.dot(edge, edge), 1e-300), 0.0, 1.0)
+        best = min(best, float(np.linalg.norm(point - start - s * edge)))
+    return best
 
 
 def test_joint_limit_ratios():

@@ -10,6 +10,7 @@ import math
 import shutil
 import tempfile
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -210,8 +211,9 @@ def write_comparison(runs: Sequence[tuple[str, Simulation, Result]], out_dir: st
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    pool = ThreadPoolExecutor(1)  # the logs compressed on a thread while the plots draw (zlib lets go of the GIL)
     try:
-        rows = []
+        rows, logs = [], []
         with_safety = any(name.endswith(SAFETY_SUFFIX) for name, _, _ in runs)
         for name, _, result in runs:
             metrics = result.metrics()
@@ -226,11 +228,13 @@ def write_comparison(runs: Sequence[tuple[str, Simulation, Result]], out_dir: st
             sub = staging / name
             sub.mkdir()
             (sub / "metrics.json").write_text(json.dumps(json_safe(row), indent=2) + "\n")
-            result.save_npz(sub / "trajectory.npz")
+            logs.append(pool.submit(result.save_npz, sub / "trajectory.npz"))
         title = f"{scenario.name}: strategies compared{', without and with the safety filter' if with_safety else ''}"
         (staging / "comparison.md").write_text(markdown_table(rows, title))
         (staging / "comparison.csv").write_text(csv_table(rows))
         save_comparison_plots(runs, staging, scenario.name)
+        for log in logs:
+            log.result()
         out_dir.mkdir(exist_ok=True)
         for path in sorted(staging.iterdir()):
             target = out_dir / path.name
@@ -239,4 +243,5 @@ def write_comparison(runs: Sequence[tuple[str, Simulation, Result]], out_dir: st
             path.replace(target)
         return out_dir
     finally:
+        pool.shutdown(wait=True, cancel_futures=True)
         shutil.rmtree(staging, ignore_errors=True)

@@ -17,7 +17,6 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
-from ..distance.shapes import convex_outline
 from ..sim import Result
 
 #: the projections of a 3-D configuration plot: world axes (horizontal, vertical) of x–y, x–z and y–z
@@ -140,11 +139,13 @@ def _path_in(scene: Any, plane: tuple[int, int], samples: int = 400) -> np.ndarr
     return xd[:, [rows.index(plane[0]), rows.index(plane[1])]]
 
 
-def _band(outline: np.ndarray, distance: float) -> np.ndarray:
-    """The outline grown by ``distance`` [m] (its Minkowski sum with a disc: the K_prox band of a convex shape)."""
-    a = np.linspace(0.0, 2.0 * np.pi, 32, endpoint=False)
-    disc = distance * np.stack([np.cos(a), np.sin(a)], axis=1)
-    return convex_outline((outline[:, None, :] + disc[None]).reshape(-1, 2))
+def _band(outline: np.ndarray, distance: float, directions: int = 64) -> np.ndarray:
+    """The outline grown by ``distance`` [m] (its Minkowski sum with a disc: the K_prox band of a convex shape), as
+    the polygon of its support points in ``directions`` evenly spaced directions, counter-clockwise: each on the band's
+    boundary (the outline's support point plus ``distance`` along the direction)."""
+    a = np.linspace(0.0, 2.0 * np.pi, directions, endpoint=False)
+    u = np.stack([np.cos(a), np.sin(a)], axis=1)
+    return outline[np.argmax(outline @ u.T, axis=0)] + distance * u
 
 
 def draw_configurations(
