@@ -9,7 +9,9 @@ issue 17's targets.
    of ``--repeat`` (targets: ≥ 4× where every pair has a closed form, ≥ 2× where coal must measure).
 2. ``pinavoid run paper-fig2`` (warm cache; a process each, plots included) on the default and with
    ``--dynamics pinocchio``: wall time and the realtime factor it reports (target: ≥ 30× real time, warm run ≤ 3.5 s);
-   ``pinavoid compare paper-fig2`` (five strategies, plots included) both ways (target: ≤ ⅓ of 22.3 s).
+   ``pinavoid compare paper-fig2`` (five strategies, plots included) both ways (target: ≤ ⅓ of 22.3 s). With
+   ``--reference SRC`` (another checkout's ``src``, e.g. f0e6c20's, against which issue 17 set the bounds) beside it,
+   and the ratio to it against the bound's ratio: a slow day's figures put in proportion.
 3. ``AvoidanceController.step`` on the built-in Panda scenes as shipped, compiled step and per-step (the scene with
    ``sim.dynamics = "pinocchio"``), over ``--calls`` calls on the states of the scene's own run: p50, p99, p99.9
    and max [µs] (targets: median ≤ ⅓ of the per-step one where every pair has a closed form, ≤ ½ where coal must
@@ -82,32 +84,52 @@ def scenes_table(repeat: int, duration: float) -> None:
                   f"{best['pinocchio'] / best['default']:.1f}× |", flush=True)  # fmt: skip
 
 
-def cli(*args: str) -> tuple[float, dict]:
-    """Wall time of ``python -m pinavoid <args>`` in a fresh process, and the metrics it wrote (run)."""
+def cli(*args: str, source: str | None = None) -> tuple[float, dict]:
+    """Wall time of ``python -m pinavoid <args>`` in a fresh process, and the metrics it wrote (run); with
+    ``source``, another checkout's ``src`` folder first on the path (its own numba cache beside its sources)."""
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    if source is not None:
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, (source, os.environ.get("PYTHONPATH"))))
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "pinavoid", *args, "--quiet", "--out", out], check=True,
-                       env={**os.environ, "MPLBACKEND": "Agg"})  # fmt: skip
+        subprocess.run([sys.executable, "-m", "pinavoid", *args, "--quiet", "--out", out], check=True, env=env,
+                       cwd=out if source is not None else None)  # fmt: skip
         wall = time.perf_counter() - start
         metrics = Path(out, "metrics.json")
         return wall, json.loads(metrics.read_text()) if metrics.exists() else {}
 
 
-def cli_table(repeat: int) -> None:
+#: the CLI's bounds of issue 17 as ratios to f0e6c20's figures on the day it was written (run: its --dynamics
+#: compiled 2.6–2.7 s warm against ≤ 3.5 s; compare: 22.3 s against ≤ ⅓ of it)
+BOUNDS = {"run": 3.5 / 2.65, "compare": 1.0 / 3.0}
+
+
+def cli_table(repeat: int, reference: str | None = None) -> None:
     print("\n## 2. The CLI on paper-fig2, warm cache, a fresh process each, best of", repeat, "\n")
-    print("| command | default [s] | --dynamics pinocchio [s] | ratio | realtime × (default / pinocchio) |")
-    print("|---|---:|---:|---:|---:|")
+    ref = "" if reference is None else " reference [s] | default / reference (bound) |"
+    print(f"| command | default [s] | --dynamics pinocchio [s] | ratio | realtime × (default / pinocchio) |{ref}")
+    print("|---|---:|---:|---:|---:|" + ("---:|---:|" if reference else ""))
     cli("run", "paper-fig2")  # the cache warm
+    if reference is not None:
+        cli("run", "paper-fig2", "--dynamics", "compiled", source=reference)
     for command in (("run", "paper-fig2"), ("compare", "paper-fig2")):
-        best, rt = {"default": np.inf, "pinocchio": np.inf}, {"default": 0.0, "pinocchio": 0.0}
-        for _ in range(repeat):
+        best = {"default": np.inf, "pinocchio": np.inf, "reference": np.inf}
+        rt = {"default": 0.0, "pinocchio": 0.0}
+        for _ in range(repeat):  # interleaved: the machine's load falls on all alike
             for name, extra in (("default", ()), ("pinocchio", ("--dynamics", "pinocchio"))):
                 wall, metrics = cli(*command, *extra)
                 best[name] = min(best[name], wall)
                 rt[name] = max(rt[name], float(metrics.get("realtime_factor", 0.0)))
+            if reference is not None:  # the reference's run as issue 17 measured it: its compiled loop
+                extra = ("--dynamics", "compiled") if command[0] == "run" else ()
+                best["reference"] = min(best["reference"], cli(*command, *extra, source=reference)[0])
         factor = f"{rt['default']:.1f} / {rt['pinocchio']:.1f}" if rt["default"] else "—"
-        print(f"| pinavoid {' '.join(command)} | {best['default']:.2f} | {best['pinocchio']:.2f} | "
-              f"{best['pinocchio'] / best['default']:.1f}× | {factor} |", flush=True)  # fmt: skip
+        row = (f"| pinavoid {' '.join(command)} | {best['default']:.2f} | {best['pinocchio']:.2f} | "
+               f"{best['pinocchio'] / best['default']:.1f}× | {factor} |")  # fmt: skip
+        if reference is not None:
+            row += (f" {best['reference']:.2f} | {best['default'] / best['reference']:.2f} "
+                    f"(≤ {BOUNDS[command[0]]:.2f}) |")  # fmt: skip
+        print(row, flush=True)
 
 
 def step_times(controller: AvoidanceController, states: list, calls: int) -> np.ndarray:
@@ -154,12 +176,18 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=20000)
     parser.add_argument("--skip-cli", action="store_true", help="leave out part 2 (its processes take minutes)")
     parser.add_argument("--part", type=int, action="append", choices=(1, 2, 3), help="only these parts (default: all)")
+    parser.add_argument(
+        "--reference",
+        metavar="SRC",
+        help="part 2 beside another checkout's src folder (issue 17's "
+        "bounds are against f0e6c20: `git worktree add /tmp/f0 f0e6c20`, then /tmp/f0/src)",
+    )
     args = parser.parse_args()
     parts = set(args.part or (1, 2, 3))
     if 1 in parts:
         scenes_table(args.repeat, args.duration)
     if 2 in parts and not args.skip_cli:
-        cli_table(args.repeat)
+        cli_table(args.repeat, args.reference)
     if 3 in parts:
         step_table(args.calls)
 

@@ -92,6 +92,35 @@ def test_the_compiled_step_filters_as_the_per_step_path(name):
     assert seen["bound"] >= 3 and seen["free"] >= 3, seen
 
 
+def test_one_call_up_to_the_qp_is_the_three_calls():
+    """`CompiledStep.filtered_step` (the step, the filter's points and its preparation in one compiled call,
+    `control.step.control_filtered`) gives the separate calls' torques and rows (the step, `range_points`,
+    `SafetyFilter.filter_points`), steps that bind and steps that do not."""
+    scenario = panda([*BALLS[:2], FAST, BOX])
+    fused, separate = AvoidanceController.from_scenario(scenario), AvoidanceController.from_scenario(scenario)
+    q0, rng, seen = build_simulation(scenario).q0, np.random.default_rng(11), {True: 0, False: 0}
+    for k in range(60):
+        t = 0.002 * k
+        q, dq = q0 + rng.normal(scale=0.05, size=q0.size), rng.normal(scale=1.5, size=q0.size)
+        got = fused.step(t, q, dq)
+        assert fused._fused._prepared is not None  # (the one call: no pair within the range needs coal)
+        step, safety = separate._fused, separate.safety
+        states = separate.distances.query_states(t, None, every=False)
+        for j, state in states.items():
+            step.pairs.place_state(j, state)
+        tau = step.control_step(q, dq, separate.controller.reference(t), states, t=t)
+        terms, points = step.range_points(safety.range, states)
+        want = safety.filter_points(terms, tau, step.bias, points)
+        scale = 1.0 + np.abs(want.tau).max()
+        np.testing.assert_allclose(got, want.tau, rtol=1e-12, atol=1e-12 * scale)
+        np.testing.assert_array_equal(fused.last_safety.barriers.pairs, want.barriers.pairs)
+        np.testing.assert_allclose(fused.last_safety.barriers.A, want.barriers.A, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fused.last_safety.barriers.b, want.barriers.b, rtol=1e-12, atol=1e-12 * scale)
+        assert fused.last_safety.active_rows == want.active_rows
+        seen[want.active_rows > 0] += 1
+    assert seen[True] >= 3 and seen[False] >= 3, seen
+
+
 def test_sensed_obstacles_with_their_accelerations():
     """Obstacles given to the step (a user's sensing): their twists and accelerations reach the barrier rows."""
     scenario = panda(BALLS[:3])
@@ -119,7 +148,20 @@ def test_pairs_only_coal_measures_within_the_range_go_to_coal():
     scenario = scenario_from_dict(document, base_dir=base.base_dir)
     compiled, per_step = both(scenario)
     q0 = build_simulation(scenario).q0
-    seen = compare(compiled, per_step, 60, np.random.default_rng(2), q0, spread=0.1, speed=2.0)
+    fallback = []
+    step = compiled._fused
+    real = type(step).range_points
+
+    def counted(self, *args, **kwargs):  # the filter's points from Python: coal's pairs within the range
+        fallback.append(self._prepared is None)
+        return real(self, *args, **kwargs)
+
+    type(step).range_points = counted
+    try:
+        seen = compare(compiled, per_step, 60, np.random.default_rng(2), q0, spread=0.1, speed=2.0)
+    finally:
+        type(step).range_points = real
+    assert any(fallback), "no step asked coal for a pair within the range"
     rows = compiled.last_safety.barriers.pairs
     names = [compiled.distances.pairs[i][1] for i in rows.tolist()]
     assert "post" in names, names

@@ -24,11 +24,13 @@ from .step import packable, term_table
 
 if TYPE_CHECKING:
     from ..distance.motion import ObstacleState
+    from ..safety import SafetyFilter, SafetyOutput
     from ..tasks import Target
 
 #: whether this process has loaded (or compiled) the step's kernel, and the safety filter's range kernel
 _WARM = [False]
 _WARM_RANGE = [False]
+_WARM_FILTERED = [False]  # (and filtered_step's)
 
 
 def unsupported(state: RobotState, controller: PriorityController, distances: Distances) -> str:
@@ -106,6 +108,8 @@ class CompiledStep:
         #: each pair's obstacle (−1: robot–robot), for range_points' motion table
         self._pair_obstacle = np.ascontiguousarray(distances.pair_tables().pair_obstacle, dtype=np.int64)
         self._range: tuple | None = None  # range_points' outputs, made at its first call, and their views by count
+        #: the last filtered step's (barrier rows, whether the torque keeps them), None when it needed coal's pairs
+        self._prepared: tuple[int, bool] | None = None
         self._views: dict[int, tuple] = {}
         #: the obstacles' motion table of range_points (position, velocity, angular velocity, acceleration), and
         #: whether it holds a state (else zeros)
@@ -125,13 +129,27 @@ class CompiledStep:
         for memory, before in zip(self.table.memories, remembered, strict=True):
             memory[:] = before
 
-    def warm_range(self) -> None:
-        """Load (or compile) :meth:`range_points`' kernel now, not at the first filtered step."""
+    def warm_range(self, safety: SafetyFilter | None = None) -> None:
+        """Load (or compile) :meth:`range_points`' kernel now, not at the first filtered step; with ``safety``, also
+        :meth:`filtered_step`'s (one step at rest, its row and the terms' memories discarded)."""
         if not _WARM_RANGE[0]:
             if self._one is None:
                 self._rest()
             self.range_points(0.1)
             _WARM_RANGE[0] = True
+        if safety is not None and not _WARM_FILTERED[0]:
+            args = safety.compiled_args(len(self.pairs.pairs))
+            if args is not None:
+                nv, task = self.Kn.size, self._parts[0].task
+                remembered = [memory.copy() for memory in self.table.memories]
+                reference = (np.zeros((1, task.p)), np.zeros((1, task.m)), np.zeros((1, task.m)), np.eye(3)[None])
+                self._state = (np.zeros(nv), np.zeros(nv))
+                filtered = (float(safety.range), self._pair_obstacle, self._motion_table(None), self._range_out(),
+                            *args)  # fmt: skip
+                self._once(*self._state, reference, self.pairs.still, filtered)
+                for memory, before in zip(self.table.memories, remembered, strict=True):
+                    memory[:] = before
+            _WARM_FILTERED[0] = True
 
     def read_gains(self) -> None:
         """Read the gains and limits of the controller and its terms again (into the tables, in place): what a step
@@ -150,14 +168,15 @@ class CompiledStep:
         return bool(np.any(((codes == FORCES) & (reals[:, 2] > 0.0)) | ((codes == VELOCITY) & (ints[:, 3] != 0))))
 
     def control_step(self, q: np.ndarray, dq: np.ndarray, target: Target,
-                     states: dict[int, ObstacleState] | None = None, *,
-                     t: float | None = None) -> np.ndarray:  # fmt: skip
+                     states: dict[int, ObstacleState] | None = None, *, t: float | None = None,
+                     filtered: tuple | None = None) -> np.ndarray:  # fmt: skip
         """The controller's torques τ [N m] (a fresh array) at (q, q̇) for ``target``, the obstacles where last
         placed (``pairs.place_state``), those in ``states`` (by index, as :meth:`Distances.query_states` gives
         them) moving with their states' twists (the damped forces' K_d, a velocity strategy's approach speed). The
         step's row (its critical points, scalars, terms) stays in :attr:`row`. ``t`` [s]: the step's time, for the
         terms that remember over time (the tactile skin; None: one control period after their last step, as the
-        simulator's steps are spaced).
+        simulator's steps are spaced). ``filtered``: the safety filter's part of the same call
+        (:meth:`filtered_step`).
 
         Raises:
             numpy.linalg.LinAlgError: JH⁻¹Jᵀ is zero (no joint moves the task frame), as the controller's compute.
@@ -173,7 +192,7 @@ class CompiledStep:
         if t is not None:  # (the terms' kernels clear it)
             for memory in self.table.memories:
                 memory[0, NEXT_T] = float(t)
-        status = self._once(q, dq, (*reference, Rd), movers)
+        status = self._once(q, dq, (*reference, Rd), movers, filtered)
         self.row = self._one[:3]  # type: ignore[index]
         if status == _step.SINGULAR_TASK:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
@@ -191,22 +210,8 @@ class CompiledStep:
         """
         if self._one is None or self._state is None:
             raise RuntimeError("range_points follows a control_step")
-        nv = self._state[0].shape[0]
-        if self._range is None:  # the kernel's outputs (J and J̇ in Pinocchio's Fortran order, as the filter's warm-up)
-            c = max(len(self.pairs.pairs), 1)
-            J, dJ = np.asfortranarray(np.zeros((6, nv))), np.asfortranarray(np.zeros((6, nv)))
-            self._range = (np.zeros(c), np.zeros((c, 3)), np.zeros((c, 3)), np.zeros((c, 3)), np.zeros((c, 3, nv)),
-                           np.zeros((c, 3)), np.zeros((c, 3)), np.zeros(c, dtype=np.int64), J, dJ)  # fmt: skip
-        out, motion = self._range, self._motion
-        if states or self._moved:  # (a table of zeros stays so)
-            motion[:] = 0.0
-            for j, state in (states or {}).items():
-                row = motion[j]
-                row[0:3], row[3:6], row[6:9] = state.position, state.velocity, state.angular_velocity
-                if state.acceleration is not None:
-                    row[9:12] = state.acceleration
-            self._moved = bool(states)
-        st, S, Sd = self.dynamics_work[0], self.dynamics_work[3], self.dynamics_work[5]
+        out, motion = self._range_out(), self._motion_table(states)
+        S, Sd = self.dynamics_work[3], self.dynamics_work[5]
         while True:
             k = safety_kernels.range_points(self.pairs.geometry, self.pairs.work, S, Sd, float(reach),
                                             self._pair_obstacle, motion, out)  # fmt: skip
@@ -216,8 +221,57 @@ class CompiledStep:
         points = self._views.get(k)
         if points is None:  # (views made once for each count)
             points = self._views[k] = tuple(a[:k] for a in out[:8])
+        return self._filter_terms(), points
+
+    def filtered_step(self, q: np.ndarray, dq: np.ndarray, target: Target, safety: SafetyFilter,
+                      states: dict[int, ObstacleState] | None = None, *,
+                      t: float | None = None) -> tuple[np.ndarray, SafetyOutput]:  # fmt: skip
+        """:meth:`control_step`, then ``safety`` on the points within its range (:meth:`range_points`): the
+        strategy's torque τ [N m] (a fresh array) and the filter's output. Up to the filter's QP one compiled call
+        (:func:`pinavoid.control.step.control_filtered`), where the filter has barrier rows and no pair within the
+        range needs coal (else the step, then :meth:`range_points` and :meth:`SafetyFilter.filter_points`)."""
+        args = safety.compiled_args(len(self.pairs.pairs))
+        if args is None:
+            tau = self.control_step(q, dq, target, states, t=t)
+            terms, points = self.range_points(safety.range, states)
+            return tau, safety.filter_points(terms, tau, self.bias, points)
+        filtered = (float(safety.range), self._pair_obstacle, self._motion_table(states), self._range_out(), *args)
+        tau = self.control_step(q, dq, target, states, t=t, filtered=filtered)
+        if self._prepared is None:  # (the points need coal's pairs: they, then the filter, from Python)
+            terms, points = self.range_points(safety.range, states)
+            return tau, safety.filter_points(terms, tau, self.bias, points)
+        return tau, safety.filter_prepared(self._filter_terms()[4], tau, self.bias, self._prepared)
+
+    def _range_out(self) -> tuple:
+        """The filter's points' arrays (see :func:`pinavoid.safety._kernels.range_points`), made at the first call:
+        J and J̇ in Pinocchio's Fortran order, as the filter's warm-up."""
+        if self._range is None:
+            nv, c = self.Kn.size, max(len(self.pairs.pairs), 1)
+            J, dJ = np.asfortranarray(np.zeros((6, nv))), np.asfortranarray(np.zeros((6, nv)))
+            self._range = (np.zeros(c), np.zeros((c, 3)), np.zeros((c, 3)), np.zeros((c, 3)), np.zeros((c, 3, nv)),
+                           np.zeros((c, 3)), np.zeros((c, 3)), np.zeros(c, dtype=np.int64), J, dJ)  # fmt: skip
+        return self._range
+
+    def _motion_table(self, states: dict[int, ObstacleState] | None) -> np.ndarray:
+        """The obstacles' motion table of the filter's points: those of ``states`` (by index) with their position,
+        twist and acceleration, the others at rest (zeros)."""
+        motion = self._motion
+        if states or self._moved:  # (a table of zeros stays so)
+            motion[:] = 0.0
+            for j, state in (states or {}).items():
+                row = motion[j]
+                row[0:3], row[3:6], row[6:9] = state.position, state.velocity, state.angular_velocity
+                if state.acceleration is not None:
+                    row[9:12] = state.acceleration
+            self._moved = bool(states)
+        return motion
+
+    def _filter_terms(self) -> tuple:
+        """The last step's terms as the filter takes them: J, J̇ (6, nv), q, q̇, H, H⁻¹ (views)."""
+        assert self._state is not None
+        out, st, nv = self._range_out(), self.dynamics_work[0], self.Kn.size
         q, dq = self._state
-        return (out[8], out[9], q, dq, st[:nv], st[nv : 2 * nv]), points
+        return (out[8], out[9], q, dq, st[:nv], st[nv : 2 * nv])
 
     @property
     def term_values(self) -> np.ndarray:
@@ -232,8 +286,11 @@ class CompiledStep:
         assert self._one is not None
         return self._one[2][0, 4]
 
-    def _once(self, q: np.ndarray, dq: np.ndarray, reference: tuple, movers: tuple) -> int:
-        """One step into the row's buffers (made at the first call), coal's pairs between two calls; its status."""
+    def _once(self, q: np.ndarray, dq: np.ndarray, reference: tuple, movers: tuple,
+              filtered: tuple | None = None) -> int:  # fmt: skip
+        """One step into the row's buffers (made at the first call), coal's pairs between two calls; its status.
+        With ``filtered`` (:func:`pinavoid.control.step.control_filtered`'s), the safety filter's points and its
+        preparation too, into :attr:`_prepared` ((rows, feasible), or None where they need coal's pairs)."""
         nv = q.shape[0]
         if self._one is None:
             width = max(len(self.pairs.pairs), 1)
@@ -248,10 +305,18 @@ class CompiledStep:
             self._one = (arrays, scalars, terms, logs)
         logs = self._one[3]
         resume = False
+        self._prepared = None
         while True:
-            status = _step.control_once(self.models, self.controller, self.table.arrays(), reference,
-                                        self.pairs.geometry, self.pairs.work, movers, logs, self.dynamics_work, q, dq,
-                                        resume)  # fmt: skip
+            parts = (self.models, self.controller, self.table.arrays(), reference, self.pairs.geometry,
+                     self.pairs.work, movers, logs, self.dynamics_work, q, dq, resume)  # fmt: skip
+            if filtered is None:
+                status = _step.control_once(*parts)
+            else:
+                status, rows, feasible = _step.control_filtered(*parts, filtered)
+                if status == _step.RANGE_COAL:  # the step is done; the filter's points need coal's pairs
+                    return _step.OK
+                if status == _step.OK:
+                    self._prepared = (int(rows), bool(feasible))
             if status != _step.COAL_PAIRS:
                 return int(status)
             self.pairs.coal()

@@ -91,7 +91,7 @@ class AvoidanceController:
             if not self.compiled_reason:
                 self._fused = CompiledStep(self.state, controller, distances)
                 if safety is not None:
-                    self._fused.warm_range()
+                    self._fused.warm_range(safety)
             compile_done()  # the compile notice's line, if the kernels compiled now, ends here
         self._displaced = False
 
@@ -197,9 +197,8 @@ class AvoidanceController:
             target = self.controller.reference(t)
         self._pending, self._last, self._proximity = (t, q.copy(), dq.copy(), sensed, target), None, None
         fused.read_gains()  # as the per-step path, the gains as they are now
-        tau = fused.control_step(q, dq, target, states, t=t)
-        if self.safety is not None:  # a stage after Eq. 15, its points within the range from the compiled distances
-            terms, points = fused.range_points(self.safety.range, states)
-            self.last_safety = self.safety.filter_points(terms, tau, fused.bias, points)
-            tau = self.last_safety.tau
-        return tau
+        if self.safety is None:
+            return fused.control_step(q, dq, target, states, t=t)
+        # a stage after Eq. 15, its points within the range from the compiled distances (in the step's call)
+        _, self.last_safety = fused.filtered_step(q, dq, target, self.safety, states, t=t)
+        return self.last_safety.tau

@@ -31,6 +31,7 @@ from ..distance import _pairs
 from ..distance._pairs import JOINT, critical_points, place_all
 from ..dynamics._kernels import _state_terms
 from ..limits._kernels import joint_limit_torques
+from ..safety._kernels import prepare, range_points
 from ..strategies._kernels import (
     force_damping,
     force_torques,
@@ -77,6 +78,9 @@ SINGULAR, DONE, DAMPED = 0, 1, 2
 #: plant's step; more critical points than the log's columns; pairs for coal (``need``): the step stopped after its
 #: kinematics, to be resumed once their results are in
 OK, ENERGY, SINGULAR_TASK, TORQUE, STATE, WIDEN, COAL_PAIRS = 0, 1, 2, 3, 4, _pairs.WIDEN, _pairs.COAL_PAIRS
+#: :func:`control_filtered`'s status when the step is done but the filter's points need coal's pairs (listed as
+#: :func:`pinavoid.safety._kernels.range_points` lists them): the caller computes them and filters in Python
+RANGE_COAL = 100
 #: the per-step scalars of the log, one row of a (steps, 11) block each step (the simulator's arrays of these names
 #: are its columns), and their columns
 SCALARS = ("clearance", "self_clearance", "n_critical", "n_self_critical", "manipulability", "max_force",
@@ -507,6 +511,44 @@ def control_once(models: tuple, controller: tuple, table: tuple, reference: tupl
     work = workspace(q.shape[0], controller[2].shape[0])
     return control_row(controller, table, (P, st, oR, op, S, v, Sd, q, dq), reference, geometry, pair_work, movers,
                        row, resume, logs, work)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def control_filtered(models: tuple, controller: tuple, table: tuple, reference: tuple, geometry: tuple,
+                     pair_work: tuple, movers: tuple, logs: tuple, dynamics_work: tuple, q: np.ndarray, dq: np.ndarray,
+                     resume: bool, filtered: tuple) -> tuple[int, int, bool]:  # fmt: skip
+    """:func:`control_once`, then the safety filter up to its QP in the same call: its points within its range
+    (:func:`pinavoid.safety._kernels.range_points`) and :func:`pinavoid.safety._kernels.prepare` on them with the
+    step's torque (``logs[8][0, 0]``) and bias (``logs[8][0, 4]``): one dispatch a filtered step, not three.
+
+    ``filtered``: (the range [m], each pair's obstacle (−1: robot–robot), the obstacles' motion table and
+    ``range_points``' outputs (see there), the filter's tables (each pair's joint masks, the other body's, whether it
+    is robot–robot, the joints' limits, the effort rows, the joint rows, the parameters) and its workspace (vectors,
+    P, A, bounds, rates, pairs): :meth:`pinavoid.safety.SafetyFilter.compiled_args`).
+
+    Returns (status, k, feasible): :func:`control_once`'s status (k = −1 unless OK; :data:`COAL_PAIRS`: resume after
+    coal's pairs), :data:`RANGE_COAL` (k = −1) when the filter's points need coal's, else ``prepare``'s number of
+    barrier rows and whether the torque keeps every row."""
+    status = control_once(models, controller, table, reference, geometry, pair_work, movers, logs, dynamics_work, q,
+                          dq, resume)  # fmt: skip
+    none: int = np.int64(-1)  # type: ignore[assignment]
+    if status != OK:
+        return status, none, False
+    reach, pair_obstacle, motion, out, tables, ws = filtered
+    S, Sd = dynamics_work[3], dynamics_work[5]
+    k = range_points(geometry, pair_work, S, Sd, reach, pair_obstacle, motion, out)
+    if k < 0:
+        return RANGE_COAL, none, False
+    nv = q.shape[0]
+    st, terms = dynamics_work[0], logs[8]
+    d, p_robot, p_other, normals, jacobians, v_other, a_other, index, J, dJ = out
+    masks, others, relative, limits, effort_rows, joint_rows, params = tables
+    vectors, P, A, bounds, rates, pairs = ws
+    rows, feasible = prepare(J, dJ, q, dq, st[:nv], st[nv : 2 * nv], terms[0, 0], terms[0, 4], d[:k], p_robot[:k],
+                             p_other[:k], normals[:k], jacobians[:k], v_other[:k], a_other[:k], index[:k], masks,
+                             others, relative, limits, effort_rows, joint_rows, params, vectors, P, A, bounds, rates,
+                             pairs)  # fmt: skip
+    return status, rows, feasible
 
 
 @njit(cache=True)

@@ -60,7 +60,7 @@ def warm_up_all() -> WarmUp:
     # the filter after the compiled controller step (its points within the range: CompiledStep.range_points), and a
     # sensed run's true world (its pass: sim._loop.true_rows), before a run closes the line
     filtered = build_simulation(load_scenario(SCENES[3][0]).with_overrides(sim={"dynamics": "compiled"}))
-    CompiledStep(filtered.state, filtered.controller, filtered.distances).warm_range()
+    CompiledStep(filtered.state, filtered.controller, filtered.distances).warm_range(filtered.safety)
     sensed = load_scenario(SCENES[0][0]).with_overrides(sim={"dynamics": "compiled"},
                                                         sensor={"rate": 100.0, "noise": 0.001})  # fmt: skip
     fused_loop(build_simulation(sensed, SCENES[0][1]))

@@ -313,6 +313,26 @@ class SafetyFilter:
             self._workspace = _Workspace(self.nv, self.effort_rows.size, max(k, 2 * self._workspace.capacity))
         return self._solved(self._prepare_points(terms, tau, tau_bias, points), terms[4], tau, tau_bias)
 
+    def compiled_args(self, capacity: int) -> tuple[tuple, tuple] | None:
+        """The filter's tables (each pair's joint masks, the other body's, whether it is robot–robot, the joints'
+        limits, the effort rows, the joint rows, the parameters) and workspace (vectors, P, A, bounds, rates, pairs)
+        as a compiled controller step takes them (:func:`pinavoid.control.step.control_filtered`), the workspace
+        holding at least ``capacity`` points; None without barrier rows (no distances)."""
+        if self.distances is None:
+            return None
+        if capacity > self._workspace.capacity:
+            self._workspace = _Workspace(self.nv, self.effort_rows.size, max(capacity, 2 * self._workspace.capacity))
+        ws = self._workspace
+        masks, others, relative = self._pair_tables()
+        return ((masks, others, relative, self._limits, self.effort_rows, self.joint_rows, self._params),
+                (ws.vectors, ws.P, ws.A, ws.bounds, ws.rates, ws.pairs))  # fmt: skip
+
+    def filter_prepared(self, H: np.ndarray, tau: np.ndarray, tau_bias: np.ndarray,
+                        prepared: tuple[int, bool]) -> SafetyOutput:  # fmt: skip
+        """:meth:`filter_points` after a compiled step prepared the workspace (:meth:`compiled_args`): ``prepared``
+        its (barrier rows, whether ``tau`` keeps every row), ``H`` the state's inertia."""
+        return self._solved(prepared, H, tau, tau_bias)
+
     def _solved(self, prepared: tuple[int, bool], H: np.ndarray, tau: np.ndarray,
                 tau_bias: np.ndarray) -> SafetyOutput:  # fmt: skip
         """The step's output from its :meth:`_prepare`: the strategy's ``tau`` where it keeps every row, else the

@@ -51,7 +51,7 @@ class FilteredStep:
         self.distances = sim.distances
         #: the compiled controller step (its term table, gains and the distances' tables)
         self.step = CompiledStep(sim.state, sim.controller, sim.distances)
-        self.step.warm_range()
+        self.step.warm_range(self.safety)
 
     def __call__(self, t: float, q: np.ndarray, dq: np.ndarray, target: Target, j: int,
                  arrays: dict[str, np.ndarray], scalars: np.ndarray, terms: np.ndarray) -> SafetyOutput:  # fmt: skip
@@ -66,10 +66,8 @@ class FilteredStep:
         states = self.distances.query_states(t)  # the moving obstacles (their accelerations too: the filter's range)
         for index, state in states.items():
             step.pairs.place_state(index, state)
-        tau = step.control_step(q, dq, target, states, t=t)
+        _, guard = step.filtered_step(q, dq, target, self.safety, states, t=t)
         row, row_scalars, row_terms = step.row  # type: ignore[misc]
-        wide, points = step.range_points(self.safety.range, states)
-        guard = self.safety.filter_points(wide, tau, step.bias, points)
         for name in _ROW:  # (x: the task's p rows of it)
             log = arrays[name]
             log[j] = row[name][0, : log.shape[1]]
