@@ -62,9 +62,7 @@ class ChainDynamics:
         if not _WARM[0]:  # compiled (once a machine) or loaded now, not in a timed loop
             from .._jit import warm_up
 
-            # (and the kernels a run on them uses: on a new machine two processes share it). Loaded ahead: loading
-            # each kernel only at its first call crashed test processes of a fresh clone (aborts, segfaults)
-            warm_up(dynamics=True)
+            warm_up(dynamics=True)  # (and the kernels a run on them uses: on a new machine two processes share it)
             _WARM[0] = True
 
     def integrate(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, friction: np.ndarray, h: float,
