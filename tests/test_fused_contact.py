@@ -168,6 +168,28 @@ def test_a_push_alone_runs_compiled_as_the_pinocchio_reference():
     _agree(compiled, reference, q_tol=1e-11, force_rel=0.0)
 
 
+def test_compliant_contact_without_a_pair_writes_no_contact_log():
+    """A planar arm with compliant contact, no obstacle and a push, at two substeps (a scene the property test drew):
+    the world's contact is off, so the kernel writes no contact row (it wrote each step's penetration into a
+    one-row placeholder, past its end, and the process crashed later); the run is the reference's."""
+    base = load_scenario("paper-fig2")
+    document = {**base.config, "obstacles": [],
+                "disturbances": [{"frame": "tip", "force": [0.0, 3.0, 0.0], "start": 0.0, "stop": 0.001}],
+                "sim": {**base.config["sim"], "duration": 0.02, "contact": "compliant", "substeps": 2}}  # fmt: skip
+    scenario = scenario_from_dict(document, base_dir=base.base_dir)
+    sim = build_simulation(scenario)
+    world = CompiledWorld(sim.plant.world, sim.plant.integrator, sim.plant.substeps, sim.dt)
+    tables = world.tables(np.zeros(5), 0, 5, 5, {})
+    assert tables[1][0] is False  # contact off: no pair
+    touching = build_simulation(_planar_world_scene()).plant  # with pairs: contact on, its log the run's arrays
+    on = CompiledWorld(touching.world, touching.integrator, 2, sim.dt)
+    arrays = {"contact_force": np.zeros((50, on.n_pairs)), "penetration": np.zeros(50)}
+    tables = on.tables(np.zeros(50), 0, 50, 50, arrays)
+    assert tables[1][0] is True and tables[5][0] is arrays["contact_force"] and tables[5][1] is arrays["penetration"]
+    compiled, reference = _compiled_and_reference(scenario)
+    _agree(compiled, reference, q_tol=1e-11, force_rel=0.0)
+
+
 def test_a_shape_only_coal_measures_in_contact_keeps_the_per_step_loop():
     """pushed-away's box against the arm's capsules: coal at every integration stage, so the run is per step and
     says why."""

@@ -198,7 +198,7 @@ class CompiledWorld:
         contact, work = empty[1], empty[4]
         #: the obstacles that move (the world's), in the order of the kernel's motion rows
         self.movers: list[Obstacle] = []
-        if world.distances is not None:
+        if world.distances is not None and world.n_pairs:  # (contact with no pair: off, as its log then has no rows)
             pairs = CompiledPairs(world.distances)
             G, table, _, masks, other_masks, relative = pairs.geometry[:6]
             contact = (True, world.law.copy(), G, table, masks, other_masks, relative, pairs.moving, pairs.planes,
