@@ -84,6 +84,14 @@ import numpy as np
 from pinavoid import _jit, build_simulation, load_scenario
 from pinavoid.control import AvoidanceController
 
+from pinavoid import warmup
+from pinavoid.sim import _loop
+
+cold = warmup.cache_cold(True)
+first = build_simulation(load_scenario("paper-fig2").with_overrides(sim={"duration": 0.01})).run()
+kernels = [value for module in list(sys.modules.values()) if module and module.__name__.startswith("pinavoid")
+           for value in vars(module).values() if hasattr(value, "overloads") and hasattr(value, "py_func")]
+loaded = sorted({k.py_func.__qualname__ for k in kernels if k.overloads})
 runs = []
 for name, strategy in (("paper-fig2", "force"), ("singular-stress", "velocity-pinv"), ("narrow-passage", "tactile"),
                        ("panda-fold", "force")):
@@ -101,7 +109,8 @@ runs.append(build_simulation(sensed, "force").run().meta["loop"])
 filtered = load_scenario("panda-pose-ball").with_overrides(sim={"dynamics": "compiled"}, safety={"enabled": True})
 safe = AvoidanceController.from_scenario(filtered)
 safe.step(0.0, q, np.zeros_like(q))
-print(json.dumps({"compiled": _jit.NOTICE.compilations, "loops": runs,
+print(json.dumps({"compiled": _jit.NOTICE.compilations, "loops": runs, "cold": cold, "loaded": loaded,
+                  "kernels": len({id(k) for k in kernels}), "first": first.meta["loop"],
                   "stepped": controller.compiled and safe.compiled and safe.last_safety is not None}))
 """
 
@@ -125,5 +134,9 @@ def test_a_warmed_cache_means_a_fresh_process_compiles_nothing(tmp_path):
     assert out.returncode == 0, out.stderr
     found = json.loads(out.stdout.strip().splitlines()[-1])
     assert found["loops"][0] == "compiled" and found["loops"][-1] == "compiled" and found["stepped"]
+    # on a warm cache nothing loads ahead: a run on the compiled loop loads the loop's kernel and the few the set-up
+    # calls (each at its first call), not the ~100 every kernel module holds
+    assert not found["cold"] and found["first"] == "compiled"
+    assert "run_steps" in found["loaded"] and len(found["loaded"]) <= 12 < found["kernels"], found["loaded"]
     assert found["compiled"] == 0, out.stderr
     assert "compiling its kernels" not in out.stderr

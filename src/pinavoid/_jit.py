@@ -35,8 +35,8 @@ from numba.core import event as numba_event
 #: the registered warm-ups of the kernel modules (:func:`warms_up`), in the order they were imported
 _WARM_UPS: list[Callable[[], None]] = []
 #: the warm-up of every kernel that :func:`warm_up` calls (:func:`installs_warm_up`: :func:`pinavoid.warmup.warm_up`)
-_WARM_ALL: list[Callable[[bool], None]] = []
-_WarmAll = TypeVar("_WarmAll", bound=Callable[[bool], None])
+_WARM_ALL: list[Callable[..., None]] = []
+_WarmAll = TypeVar("_WarmAll", bound=Callable[..., None])
 
 #: the usual wall time of a first run's compilation on the CI kind of machine (2 cores) [s], as measured by
 #: ``benchmarks/cold_start.py`` (the compiled default: the dynamics, the tasks, the controller and the loop's step):
@@ -146,20 +146,23 @@ def warms_up(function: Callable[[], None]) -> Callable[[], None]:
     return function
 
 
-def warm_up(dynamics: bool = False) -> None:
+def warm_up(dynamics: bool = False, lazy: bool = False) -> None:
     """Load (or compile) every kernel now; with ``dynamics``, also the compiled dynamics' kernels and the compiled
     loop's: :func:`pinavoid.warmup.warm_up`, the one module that imports every kernel (``import pinavoid`` imports
     it, and it installs itself here with :func:`installs_warm_up`; this module imports none of the kernels'
-    modules). Without it (the kernel modules imported alone), the warm-ups registered so far."""
+    modules). With ``lazy``, only on a cold cache (compiled now, two processes sharing it); on a warm one nothing
+    now: each kernel loads from the cache at its first call. Without :mod:`pinavoid.warmup` (the kernel modules
+    imported alone), the warm-ups registered so far."""
     if _WARM_ALL:
-        _WARM_ALL[0](dynamics)
+        _WARM_ALL[0](dynamics, lazy=lazy)
         return
     for function in list(_WARM_UPS):
         function()
 
 
 def installs_warm_up(function: _WarmAll) -> _WarmAll:
-    """Make ``function`` (its argument: ``dynamics``) the one :func:`warm_up` calls; returns it unchanged."""
+    """Make ``function`` (its arguments: ``dynamics``, keyword ``lazy``) the one :func:`warm_up` calls; returns it
+    unchanged."""
     _WARM_ALL[:] = [function]
     return function
 

@@ -38,10 +38,12 @@ def _import_kernels(names: tuple[str, ...] = MODULES) -> None:
 
 
 @_jit.installs_warm_up
-def warm_up(dynamics: bool = False, safety: bool = False) -> None:
+def warm_up(dynamics: bool = False, safety: bool = False, lazy: bool = False) -> None:
     """Load (or compile) every registered kernel now; with ``dynamics``, also the compiled dynamics' kernels
     (``sim.dynamics = "compiled"``) and the compiled loop's pieces (:mod:`pinavoid.sim._loop`, but for its step
-    itself); with ``safety``, the safety filter's (:func:`warm_safety`).
+    itself); with ``safety``, the safety filter's (:func:`warm_safety`). With ``lazy``, only on a cold cache
+    (:func:`cache_cold`); on a warm one nothing: each kernel loads at its first call, and a run that takes the compiled
+    loop loads a few of the ~40 (~1 s less for a warm ``pinavoid run``).
 
     On a cold cache (a new machine: the first kernel loaded misses numba's cache) a second Python process compiles
     part of them meanwhile (:data:`_HELPER_MODULES`: the distances' kernels, and with ``dynamics`` the closed-form
@@ -50,6 +52,8 @@ def warm_up(dynamics: bool = False, safety: bool = False) -> None:
     ``PINAVOID_COMPILE_PROCESS=0`` turns that off.
     """
     global _COMPILE_PROCESS_TRIED
+    if lazy and not cache_cold(dynamics):
+        return
     _import_kernels()
     from .dynamics import _kernels as dynamics_kernels
     from .sim._kernels import _warm as warm_sim
@@ -149,6 +153,20 @@ def warm_modules(names: tuple[str, ...]) -> None:
     for name in names:
         if name in _EXTRAS:
             _EXTRAS[name]()
+
+
+def cache_cold(dynamics: bool = False) -> bool:
+    """Whether numba's cache lacks what a run compiles first, from its index files alone (nothing loaded): the
+    compiled loop's kernel (``sim._loop.run_steps``), the plant's step (``sim._kernels.rk4_start``) and, with
+    ``dynamics``, the compiled dynamics' (``dynamics._kernels.rk4``). True on a new machine or CPU, a new clone, a new
+    ``NUMBA_CACHE_DIR`` or new sources (an upgrade); a kernel edited since in another module is not seen (numba does
+    not see it either: its cache keys on its own module's sources)."""
+    from .dynamics import _kernels as dynamics_kernels
+    from .sim import _loop
+    from .sim._kernels import rk4_start
+
+    kernels = (_loop.run_steps, rk4_start, *((dynamics_kernels.rk4,) if dynamics else ()))
+    return not all(_cached(kernel) for kernel in kernels)
 
 
 def _cached(kernel: object) -> bool:

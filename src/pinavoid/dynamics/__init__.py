@@ -59,10 +59,10 @@ class ChainDynamics:
         self.P = parents
         self.T = table
         self.nv = parents.shape[0] - 1
-        if not _WARM[0]:  # compiled (once a machine) or loaded now, not in a timed loop
+        if not _WARM[0]:  # on a cold cache compiled now (and the kernels a run on them uses, two processes sharing it)
             from .._jit import warm_up
 
-            warm_up(dynamics=True)  # (and the kernels a run on them uses: on a new machine two processes share it)
+            warm_up(dynamics=True, lazy=True)  # (on a warm one each kernel loads at its first call)
             _WARM[0] = True
 
     def integrate(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, friction: np.ndarray, h: float,

@@ -260,7 +260,7 @@ class Simulation:
         self.controller.reset()
         if self.plant.world is not None:
             self.plant.world.reset()
-        warm_up()  # numba's start-up is not part of the loop's wall time
+        warm_up(lazy=True)  # a cold cache compiles now (two processes); the loop's wall time has no compilation
         # the compiled loop where the scene allows it (an observer of every step needs the per-step loop; one of
         # frames, every `period` simulated seconds, is called between blocks that end at them)
         period = getattr(observe, "period", None)
@@ -269,6 +269,8 @@ class Simulation:
             frame = max(1, math.ceil((float(period) - 1e-12) / dt))
         every = observe is not None and not frame
         fused, why = fused_loop(self) if not every else (None, "every step is observed (an observe without a period)")
+        if fused is None:  # the per-step loop's kernels loaded now, not in its timed loop (the compiled one's are)
+            warm_up(dynamics=self.state.dynamics is not None or self.plant.dynamics is not None)
         filtered = filtered_step(self) if fused is None else None  # a filtered run: the compiled controller step
         if filtered is not None:
             why += " (each step the compiled controller step, then the filter)"
