@@ -119,36 +119,29 @@ class CompiledStep:
             self._rest()
             _WARM[0] = True
 
-    def _rest(self) -> None:
-        """One step at q = q̇ = 0 toward a zero target (its row discarded): loads (or compiles) the kernel."""
+    def _rest(self, filtered: tuple | None = None) -> None:
+        """One step at q = q̇ = 0 toward a zero target (its row discarded): loads (or compiles) the kernel (with
+        ``filtered``, :meth:`filtered_step`'s)."""
         nv, task = self.Kn.size, self._parts[0].task
         self._state = (np.zeros(nv), np.zeros(nv))
         remembered = [memory.copy() for memory in self.table.memories]  # (a step the terms must not remember)
         self._once(*self._state, (np.zeros((1, task.p)), np.zeros((1, task.m)), np.zeros((1, task.m)), np.eye(3)[None]),
-                   self.pairs.still)  # fmt: skip
+                   self.pairs.still, filtered)  # fmt: skip
         for memory, before in zip(self.table.memories, remembered, strict=True):
             memory[:] = before
 
     def warm_range(self, safety: SafetyFilter | None = None) -> None:
         """Load (or compile) :meth:`range_points`' kernel now, not at the first filtered step; with ``safety``, also
-        :meth:`filtered_step`'s (one step at rest, its row and the terms' memories discarded)."""
+        :meth:`filtered_step`'s (one step at rest)."""
         if not _WARM_RANGE[0]:
             if self._one is None:
                 self._rest()
             self.range_points(0.1)
             _WARM_RANGE[0] = True
         if safety is not None and not _WARM_FILTERED[0]:
-            args = safety.compiled_args(len(self.pairs.pairs))
-            if args is not None:
-                nv, task = self.Kn.size, self._parts[0].task
-                remembered = [memory.copy() for memory in self.table.memories]
-                reference = (np.zeros((1, task.p)), np.zeros((1, task.m)), np.zeros((1, task.m)), np.eye(3)[None])
-                self._state = (np.zeros(nv), np.zeros(nv))
-                filtered = (float(safety.range), self._pair_obstacle, self._motion_table(None), self._range_out(),
-                            *args)  # fmt: skip
-                self._once(*self._state, reference, self.pairs.still, filtered)
-                for memory, before in zip(self.table.memories, remembered, strict=True):
-                    memory[:] = before
+            filtered = self._filtered(safety, None)
+            if filtered is not None:
+                self._rest(filtered)
             _WARM_FILTERED[0] = True
 
     def read_gains(self) -> None:
@@ -230,17 +223,19 @@ class CompiledStep:
         strategy's torque τ [N m] (a fresh array) and the filter's output. Up to the filter's QP one compiled call
         (:func:`pinavoid.control.step.control_filtered`), where the filter has barrier rows and no pair within the
         range needs coal (else the step, then :meth:`range_points` and :meth:`SafetyFilter.filter_points`)."""
-        args = safety.compiled_args(len(self.pairs.pairs))
-        if args is None:
-            tau = self.control_step(q, dq, target, states, t=t)
-            terms, points = self.range_points(safety.range, states)
-            return tau, safety.filter_points(terms, tau, self.bias, points)
-        filtered = (float(safety.range), self._pair_obstacle, self._motion_table(states), self._range_out(), *args)
-        tau = self.control_step(q, dq, target, states, t=t, filtered=filtered)
-        if self._prepared is None:  # (the points need coal's pairs: they, then the filter, from Python)
+        tau = self.control_step(q, dq, target, states, t=t, filtered=self._filtered(safety, states))
+        if self._prepared is None:  # (no barrier rows, or the points need coal's pairs: they, then the filter)
             terms, points = self.range_points(safety.range, states)
             return tau, safety.filter_points(terms, tau, self.bias, points)
         return tau, safety.filter_prepared(self._filter_terms()[4], tau, self.bias, self._prepared)
+
+    def _filtered(self, safety: SafetyFilter, states: dict[int, ObstacleState] | None) -> tuple | None:
+        """:func:`pinavoid.control.step.control_filtered`'s ``filtered`` for ``safety`` (None: the filter has no
+        barrier rows, :meth:`SafetyFilter.compiled_args`)."""
+        args = safety.compiled_args(len(self.pairs.pairs))
+        if args is None:
+            return None
+        return (float(safety.range), self._pair_obstacle, self._motion_table(states), self._range_out(), *args)
 
     def _range_out(self) -> tuple:
         """The filter's points' arrays (see :func:`pinavoid.safety._kernels.range_points`), made at the first call:
