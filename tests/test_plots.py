@@ -19,6 +19,7 @@ from pinavoid.results.plots import (
     joint_limit_ratios,
     plot_bounds,
     save_plots,
+    thin,
 )
 from pinavoid.sim import Result
 
@@ -198,6 +199,29 @@ def distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
         s = np.clip(np.dot(point - start, edge) / max(np.dot(edge, edge), 1e-300), 0.0, 1.0)
         best = min(best, float(np.linalg.norm(point - start - s * edge)))
     return best
+
+
+def test_a_thinned_series_keeps_every_runs_extremes_in_order_and_its_gaps():
+    """`thin` (what a time-series plot draws): of each run of samples its smallest and largest, in time order; a run
+    of NaN stays a gap; a short series unchanged."""
+    rng = np.random.default_rng(4)
+    t = np.linspace(0.0, 9.0, 9001)
+    y = np.sin(3.0 * t) + rng.normal(scale=0.1, size=t.size)
+    y[2000:2600] = np.nan
+    tt, yy = thin(t, y, columns=500)
+    assert tt.size <= 2 * 500 + 18 and np.all(np.diff(tt) >= 0.0)
+    k = -(-t.size // 500)
+    for start in range(0, t.size // k * k, k):
+        run = y[start : start + k]
+        inside = (tt >= t[start]) & (tt <= t[start + k - 1])
+        if np.all(np.isnan(run)):
+            assert np.all(np.isnan(yy[inside]))
+        else:
+            assert np.nanmax(yy[inside]) == np.nanmax(run) and np.nanmin(yy[inside]) == np.nanmin(run)
+    assert np.nanmax(yy) == np.nanmax(y) and np.nanmin(yy) == np.nanmin(y)
+    short_t, short_y = thin(t[:1000], y[:1000], columns=500)
+    np.testing.assert_array_equal(short_t, t[:1000])
+    np.testing.assert_array_equal(short_y, y[:1000])
 
 
 def test_joint_limit_ratios():
