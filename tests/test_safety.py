@@ -341,10 +341,17 @@ def test_bad_safety_values_name_the_field(values, message):
     assert message in str(info.value)
 
 
+def test_a_wrong_braking_is_refused_with_the_filter_off_too():
+    """A scenario file is checked whole: a run without the filter (or `--no-safety`) still names the field."""
+    with pytest.raises(ConfigError, match=r"safety\.braking: expected a number or 7 numbers"):
+        build_simulation(panda(safety={"enabled": False, "braking": [10.0, 10.0]}))
+
+
+@pytest.mark.parametrize("enabled", ["true", "false"])
 @pytest.mark.parametrize("key", ["joint_limits", "efforts"])
-def test_limits_asked_for_on_a_planar_arm_exit_2_with_one_line(tmp_path, capsys, key):
+def test_limits_asked_for_on_a_planar_arm_exit_2_with_one_line(tmp_path, capsys, key, enabled):
     text = (load_scenario("paper-fig2").source.read_text().replace("duration = 9.0", "duration = 0.05")
-            + f"\n[safety]\nenabled = true\n{key} = true\n")  # fmt: skip
+            + f"\n[safety]\nenabled = {enabled}\n{key} = true\n")  # fmt: skip
     scene = tmp_path / "scene.toml"
     scene.write_text(text)
     assert main(["run", str(scene), "--quiet", "--no-plots", "--out", str(tmp_path / "o")]) == 2

@@ -51,6 +51,12 @@ def _state(entry: Any, where: str, obstacle: Any = None) -> ObstacleState:
                       f"of shape {np.shape(entry)}")  # fmt: skip
 
 
+def _finite(q: np.ndarray, dq: np.ndarray) -> bool:
+    """Whether every entry of ``q`` and ``dq`` is finite: their sum is (a NaN or an infinity makes it NaN or
+    infinite), else entry by entry (finite values whose sum overflows are finite)."""
+    return math.isfinite(q.sum() + dq.sum()) or bool(np.isfinite(q).all() and np.isfinite(dq).all())
+
+
 class AvoidanceController:
     """A scenario's controller (task, terms, distances) as one call per control period.
 
@@ -159,7 +165,7 @@ class AvoidanceController:
                 ``target`` not the task's sizes or not finite.
         """
         q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
-        if q.shape != (self.nv,) or dq.shape != (self.nv,) or not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        if q.shape != (self.nv,) or dq.shape != (self.nv,) or not _finite(q, dq):
             raise ConfigError("q, dq", f"expected {self.nv} finite joint positions and velocities each, got shapes "
                               f"{q.shape} and {dq.shape}")  # fmt: skip
         if obstacles is not None and len(obstacles) != len(self.distances.obstacles):

@@ -529,16 +529,19 @@ def build_safety(scenario: Scenario, robot: Robot, distances: Distances, state: 
 
     Raises:
         ConfigError: ``safety.joint_limits`` or ``safety.efforts`` asked for on a robot without such limits (the
-            planar arms'), a ``safety.braking`` of the wrong length, or none derivable (no effort limit).
+            planar arms'), a ``safety.braking`` of the wrong length (these two with the filter off too: a scenario
+            file is checked whole, whichever ``--safety`` a run is given), or none derivable (no effort limit).
     """
     cfg = scenario.config["safety"]
-    if not cfg["enabled"]:
-        return None
     real, nv = real_limits(scenario), robot.nv
     for key in ("joint_limits", "efforts"):
         if cfg[key] and not real:
             raise ConfigError(f"safety.{key}", f"{robot.name}'s URDF limits are placeholders (a planar arm): allowed "
                               "false (or unset); give a URDF with real limits to use them")  # fmt: skip
+    if cfg["braking"] is not None:
+        _per_joint(cfg["braking"], nv, "safety.braking")
+    if not cfg["enabled"]:
+        return None
     joint_limits = real if cfg["joint_limits"] is None else cfg["joint_limits"]
     efforts = real if cfg["efforts"] is None else cfg["efforts"]
     scale = cfg["scale"]
