@@ -288,29 +288,6 @@ def test_robot_robot_drifts_against_finite_differences():
     assert close(drifts[0] - drifts[1], fd, 1e-5, 1e-7)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_random_scenes_with_the_filter_stay_within_the_limits(seed):
-    rng = np.random.default_rng(seed)
-    strategy = ["force", "none", "velocity-mk"][seed % 3]
-    obstacles = []
-    for i in range(2):
-        position = np.array([0.0, 0.0, 0.55]) + rng.uniform([-0.3, -0.3, -0.1], [0.4, 0.3, 0.3])
-        moving = {"motion": {"kind": "linear", "velocity": rng.normal(scale=0.3, size=3).tolist()}} if i else {}
-        obstacles.append({"name": f"ball{i}", "shape": "sphere", "position": position.tolist(),
-                          "radius": float(rng.uniform(0.03, 0.08)), **moving})  # fmt: skip
-    target = (np.array(HAND) + rng.uniform(-0.2, 0.2, size=3)).tolist()
-    document = panda(obstacles, strategy=strategy, duration=0.8).config
-    document["path"]["waypoints"] = [target]
-    document["path"]["duration"] = 0.6
-    document["control"]["Kp"] = 1500.0  # a stiff task: it asks for more than the limits give
-    result = build_simulation(scenario_from_dict(document)).run()
-    m = result.metrics()
-    if m["status"] == "ok":
-        assert m["max_joint_limit_violation_rad"] <= 1e-3
-        assert m["max_effort_ratio"] <= 1.0
-        assert m["max_velocity_ratio"] <= 1.0 + 1e-3
-
-
 def test_the_avoidance_controller_filters_its_step():
     from pinavoid.control import AvoidanceController
 

@@ -290,3 +290,78 @@ def test_the_barrier_holds_on_a_convex_hull_at_its_vertex_and_at_its_edge(tmp_pa
             assert len(seen[kind]) >= 10 and any(binding for _, _, binding in seen[kind]), kind
             closest = min(d for _, d, _ in seen[kind])
             assert D_S - TOLERANCE <= closest < 0.02, (kind, closest)
+
+
+def random_arm_scene(seed: int) -> dict:
+    """A random 3-D scene of the kind issue 18 was found on: the Panda or the xArm7, a position or a pose task moved
+    15–25 cm (and turned 0.4–0.8 rad) in 0.3 s by a stiff task, a ball at rest 20–25 cm from the arm's middle joint
+    and one coming at that joint at 0.4–1.2 m/s from 0.5 m away, self-collision on, one of the five strategies; the
+    filter on."""
+    from pinavoid.model import get_example_robot, load_example_robot
+    from pinavoid.tasks import PoseTask
+
+    rng = np.random.default_rng(seed)
+    model = ("panda", "xarm7")[seed % 2]
+    task = ("xyz", "pose")[(seed // 2) % 2]
+    strategy = ("force", "velocity-mk", "velocity-pinv", "none", "tactile")[seed % 5]
+    example = get_example_robot(model)
+    robot = load_example_robot(model)
+    q0 = example.default_q0(robot)
+    start = PoseTask(robot, example.task_frame, 1.0, 1.0).placement(q0)
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, q0)
+    elbow = data.oMi[robot.model.njoints // 2].translation
+    step = rng.normal(size=3)
+    goal = start.translation + rng.uniform(0.15, 0.25) * step / np.linalg.norm(step)
+    side = rng.normal(size=3)
+    side /= np.linalg.norm(side)
+    near = elbow + rng.uniform(0.2, 0.25) * side
+    speed = rng.uniform(0.4, 1.2)
+    document = {
+        "name": f"random-{seed}", "robot": {"model": model, "task": task, "self_collision": True},
+        "path": {"waypoints": [goal.tolist()], "duration": 0.3},
+        "obstacles": [
+            {"name": "near", "shape": "sphere", "position": near.tolist(), "radius": float(rng.uniform(0.03, 0.06))},
+            {"name": "coming", "shape": "sphere", "position": (elbow - 0.5 * side).tolist(), "radius": 0.05,
+             "motion": {"kind": "linear", "velocity": (speed * side).tolist(), "stop": 0.5}},
+        ],
+        "control": {"strategy": strategy, "Kp": 1500.0, "Kv": 80.0, "Kn": 10.0, "Km": 0.0, "K_posture": 1.0,
+                    "Kprox": 0.1},
+        "sim": {"duration": 0.6}, "safety": {"enabled": True},
+    }  # fmt: skip
+    if task == "pose":
+        axis = rng.normal(size=3)
+        turn = pin.exp3(rng.uniform(0.4, 0.8) * axis / np.linalg.norm(axis)) @ start.rotation
+        document["path"]["orientations"] = [pin.rpy.matrixToRpy(turn).tolist()]
+    return document
+
+
+def test_random_arm_scenes_with_the_filter_keep_every_limit():
+    """Issue 18's property, over eight random 3-D scenes (both arms, both tasks, every strategy, a ball at rest and
+    one coming): every run that ends "ok" keeps each joint within 1e-3 rad of its range and each |τ| within τ_max
+    (each speed within its limit, to the plant's 0.1 %). The scenes are hard enough that the filter acts in each and
+    that, without it, most leave a limit (checked too: a property of easy scenes would prove nothing)."""
+    broken, ended = 0, 0
+    for seed in range(8):
+        document = random_arm_scene(seed)
+        try:
+            filtered = build_simulation(scenario_from_dict(document)).run()
+        except SimulationDiverged as exc:  # (a diverged run is not "ok": nothing to hold)
+            filtered = exc.result
+        m = filtered.metrics()
+        label = f"seed {seed}: {document['robot']['model']}, {document['robot']['task']}, " \
+                f"{document['control']['strategy']}"  # fmt: skip
+        if m["status"] == "ok":
+            ended += 1
+            assert m["max_joint_limit_violation_rad"] <= 1e-3, label
+            assert m["max_effort_ratio"] <= 1.0 + 1e-9, label
+            assert m["max_velocity_ratio"] <= 1.0 + 1e-3, label
+            assert m["safety_active_steps"] > 0, label
+        document["safety"]["enabled"] = False
+        try:
+            bare = build_simulation(scenario_from_dict(document)).run().metrics()
+        except SimulationDiverged as exc:
+            bare = exc.result.metrics()
+        broken += (bare["max_joint_limit_violation_rad"] > 1e-3 or bare["max_effort_ratio"] > 1.0
+                   or bare["max_velocity_ratio"] > 1.0 + 1e-3)  # fmt: skip
+    assert ended >= 6 and broken >= 4, (ended, broken)
