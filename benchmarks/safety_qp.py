@@ -16,8 +16,9 @@ it lets a row give way where the hard problem is feasible, and how far its q̈ i
 Part 2 times what the filter adds, side by side with it off in the same process: SafetyFilter.filter alone, a
 control step (state, distances, Eq. 15, the filter) with the filter off and on at the same states, the same on
 ``AvoidanceController.step``'s compiled step (the filter's points within the range from the compiled distances;
-"rows bind" there with the joints 60 times as fast), and whole per-step runs off and on, their median step (the
-filter on also computes the pairs within safety.range, which it needs). Medians throughout: on a shared machine
+"rows bind" there with the joints 60 times as fast, which relaxes the rows: the QP with slacks), and whole runs with
+a callback each step off (the per-step loop) and on (the filtered loop: the compiled controller step, the filter,
+the plant), their median step. Medians throughout: on a shared machine
 a few steps take milliseconds of someone else's time. Scene: the Panda holding its hand among four balls, 16 pairs
 within the range; "nothing binds" at rest, "rows bind" with the nominal torque pushing at 300 rad/s².
 
@@ -312,16 +313,18 @@ def per_step(count: int, runs: int) -> None:
             for enabled in (False, True):
                 run = build_simulation(panda(obstacles, enabled=enabled))
                 stamps: list[float] = []
-                # both on the per-step loop; each step timed from its start to the next's (the median: a loaded
-                # machine's pauses of several ms fall on a few steps, and would dominate a mean)
+                # each step timed from its start to the next's (the median: a loaded machine's pauses of several ms
+                # fall on a few steps, and would dominate a mean); with a callback each step, the filter off runs the
+                # per-step loop and on the filtered loop (pinavoid.sim.filtered: the compiled controller step, the
+                # filter, the plant), so the two differ by more than the filter
                 result = run.run(observe=lambda k, t, q, s=stamps: s.append(time.perf_counter()))
                 steps["on" if enabled else "off"].append(statistics.median(np.diff(stamps)) * 1e6)
                 if enabled:
                     active = result.metrics()["safety_active_steps"]
         off_us, on_us = statistics.median(steps["off"]), statistics.median(steps["on"])
-        print(f"  a per-step run, {label:30s}: filter off {off_us:7.1f} µs a step, on {on_us:7.1f} µs: adds "
-              f"{on_us - off_us:6.1f} µs ({active} of 1000 steps with a row binding; the median step, median of "
-              f"{runs} runs)")  # fmt: skip
+        print(f"  a run with a callback each step, {label:30s}: filter off (the per-step loop) {off_us:7.1f} µs a "
+              f"step, on (the filtered loop) {on_us:7.1f} µs ({active} of 1000 steps with a row binding; the median "
+              f"step, median of {runs} runs)")  # fmt: skip
 
 
 def main() -> None:
