@@ -306,6 +306,24 @@ def per_step(count: int, runs: int) -> None:
         print(f"  AvoidanceController.step ({'compiled' if compiled else 'per-step'}), {label:20s}: filter off "
               f"{m_off:7.1f} µs, on {m_on:7.1f} µs: adds {m_on - m_off:6.1f} µs ({bound // 2} of {len(states)} "
               "steps with a row binding)")  # fmt: skip
+    # the steps where rows bind and the QP without slacks holds them (the filter's usual work when it acts): the joints
+    # 16 times as fast, the median over those steps only, each beside the same step without the filter
+    pairs: list[tuple[float, float]] = []
+    for _ in range(3):
+        for q, dq in states:
+            times = {}
+            for enabled, controller in controllers.items():
+                start = time.perf_counter()
+                controller.step(0.0, q, dq * 16.0)
+                times[enabled] = time.perf_counter() - start
+            out = controllers[True].last_safety
+            if out.active_rows and not out.relaxed:
+                pairs.append((times[False], times[True]))
+    if pairs:
+        m_off, m_on = (statistics.median(p[i] for p in pairs) * 1e6 for i in (0, 1))
+        print(f"  AvoidanceController.step, {'rows bind, no slack':20s}: filter off {m_off:7.1f} µs, on "
+              f"{m_on:7.1f} µs: adds {m_on - m_off:6.1f} µs ({len(pairs) // 3} of {len(states)} steps: the QP "
+              "without slacks)")  # fmt: skip
     for obstacles, label in ((BALLS, "at rest"), ([*BALLS[:3], FAST], "a ball at 1 m/s into the elbow")):
         steps: dict[str, list[float]] = {"off": [], "on": []}
         active = 0

@@ -69,6 +69,14 @@ def unsupported(state: RobotState, controller: PriorityController, distances: Di
     return why
 
 
+def _row(a: np.ndarray) -> np.ndarray:
+    """``a`` as one row of a block (a view with a leading axis of 1), float64 and C-contiguous, as the kernels take
+    a reference (copied only where it is not already so)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a[None]
+    return np.ascontiguousarray(np.asarray(a, dtype=float)[None])
+
+
 class CompiledStep:
     """The tables of a controller's parts for the compiled step (a copy: build a new one after changing the parts;
     the gains are read again before each step, :meth:`read_gains`). Build it where :func:`unsupported` says "".
@@ -176,16 +184,14 @@ class CompiledStep:
             ConfigError: ``target``'s sizes do not fit the task (:meth:`~pinavoid.tasks.base.Task.check_target`).
         """
         self._parts[0].task.check_target(target, finite=False)  # (the kernel checks no bounds)
-        reference = tuple(np.ascontiguousarray(np.asarray(a, dtype=float)[None]) for a in (target.x, target.dx,
-                                                                                          target.ddx))  # fmt: skip
-        Rd = self._no_rotation if target.R is None else np.ascontiguousarray(np.asarray(target.R, dtype=float)[None])
+        Rd = self._no_rotation if target.R is None else _row(target.R)
         q, dq = np.array(q, dtype=float), np.array(dq, dtype=float)
         movers = self.pairs.sensed_movers(states) if states and self.uses_velocities() else self.pairs.still
         self._state = (q, dq)
         if t is not None:  # (the terms' kernels clear it)
             for memory in self.table.memories:
                 memory[0, NEXT_T] = float(t)
-        status = self._once(q, dq, (*reference, Rd), movers, filtered)
+        status = self._once(q, dq, (_row(target.x), _row(target.dx), _row(target.ddx), Rd), movers, filtered)
         self.row = self._one[:3]  # type: ignore[index]
         if status == _step.SINGULAR_TASK:
             raise np.linalg.LinAlgError("singular task-space inertia J H⁻¹ Jᵀ (no joint moves the task frame)")
