@@ -341,14 +341,17 @@ def test_random_arm_scenes_with_the_filter_keep_every_limit():
     one coming): every run that ends "ok" keeps each joint within 1e-3 rad of its range and each |τ| within τ_max
     (each speed within its limit, to the plant's 0.1 %). The scenes are hard enough that the filter acts in each and
     that, without it, most leave a limit (checked too: a property of easy scenes would prove nothing)."""
+
+    def metrics_of(document: dict) -> dict:
+        try:
+            return build_simulation(scenario_from_dict(document)).run().metrics()
+        except SimulationDiverged as exc:  # (a diverged run is not "ok": nothing to hold)
+            return exc.result.metrics()
+
     broken, ended = 0, 0
     for seed in range(8):
         document = random_arm_scene(seed)
-        try:
-            filtered = build_simulation(scenario_from_dict(document)).run()
-        except SimulationDiverged as exc:  # (a diverged run is not "ok": nothing to hold)
-            filtered = exc.result
-        m = filtered.metrics()
+        m = metrics_of(document)
         label = f"seed {seed}: {document['robot']['model']}, {document['robot']['task']}, " \
                 f"{document['control']['strategy']}"  # fmt: skip
         if m["status"] == "ok":
@@ -358,10 +361,7 @@ def test_random_arm_scenes_with_the_filter_keep_every_limit():
             assert m["max_velocity_ratio"] <= 1.0 + 1e-3, label
             assert m["safety_active_steps"] > 0, label
         document["safety"]["enabled"] = False
-        try:
-            bare = build_simulation(scenario_from_dict(document)).run().metrics()
-        except SimulationDiverged as exc:
-            bare = exc.result.metrics()
+        bare = metrics_of(document)
         broken += (bare["max_joint_limit_violation_rad"] > 1e-3 or bare["max_effort_ratio"] > 1.0
                    or bare["max_velocity_ratio"] > 1.0 + 1e-3)  # fmt: skip
     assert ended >= 6 and broken >= 4, (ended, broken)

@@ -538,8 +538,7 @@ def build_safety(scenario: Scenario, robot: Robot, distances: Distances, state: 
         if cfg[key] and not real:
             raise ConfigError(f"safety.{key}", f"{robot.name}'s URDF limits are placeholders (a planar arm): allowed "
                               "false (or unset); give a URDF with real limits to use them")  # fmt: skip
-    if cfg["braking"] is not None:
-        _per_joint(cfg["braking"], nv, "safety.braking")
+    braking = None if cfg["braking"] is None else _per_joint(cfg["braking"], nv, "safety.braking")
     if not cfg["enabled"]:
         return None
     joint_limits = real if cfg["joint_limits"] is None else cfg["joint_limits"]
@@ -555,9 +554,7 @@ def build_safety(scenario: Scenario, robot: Robot, distances: Distances, state: 
         velocity = np.where(robot.velocity_limit > 0.0, robot.velocity_limit * scale, np.inf)
         if not (np.isfinite(lower) | np.isfinite(velocity)).any():
             raise ConfigError("safety.joint_limits", f"{robot.name} has no position or speed limits: allowed false")
-        if cfg["braking"] is not None:
-            braking = _per_joint(cfg["braking"], nv, "safety.braking")
-        else:
+        if braking is None:
             H = state.update(q0, np.zeros(nv)).H
             braking = np.where(has_effort, 0.5 * tau_max / np.diag(H), np.nan)
             if np.isnan(braking).any():
